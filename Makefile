@@ -1,0 +1,29 @@
+# The README's two commands: `make demo` and `make test`. Each creates .venv when missing.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev,viz]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/midi-dancer demo
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+# pytest exit code 5 means "no tests collected": not a failure of the suite.
+test: lint
+	$(BIN)/python -m pytest -q; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
+
+bench: $(STAMP)
+	$(BIN)/python bench/tracks.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info

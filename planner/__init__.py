@@ -1,0 +1,1 @@
+"""Music → motion: pure computation (no serial port, no MIDI port, no clock)."""

@@ -1,0 +1,57 @@
+"""MIDI file → Song (tempo map, beat grid, tracks) → Melody (notes, rests, beats).
+
+Typical use::
+
+    song = load_song("song.mid")
+    melody = melody_of(song)                      # automatic track choice
+    melody = melody_of(song, melody="Flute", rhythm="grid")
+"""
+
+from __future__ import annotations
+
+from planner.errors import SongError
+from planner.music.melody import Melody, MelodyOptions, RhythmSource, extract_melody, rhythm_from_grid, rhythm_from_track
+from planner.music.roles import TrackRoles, choose_melody_track, choose_rhythm_track, gm_family, score_tracks
+from planner.music.song import NoteArray, Song, Track, load_song, song_from_midi
+
+GRID = "grid"  # rhythm choice meaning "take the beats from the beat grid"
+
+__all__ = [
+    "GRID", "Melody", "MelodyOptions", "NoteArray", "RhythmSource", "Song", "SongError", "Track", "TrackRoles",
+    "extract_melody", "gm_family", "load_song", "melody_of", "pick_tracks", "score_tracks", "song_from_midi",
+]
+
+
+def pick_tracks(
+    song: Song, melody: int | str | None = None, rhythm: int | str | None = None
+) -> tuple[Track, RhythmSource, list[TrackRoles]]:
+    """The melody track and the rhythm source: as named, or chosen automatically when None.
+
+    `rhythm` may be a track (index or name), `GRID` for the beat grid, or None: the best drum track, or the
+    beat grid when the song has none. Also returns every track's role scores.
+    """
+    roles = score_tracks(song)
+    melody_track = song.track(melody) if melody is not None else choose_melody_track(roles)
+    if melody_track.note_count == 0:
+        raise SongError(song.source, f"melody {melody_track.label()} has no notes")
+    if isinstance(rhythm, str) and rhythm.strip().lower() == GRID:
+        return melody_track, rhythm_from_grid(song), roles
+    if rhythm is not None:
+        rhythm_track = song.track(rhythm)
+        if rhythm_track.note_count == 0:
+            raise SongError(song.source, f"rhythm {rhythm_track.label()} has no notes")
+    else:
+        rhythm_track = choose_rhythm_track(roles, melody_track)
+    source = rhythm_from_track(rhythm_track) if rhythm_track is not None else rhythm_from_grid(song)
+    return melody_track, source, roles
+
+
+def melody_of(
+    song: Song,
+    melody: int | str | None = None,
+    rhythm: int | str | None = None,
+    options: MelodyOptions | None = None,
+) -> Melody:
+    """The melody configuration of a song, with tracks as named or chosen automatically."""
+    track, source, _ = pick_tracks(song, melody, rhythm)
+    return extract_melody(song, track, source, options)

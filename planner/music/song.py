@@ -1,0 +1,297 @@
+"""MIDI file → `Song`: tracks with their notes, the tempo map, time signatures and the beat grid.
+
+Every note carries its onset and end in ticks, seconds and beats (see `timing` for what a beat is).
+Damaged or unusable files raise `SongError` naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+
+import mido
+import numpy as np
+
+from planner.errors import SongError
+from planner.music.timing import MAX_BPM, MIN_BPM, BeatGrid, MeterMap, TempoMap, TimeSignature
+
+DRUM_CHANNEL = 9  # MIDI channel 10, counted from 0
+BEAT_CARRYING_DRUMS = (35, 36, 38, 40)  # GM kick (acoustic, bass drum 1) and snare (acoustic, electric)
+MAX_SONG_SECONDS = 6 * 3600.0  # longer than this is a broken file, not a song
+
+
+@dataclass(frozen=True)
+class NoteArray:
+    """The notes of one track as parallel arrays, sorted by onset (then pitch, highest first).
+
+    pitch: MIDI note number; velocity: 1–127; channel: 0–15; start/end in ticks, seconds and beats.
+    """
+
+    pitch: np.ndarray
+    velocity: np.ndarray
+    channel: np.ndarray
+    start_tick: np.ndarray
+    end_tick: np.ndarray
+    start_s: np.ndarray
+    end_s: np.ndarray
+    start_beat: np.ndarray
+    end_beat: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.pitch)
+
+    def take(self, mask_or_index: np.ndarray) -> NoteArray:
+        """A subset of the notes (boolean mask or index array), order kept."""
+        return NoteArray(**{name: getattr(self, name)[mask_or_index] for name in self.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class Track:
+    """One track of the file with its notes and summary statistics."""
+
+    index: int
+    name: str
+    channels: tuple[int, ...]
+    program: int | None  # General MIDI program 0–127 of the track's main channel, None if never set
+    notes: NoteArray
+    is_drum: bool
+    polyphony: float  # fraction of sounding time with two or more notes sounding
+    occupation: float  # fraction of the song's duration with at least one note sounding
+
+    @property
+    def note_count(self) -> int:
+        return len(self.notes)
+
+    @property
+    def pitch_min(self) -> int | None:
+        return int(self.notes.pitch.min()) if len(self.notes) else None
+
+    @property
+    def pitch_max(self) -> int | None:
+        return int(self.notes.pitch.max()) if len(self.notes) else None
+
+    @property
+    def pitch_mean(self) -> float | None:
+        return float(self.notes.pitch.mean()) if len(self.notes) else None
+
+    def label(self) -> str:
+        return f"track {self.index}" + (f" ({self.name!r})" if self.name else "")
+
+
+@dataclass(frozen=True)
+class Song:
+    """A loaded MIDI song. `tracks` holds every track of the file, with or without notes."""
+
+    source: str
+    midi_type: int
+    ticks_per_quarter: int
+    tracks: tuple[Track, ...]
+    tempo: TempoMap
+    meter: MeterMap
+    grid: BeatGrid
+    end_tick: int
+    duration_s: float
+    duration_beats: float
+    time_signatures: tuple[TimeSignature, ...] = field(default=())
+
+    @property
+    def note_tracks(self) -> tuple[Track, ...]:
+        """The tracks that have notes."""
+        return tuple(t for t in self.tracks if t.note_count)
+
+    def track(self, key: int | str) -> Track:
+        """A track by index (int, or a string of digits) or by name (exact, then case-insensitive)."""
+        if isinstance(key, str) and key.strip().lstrip("-").isdigit():
+            key = int(key)
+        if isinstance(key, int):
+            if 0 <= key < len(self.tracks):
+                return self.tracks[key]
+            raise SongError(self.source, f"no track {key} (the file has tracks 0–{len(self.tracks) - 1})")
+        for match in (lambda t: t.name == key, lambda t: t.name.strip().lower() == key.strip().lower()):
+            found = [t for t in self.tracks if match(t)]
+            if len(found) == 1:
+                return found[0]
+            if len(found) > 1:
+                indexes = ", ".join(str(t.index) for t in found)
+                raise SongError(self.source, f"track name {key!r} is ambiguous (tracks {indexes}); use an index")
+        names = ", ".join(repr(t.name) for t in self.note_tracks if t.name) or "none"
+        raise SongError(self.source, f"no track named {key!r} (names: {names})")
+
+
+def load_song(path: str | PathLike[str]) -> Song:
+    """Read a MIDI file into a `Song`. Raises `SongError` for anything unusable."""
+    source = str(path)
+    if not Path(path).exists():
+        raise SongError(source, "no such file")
+    if Path(path).is_dir():
+        raise SongError(source, "is a directory, not a MIDI file")
+    try:
+        midi = mido.MidiFile(path, clip=True)
+    except Exception as exc:  # mido raises many types for damaged files (see docs/music.md)
+        raise SongError(source, f"not a readable MIDI file ({_describe(exc)})") from exc
+    return song_from_midi(midi, source)
+
+
+def _describe(exc: Exception) -> str:
+    text = str(exc).strip()
+    if isinstance(exc, EOFError):
+        return "file is truncated"
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def song_from_midi(midi: mido.MidiFile, source: str = "<midi>") -> Song:
+    """Build a `Song` from an in-memory `mido.MidiFile`; `source` names it in errors."""
+    if midi.type not in (0, 1):
+        kind = "type 2 (independent sequences)" if midi.type == 2 else f"unknown type {midi.type}"
+        raise SongError(source, f"MIDI file of {kind} is not supported; use type 0 or 1")
+    tpq = int(midi.ticks_per_beat)
+    if tpq <= 0:
+        raise SongError(source, "SMPTE time division is not supported; the file must count ticks per beat")
+
+    tempo_changes: list[tuple[int, int]] = []
+    signatures: list[TimeSignature] = []
+    raw_tracks: list[tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]] = []
+    end_tick = 0
+    for track in midi.tracks:
+        name, notes, programs, last_tick = _read_track(track, tempo_changes, signatures, source)
+        raw_tracks.append((name, notes, programs, last_tick))
+        end_tick = max(end_tick, last_tick)
+
+    for _tick, tempo in tempo_changes:
+        bpm = 60e6 / tempo if tempo > 0 else float("inf")
+        if not MIN_BPM <= bpm <= MAX_BPM:
+            raise SongError(source, f"absurd tempo {bpm:.3g} bpm (set_tempo {tempo} µs per quarter)")
+    tempo_map = TempoMap.from_changes(tpq, tempo_changes)
+    meter = MeterMap.from_signatures(tpq, signatures)
+    duration_s = float(tempo_map.seconds(end_tick))
+    if duration_s > MAX_SONG_SECONDS:
+        raise SongError(source, f"song lasts {duration_s / 3600:.1f} hours; the file is probably broken")
+
+    all_programs: dict[int, list[tuple[int, int]]] = {}
+    for _, _, programs, _ in raw_tracks:
+        for channel, changes in programs.items():
+            all_programs.setdefault(channel, []).extend(changes)
+    tracks = tuple(
+        _build_track(i, name, notes, all_programs, tempo_map, meter, end_tick)
+        for i, (name, notes, _, _) in enumerate(raw_tracks)
+    )
+    if not any(t.note_count for t in tracks):
+        raise SongError(source, "the file has no notes")
+    return Song(
+        source=source,
+        midi_type=midi.type,
+        ticks_per_quarter=tpq,
+        tracks=tracks,
+        tempo=tempo_map,
+        meter=meter,
+        grid=BeatGrid.build(tempo_map, meter, end_tick),
+        end_tick=end_tick,
+        duration_s=duration_s,
+        duration_beats=float(meter.beats(end_tick)),
+        time_signatures=meter.signatures,
+    )
+
+
+def _read_track(
+    track: mido.MidiTrack,
+    tempo_changes: list[tuple[int, int]],
+    signatures: list[TimeSignature],
+    source: str,
+) -> tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]:
+    """One pass over a track: its notes (as columns), program changes, and global tempo/meter events."""
+    name = ""
+    cols: dict[str, list[int]] = {k: [] for k in ("pitch", "velocity", "channel", "start", "end")}
+    programs: dict[int, list[tuple[int, int]]] = {}
+    sounding: dict[tuple[int, int], list[tuple[int, int]]] = {}  # (channel, pitch) → [(start, velocity)]
+    tick = 0
+
+    def close(key: tuple[int, int], end: int) -> None:
+        start, velocity = sounding[key].pop(0)
+        if not sounding[key]:
+            del sounding[key]
+        for col, value in zip(cols.values(), (key[1], velocity, key[0], start, end)):
+            col.append(value)
+
+    for msg in track:
+        tick += int(msg.time)
+        kind = msg.type
+        if kind == "note_on" and msg.velocity > 0:
+            key = (msg.channel, msg.note)
+            if key in sounding:  # re-struck while sounding: the old note ends here
+                close(key, tick)
+            sounding.setdefault(key, []).append((tick, msg.velocity))
+        elif kind in ("note_off", "note_on"):
+            key = (msg.channel, msg.note)
+            if key in sounding:
+                close(key, tick)
+        elif kind == "program_change":
+            programs.setdefault(msg.channel, []).append((tick, msg.program))
+        elif kind == "set_tempo":
+            tempo_changes.append((tick, msg.tempo))
+        elif kind == "time_signature":
+            if msg.numerator <= 0 or msg.denominator <= 0:
+                raise SongError(source, f"bad time signature {msg.numerator}/{msg.denominator} at tick {tick}")
+            signatures.append(TimeSignature(tick, msg.numerator, msg.denominator))
+        elif kind == "track_name" and not name:
+            name = str(msg.name).strip()
+    for key in list(sounding):  # notes never released end with the track
+        while key in sounding:
+            close(key, tick)
+    return name, cols, programs, tick
+
+
+def _build_track(
+    index: int,
+    name: str,
+    cols: dict[str, list[int]],
+    programs: dict[int, list[tuple[int, int]]],
+    tempo: TempoMap,
+    meter: MeterMap,
+    song_end_tick: int,
+) -> Track:
+    pitch = np.array(cols["pitch"], dtype=np.int64)
+    start = np.array(cols["start"], dtype=np.int64)
+    end = np.maximum(np.array(cols["end"], dtype=np.int64), start)
+    channel = np.array(cols["channel"], dtype=np.int64)
+    order = np.lexsort((-pitch, start))
+    start, end, pitch, channel = start[order], end[order], pitch[order], channel[order]
+    velocity = np.array(cols["velocity"], dtype=np.int64)[order]
+    notes = NoteArray(
+        pitch=pitch,
+        velocity=velocity,
+        channel=channel,
+        start_tick=start,
+        end_tick=end,
+        start_s=tempo.seconds(start),
+        end_s=tempo.seconds(end),
+        start_beat=meter.beats(start),
+        end_beat=meter.beats(end),
+    )
+    channels = tuple(int(c) for c in np.unique(channel))
+    is_drum = bool(len(channel)) and float(np.mean(channel == DRUM_CHANNEL)) >= 0.5
+    program = None
+    if len(channel) and not is_drum:
+        main = int(np.bincount(channel).argmax())
+        first_note = int(start[channel == main].min())
+        changes = sorted(programs.get(main, []))
+        before = [p for t, p in changes if t <= first_note]
+        program = before[-1] if before else (changes[0][1] if changes else None)
+    polyphony, occupation = _sounding_stats(start, end, song_end_tick)
+    return Track(index, name, channels, program, notes, is_drum, polyphony, occupation)
+
+
+def _sounding_stats(start: np.ndarray, end: np.ndarray, song_end: int) -> tuple[float, float]:
+    """(fraction of sounding time with ≥ 2 notes, fraction of the song with ≥ 1 note), in ticks."""
+    if len(start) == 0 or song_end <= 0:
+        return 0.0, 0.0
+    times = np.concatenate([start, end])
+    steps = np.concatenate([np.ones(len(start)), -np.ones(len(end))])
+    order = np.lexsort((steps, times))  # at equal times, ends (-1) before starts
+    times, count = times[order], np.cumsum(steps[order])
+    spans = np.diff(times).astype(np.float64)
+    count = count[:-1]
+    sounding = float(spans[count >= 1].sum())
+    if sounding <= 0:
+        return 0.0, 0.0
+    return float(spans[count >= 2].sum()) / sounding, min(sounding / song_end, 1.0)
