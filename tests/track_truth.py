@@ -70,3 +70,24 @@ def available_songs() -> list[Path]:
         if folder.is_dir():
             found.extend(sorted(folder.glob("*.mid")))
     return found
+
+
+def truth_songs() -> list[Path]:
+    """The available songs that have a written-down melody truth."""
+    return [p for p in available_songs() if p.name in MELODY_TRUTH]
+
+
+def judge_choice(path: Path) -> dict:
+    """Load a song, let the automatic choice pick its melody track, and compare it with the truth."""
+    from planner.music import load_song, pick_tracks
+
+    song = load_song(path)
+    track, _, roles = pick_tracks(song)
+    truth = MELODY_TRUTH[path.name]
+    return {
+        "file": path.name,
+        "chosen": track.index,
+        "truth": sorted(truth),
+        "correct": track.index in truth,
+        "tracks_with_notes": len(roles),
+    }

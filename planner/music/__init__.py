@@ -10,7 +10,14 @@ Typical use::
 from __future__ import annotations
 
 from planner.errors import SongError
-from planner.music.melody import Melody, MelodyOptions, RhythmSource, extract_melody, rhythm_from_grid, rhythm_from_track
+from planner.music.melody import (
+    Melody,
+    MelodyOptions,
+    RhythmSource,
+    extract_melody,
+    rhythm_from_grid,
+    rhythm_from_track,
+)
 from planner.music.roles import TrackRoles, choose_melody_track, choose_rhythm_track, gm_family, score_tracks
 from planner.music.song import NoteArray, Song, Track, load_song, song_from_midi
 

@@ -22,7 +22,6 @@ import numpy as np
 from planner.errors import SongError
 from planner.music.song import BEAT_CARRYING_DRUMS, Song, Track
 
-
 INTENSITY_MAX = 120.0  # the paper's intensity range is 0–120
 REST_PITCH = -1
 
@@ -142,7 +141,8 @@ def extract_melody(
     # Skyline: group onsets within chord_beats of each other, keep the highest pitch of each group.
     group = np.concatenate([[0], np.cumsum(np.diff(notes.start_beat) > opt.chord_beats)])
     first = np.flatnonzero(np.concatenate([[True], group[1:] != group[:-1]]))
-    top = np.array([s + int(np.argmax(notes.pitch[s:e])) for s, e in zip(first, np.append(first[1:], len(group)))])
+    group_end = np.append(first[1:], len(group))
+    top = np.array([s + int(np.argmax(notes.pitch[s:e])) for s, e in zip(first, group_end, strict=True)])
     onset_tick = notes.start_tick[first].astype(np.float64)
     end_tick = notes.end_tick[top].astype(np.float64)
     pitch, velocity = notes.pitch[top], notes.velocity[top]

@@ -87,7 +87,7 @@ def score_tracks(song: Song) -> list[TrackRoles]:
     tracks = list(song.note_tracks)
     pitched = [t for t in tracks if not t.is_drum]
     means = np.array([t.pitch_mean for t in pitched]) if pitched else np.zeros(0)
-    register = dict(zip((t.index for t in pitched), _rank(means) if len(means) else []))
+    register = dict(zip((t.index for t in pitched), _rank(means) if len(means) else [], strict=True))
     max_count = max(t.note_count for t in tracks)
     max_occupation = max(t.occupation for t in tracks) or 1.0
     out = []

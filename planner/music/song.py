@@ -210,7 +210,7 @@ def _read_track(
         start, velocity = sounding[key].pop(0)
         if not sounding[key]:
             del sounding[key]
-        for col, value in zip(cols.values(), (key[1], velocity, key[0], start, end)):
+        for col, value in zip(cols.values(), (key[1], velocity, key[0], start, end), strict=True):
             col.append(value)
 
     for msg in track:

@@ -51,13 +51,15 @@ class TempoMap:
         """Seconds from the song's start at the given ticks (vectorised)."""
         t = np.asarray(ticks, dtype=np.float64)
         i = _segment_index(self.change_ticks, t)
-        return self.change_seconds[i] + (t - self.change_ticks[i]) * self.us_per_quarter[i] / 1e6 / self.ticks_per_quarter
+        seconds_per_tick = self.us_per_quarter[i] / 1e6 / self.ticks_per_quarter
+        return self.change_seconds[i] + (t - self.change_ticks[i]) * seconds_per_tick
 
     def ticks(self, seconds: np.ndarray | float) -> np.ndarray:
         """Ticks (fractional) at the given seconds from the start (vectorised; inverse of `seconds`)."""
         s = np.asarray(seconds, dtype=np.float64)
         i = _segment_index(self.change_seconds, s)
-        return self.change_ticks[i] + (s - self.change_seconds[i]) * 1e6 * self.ticks_per_quarter / self.us_per_quarter[i]
+        ticks_per_second = 1e6 * self.ticks_per_quarter / self.us_per_quarter[i]
+        return self.change_ticks[i] + (s - self.change_seconds[i]) * ticks_per_second
 
     def bpm(self) -> np.ndarray:
         """Tempo of each segment in quarter notes per minute."""
@@ -147,7 +149,8 @@ class BeatGrid:
         beat_ticks: list[np.ndarray] = []
         bar_flags: list[np.ndarray] = []
         bounds = list(meter.change_ticks[1:]) + [max(float(end_tick), 0.0) + 1e-9]
-        for sig, start, stop, length in zip(meter.signatures, meter.change_ticks, bounds, meter.beat_ticks):
+        pieces = zip(meter.signatures, meter.change_ticks, bounds, meter.beat_ticks, strict=True)
+        for sig, start, stop, length in pieces:
             if stop <= start:
                 continue
             count = int(np.floor((stop - start) / length - 1e-9)) + 1

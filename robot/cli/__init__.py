@@ -1,0 +1,45 @@
+"""The `midi-dancer` command: subcommands, one line per user error, exit codes 0 / 1 / 2.
+
+Each command group lives in its own module with a `register(subparsers)` function; a command's handler
+takes the parsed arguments and returns the exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from planner.errors import MidiDancerError
+from robot.cli import demo, music
+
+EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
+COMMAND_GROUPS = (demo, music)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="midi-dancer",
+        description="Make a Dynamixel robot (or a character) perform music from MIDI.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for group in COMMAND_GROUPS:
+        group.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; a user error prints one line on stderr and returns 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.handler(args) or EXIT_OK)
+    except MidiDancerError as error:
+        print(f"midi-dancer: error: {error}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("midi-dancer: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `midi-dancer melody song.mid | head`
+        return EXIT_OK
+

@@ -1,0 +1,36 @@
+"""Arguments shared by several commands, and loading the song they name."""
+
+from __future__ import annotations
+
+import argparse
+
+from planner.music import GRID, Song, load_song, song_from_midi
+from planner.music.demo import demo_midi
+
+DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
+
+
+def add_song_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("song", nargs="?", help="MIDI file (default: the bundled demo song)")
+
+
+def add_track_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--melody-track", metavar="T", help="melody track by index or name (default: chosen automatically)"
+    )
+    parser.add_argument(
+        "--rhythm-track",
+        metavar="T",
+        help=f"rhythm track by index or name, or '{GRID}' for the beat grid (default: the drum track if any)",
+    )
+
+
+def add_json_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+
+
+def song_from_args(args: argparse.Namespace) -> Song:
+    """The song the command names, or the bundled demo song."""
+    if args.song is None:
+        return song_from_midi(demo_midi(), DEMO_SOURCE)
+    return load_song(args.song)

@@ -1,0 +1,35 @@
+"""`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
+
+It grows as the product grows; today it shows the music model of the bundled song.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from planner.music import extract_melody, pick_tracks, song_from_midi
+from planner.music.demo import TITLE, demo_midi
+from robot.cli.common import DEMO_SOURCE
+from robot.cli.music import format_melody_table, format_track_table, melody_summary, track_rows
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    demo = sub.add_parser("demo", help="run the main job on the bundled song with default settings")
+    demo.set_defaults(handler=run_demo)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    song = song_from_midi(demo_midi(), DEMO_SOURCE)
+    track, rhythm, roles = pick_tracks(song)
+    melody = extract_melody(song, track, rhythm)
+    print(f"== {TITLE}: {song.duration_s:.0f} s, {len(song.grid.bar_seconds)} bars ==")
+    print()
+    print("Tracks (automatic choice):")
+    rhythm_index = rhythm.track.index if rhythm.track is not None else None
+    print(format_track_table(track_rows(roles, track.index, rhythm_index)))
+    print()
+    print(f"Melody of {track.label()}, beats from {rhythm.describe()}:")
+    print(format_melody_table(melody))
+    s = melody_summary(melody)
+    print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat")
+    return 0

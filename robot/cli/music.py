@@ -1,0 +1,172 @@
+"""Commands that show the music model: `tracks`, `melody`, `demo-song`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from planner.errors import MidiDancerError
+from planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
+from planner.music.melody import extract_melody
+from planner.music.pitch import note_name
+from robot.cli.common import add_json_option, add_song_argument, add_track_options, song_from_args
+from robot.cli.output import format_table, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    tracks = sub.add_parser("tracks", help="the song's tracks with their role scores and the automatic choice")
+    add_song_argument(tracks)
+    add_track_options(tracks)
+    add_json_option(tracks)
+    tracks.set_defaults(handler=run_tracks)
+
+    melody = sub.add_parser("melody", help="the melody note list: pitch, rhythm, intensity, isBeat, rests")
+    add_song_argument(melody)
+    add_track_options(melody)
+    add_json_option(melody)
+    melody.set_defaults(handler=run_melody)
+
+    demo_song = sub.add_parser("demo-song", help="write the bundled demo song (Bach, Air) as a MIDI file")
+    demo_song.add_argument("-o", "--output", required=True, metavar="OUT.mid", help="file to write")
+    demo_song.set_defaults(handler=run_demo_song)
+
+
+def song_summary(song: Song) -> dict[str, Any]:
+    return {
+        "source": song.source,
+        "midi_type": song.midi_type,
+        "ticks_per_quarter": song.ticks_per_quarter,
+        "duration_s": round(song.duration_s, 3),
+        "duration_beats": round(song.duration_beats, 3),
+        "beats": len(song.grid.seconds),
+        "bars": len(song.grid.bar_seconds),
+        "tempo_changes": len(song.tempo.bpm()),
+        "bpm_first": round(float(song.tempo.bpm()[0]), 3),
+        "time_signatures": [f"{ts.numerator}/{ts.denominator}" for ts in song.time_signatures],
+    }
+
+
+def track_rows(roles: list[TrackRoles], melody_index: int, rhythm_index: int | None) -> list[dict[str, Any]]:
+    rows = []
+    for r in roles:
+        t = r.track
+        rows.append(
+            {
+                "index": t.index,
+                "name": t.name,
+                "chosen": "melody" if t.index == melody_index else "rhythm" if t.index == rhythm_index else "",
+                "role": r.guess,
+                "scores": r.scores,
+                "notes": t.note_count,
+                "pitch_min": t.pitch_min,
+                "pitch_max": t.pitch_max,
+                "pitch_mean": round(t.pitch_mean, 2) if t.pitch_mean is not None else None,
+                "channels": [c + 1 for c in t.channels],  # as musicians count them: 1–16
+                "program": t.program,
+                "family": "drums" if t.is_drum else gm_family(t.program),
+                "polyphony": round(t.polyphony, 3),
+                "is_drum": t.is_drum,
+            }
+        )
+    return rows
+
+
+def format_track_table(rows: list[dict[str, Any]]) -> str:
+    headers = ("#", "name", "chosen", "role", "score", "melody", "notes", "range", "ch", "family", "poly")
+    table = [
+        (
+            r["index"],
+            r["name"][:24],
+            r["chosen"],
+            r["role"],
+            f"{r['scores'][r['role']]:.2f}",
+            f"{r['scores']['melody']:.2f}",
+            r["notes"],
+            "" if r["is_drum"] else f"{note_name(r['pitch_min'])}–{note_name(r['pitch_max'])}",
+            ",".join(str(c) for c in r["channels"]),
+            r["family"],
+            f"{r['polyphony']:.2f}",
+        )
+        for r in rows
+    ]
+    return format_table(headers, table)
+
+
+def run_tracks(args: argparse.Namespace) -> int:
+    song = song_from_args(args)
+    melody_track, rhythm, roles = pick_tracks(song, args.melody_track, args.rhythm_track)
+    rhythm_index = rhythm.track.index if rhythm.track is not None else None
+    rows = track_rows(roles, melody_track.index, rhythm_index)
+    if args.json:
+        print_json({"song": song_summary(song), "melody_track": melody_track.index,
+                    "rhythm": {"kind": rhythm.kind, "track": rhythm_index, "detail": rhythm.detail},
+                    "tracks": rows})
+        return 0
+    s = song_summary(song)
+    print(f"{song.source}: type {s['midi_type']}, {s['duration_s']:.1f} s, {s['bars']} bars, "
+          f"{s['bpm_first']:g} BPM at the start, {s['tempo_changes']} tempo segment(s), "
+          f"meter {', '.join(s['time_signatures']) or '4/4 (default)'}")
+    print(format_track_table(rows))
+    print(f"melody: {melody_track.label()}; beats from: {rhythm.describe()}")
+    return 0
+
+
+def melody_summary(melody: Melody) -> dict[str, Any]:
+    notes = ~melody.is_rest
+    return {
+        "melody_track": melody.track.index,
+        "rhythm": melody.rhythm.describe(),
+        "entries": len(melody),
+        "notes": melody.note_count,
+        "rests": int(melody.is_rest.sum()),
+        "beats": melody.beat_count,
+        "staccato": int(melody.staccato.sum()),
+        "pitch_min": int(melody.pitch[notes].min()),
+        "pitch_max": int(melody.pitch[notes].max()),
+    }
+
+
+def format_melody_table(melody: Melody) -> str:
+    rows = []
+    for i, rec in enumerate(melody.records()):
+        rows.append(
+            (
+                i,
+                "rest" if rec["kind"] == "rest" else note_name(rec["pitch"]),
+                f"{rec['onset_s']:.3f}",
+                f"{rec['onset_beat']:.3f}",
+                f"{rec['rhythm_beats']:.3f}",
+                f"{rec['intensity']:.0f}",
+                "beat" if rec["is_beat"] else "",
+                "stacc." if rec["staccato"] else "",
+            )
+        )
+    return format_table(("#", "pitch", "onset s", "onset beat", "rhythm", "intens.", "isBeat", ""), rows)
+
+
+def run_melody(args: argparse.Namespace) -> int:
+    song = song_from_args(args)
+    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
+    melody = extract_melody(song, track, rhythm)
+    if args.json:
+        print_json({"song": song_summary(song), "summary": melody_summary(melody), "melody": melody.records()})
+        return 0
+    s = melody_summary(melody)
+    print(f"{song.source}: melody {track.label()}, beats from {s['rhythm']}")
+    print(format_melody_table(melody))
+    print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat, {s['staccato']} staccato, "
+          f"range {note_name(s['pitch_min'])}–{note_name(s['pitch_max'])}")
+    return 0
+
+
+def run_demo_song(args: argparse.Namespace) -> int:
+    from planner.music.demo import demo_midi
+
+    out = Path(args.output)
+    try:
+        demo_midi().save(out)
+    except OSError as exc:
+        raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,75 @@
+"""Shared helpers: build small MIDI songs with mido, in memory or as files."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import mido
+import pytest
+
+TPQ = 480
+
+
+def note_track(
+    notes: Sequence[tuple[int, float, float]],
+    channel: int = 0,
+    name: str = "",
+    program: int | None = None,
+    velocity: int = 100,
+    tpq: int = TPQ,
+) -> mido.MidiTrack:
+    """A track from (pitch, onset in quarter notes, length in quarter notes) triples."""
+    events = []
+    for pitch, onset, length in notes:
+        start = round(onset * tpq)
+        events.append((start, 1, mido.Message("note_on", channel=channel, note=pitch, velocity=velocity)))
+        events.append((start + round(length * tpq), 0, mido.Message("note_off", channel=channel, note=pitch)))
+    events.sort(key=lambda e: (e[0], e[1]))
+    track = mido.MidiTrack()
+    if name:
+        track.append(mido.MetaMessage("track_name", name=name, time=0))
+    if program is not None:
+        track.append(mido.Message("program_change", channel=channel, program=program, time=0))
+    now = 0
+    for tick, _, msg in events:
+        track.append(msg.copy(time=tick - now))
+        now = tick
+    return track
+
+
+def conductor(tempos: Sequence[tuple[float, float]] = ((0, 120),), signatures=((0, 4, 4),), tpq: int = TPQ):
+    """Track 0: tempo changes (onset in quarters, bpm) and time signatures (onset, num, den)."""
+    events = [(round(q * tpq), mido.MetaMessage("set_tempo", tempo=mido.bpm2tempo(bpm))) for q, bpm in tempos]
+    events += [
+        (round(q * tpq), mido.MetaMessage("time_signature", numerator=n, denominator=d))
+        for q, n, d in signatures
+    ]
+    events.sort(key=lambda e: e[0])
+    track = mido.MidiTrack()
+    now = 0
+    for tick, msg in events:
+        track.append(msg.copy(time=tick - now))
+        now = tick
+    return track
+
+
+def make_midi(*tracks: mido.MidiTrack, midi_type: int = 1, tpq: int = TPQ) -> mido.MidiFile:
+    midi = mido.MidiFile(type=midi_type, ticks_per_beat=tpq)
+    midi.tracks.extend(tracks)
+    return midi
+
+
+SCALE = [(60 + step, float(i), 1.0) for i, step in enumerate((0, 2, 4, 5, 7, 9, 11, 12))]
+
+
+@pytest.fixture
+def write_midi(tmp_path: Path):
+    """Save a MidiFile to a temporary file and return its path."""
+
+    def write(midi: mido.MidiFile, name: str = "song.mid") -> Path:
+        path = tmp_path / name
+        midi.save(path)
+        return path
+
+    return write

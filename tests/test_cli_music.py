@@ -1,0 +1,80 @@
+"""The `midi-dancer` music commands: output, JSON, and one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from planner.music import load_song
+from robot.cli import main
+from tests.conftest import SCALE, conductor, make_midi, note_track
+
+
+def test_demo_runs_on_the_bundled_song(capsys):
+    assert main(["demo"]) == 0
+    out = capsys.readouterr().out
+    assert "Air" in out and "Melody (Violin I)" in out and "43 notes" in out
+
+
+def test_tracks_table_marks_the_choice(capsys):
+    assert main(["tracks"]) == 0
+    out = capsys.readouterr().out
+    melody_line = next(line for line in out.splitlines() if line.startswith("1 "))
+    assert "melody" in melody_line and "A4–B5" in melody_line
+    assert "beats from: track 3 ('Drums')" in out
+
+
+def test_tracks_json_with_chosen_tracks(capsys):
+    assert main(["tracks", "--melody-track", "Bass (Continuo)", "--rhythm-track", "grid", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["melody_track"] == 2 and data["rhythm"]["kind"] == "grid"
+    assert {t["index"]: t["chosen"] for t in data["tracks"]}[2] == "melody"
+    assert data["song"]["bars"] == 6
+
+
+def test_melody_json_lists_every_entry(capsys, write_midi):
+    path = write_midi(make_midi(conductor(), note_track(SCALE, name="Lead")))
+    assert main(["melody", str(path), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [e["pitch"] for e in data["melody"]] == [p for p, _, _ in SCALE]
+    assert all(e["is_beat"] for e in data["melody"])
+    assert data["summary"]["notes"] == 8
+
+
+def test_demo_song_writes_a_loadable_file(tmp_path, capsys):
+    out = tmp_path / "air.mid"
+    assert main(["demo-song", "-o", str(out)]) == 0
+    assert load_song(out).note_tracks[0].name == "Melody (Violin I)"
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["melody", "missing.mid"], "missing.mid: no such file"),
+        (["tracks", "--melody-track", "9"], "no track 9"),
+        (["melody", "--melody-track", "Kazoo"], "no track named 'Kazoo'"),
+        (["demo-song", "-o", "/nonexistent-dir/x.mid"], "cannot write"),
+    ],
+)
+def test_user_errors_are_one_line_and_exit_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and err.startswith("midi-dancer: error: ")
+
+
+def test_bad_file_from_the_installed_command(tmp_path):
+    bad = tmp_path / "bad.mid"
+    bad.write_bytes(b"MThd\x00\x00")
+    run = subprocess.run([sys.executable, "-m", "robot.cli", "melody", str(bad)], capture_output=True, text=True)
+    assert run.returncode == 2
+    expected = f"midi-dancer: error: {bad}: not a readable MIDI file (file is truncated)"
+    assert run.stderr.strip().splitlines() == [expected]
+    assert "Traceback" not in run.stderr
+
+
+def test_help_lists_the_commands():
+    run = subprocess.run([sys.executable, "-m", "robot.cli", "--help"], capture_output=True, text=True)
+    assert run.returncode == 0
+    for command in ("demo", "tracks", "melody", "demo-song"):
+        assert command in run.stdout

@@ -1,0 +1,56 @@
+"""The music front end on every real song present: ../shared/midi and Debian's openttd-openmsx.
+
+Skips (with the reason) when neither folder exists; .ci/run installs openttd-openmsx.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from planner.music import load_song, melody_of
+from robot.cli import main
+from tests.track_truth import MELODY_TRUTH, NO_TRUTH, available_songs, judge_choice, truth_songs
+
+SONGS = available_songs()
+needs_songs = pytest.mark.skipif(not SONGS, reason="no real MIDI songs on this machine (see tests/track_truth.py)")
+
+# The automatic choice must stay at least this good (measured 29/30 on 2026-12-13; docs/benchmarks.md).
+MIN_ACCURACY = 0.9
+
+
+def test_every_truth_entry_is_a_known_file_or_excluded():
+    assert not set(MELODY_TRUTH) & set(NO_TRUTH)
+    for name in MELODY_TRUTH:
+        assert name.endswith(".mid") and MELODY_TRUTH[name]
+
+
+@needs_songs
+@pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
+def test_song_loads_and_gives_a_valid_melody(path):
+    song = load_song(path)
+    assert song.duration_s > 0 and len(song.grid.seconds) > 0
+    assert np.all(np.diff(song.grid.seconds) > 0)
+    melody = melody_of(song)
+    assert melody.note_count > 0
+    assert np.all(np.diff(melody.onset_s) > 0) and np.all(melody.rhythm_beats > 0)
+    assert not np.any(melody.is_beat & melody.is_rest)
+    assert melody.beat_count > 0
+
+
+@needs_songs
+@pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
+def test_track_and_melody_commands_run(path, capsys):
+    assert main(["tracks", str(path), "--json"]) == 0
+    tracks = json.loads(capsys.readouterr().out)
+    assert tracks["melody_track"] in [t["index"] for t in tracks["tracks"]]
+    assert main(["melody", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["summary"]["notes"] > 0
+
+
+@pytest.mark.skipif(not truth_songs(), reason="no real songs with a written-down melody truth here")
+def test_automatic_melody_choice_accuracy():
+    results = [judge_choice(path) for path in truth_songs()]
+    accuracy = sum(r["correct"] for r in results) / len(results)
+    misses = [(r["file"], r["chosen"], r["truth"]) for r in results if not r["correct"]]
+    assert accuracy >= MIN_ACCURACY, f"accuracy {accuracy:.2f}; misses: {misses}"
