@@ -78,3 +78,35 @@ def test_help_lists_the_commands():
     assert run.returncode == 0
     for command in ("demo", "tracks", "melody", "demo-song"):
         assert command in run.stdout
+
+
+def test_segment_command_both_methods(capsys):
+    scores = {}
+    for method in ("optimal", "paper"):
+        assert main(["segment", "--method", method, "--json"]) == 0
+        data = json.loads(capsys.readouterr().out)
+        rows = data["segmentation"]
+        assert rows[0]["first"] == 0 and rows[-1]["stop"] == data["entries"]
+        assert all(a["stop"] == b["first"] for a, b in zip(rows, rows[1:], strict=False))
+        assert all(r["end_beat"] - r["start_beat"] <= 8 or r["entries"] < 4 for r in rows)
+        scores[method] = data["mean_score"]
+    assert scores["optimal"] <= scores["paper"] + 1e-12
+
+
+def test_segment_options_change_the_result(capsys):
+    assert main(["segment", "--v", "4", "--weights", "0,0,0,1", "--max-notes", "0", "--max-beats", "0", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["segmentation"]
+    # Only f4 counts: every segment lasts as close to 4 beats as the notes allow.
+    assert sorted(r["end_beat"] - r["start_beat"] for r in rows)[len(rows) // 2] == pytest.approx(4, abs=0.5)
+    assert main(["segment"]) == 0
+    assert "segments, mean score" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["segment", "--weights", "1,x,1,1"], "--weights: expected four numbers"),
+    (["segment", "--weights", "0,0,0,0"], "weights must be four numbers >= 0, not all 0"),
+    (["segment", "--max-notes", "2"], "max_notes must be >= 3"),
+])
+def test_segment_bad_options(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err

@@ -48,6 +48,22 @@ def test_track_and_melody_commands_run(path, capsys):
     assert json.loads(capsys.readouterr().out)["summary"]["notes"] > 0
 
 
+PAPER_TEST_LIMIT = 300  # entries: above this the O(n³) paper method is left to bench/segment.py
+
+
+@needs_songs
+@pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
+def test_segment_command_runs(path, capsys):
+    methods = ["optimal", "paper"] if len(melody_of(load_song(path))) <= PAPER_TEST_LIMIT else ["optimal"]
+    scores = {}
+    for method in methods:
+        assert main(["segment", str(path), "--method", method, "--json"]) == 0
+        data = json.loads(capsys.readouterr().out)
+        assert sum(r["entries"] for r in data["segmentation"]) == data["entries"]
+        scores[method] = data["mean_score"]
+    assert scores["optimal"] <= scores.get("paper", 1.0) + 1e-9
+
+
 @pytest.mark.skipif(not truth_songs(), reason="no real songs with a written-down melody truth here")
 def test_automatic_melody_choice_accuracy():
     results = [judge_choice(path) for path in truth_songs()]

@@ -1,0 +1,90 @@
+"""Melody segmentation (paper-spec §2–3): each segment is one sweep of the hand.
+
+    segments = segment_melody(melody)                               # exact optimum, default limits
+    segments = segment_melody(melody, method="paper")               # the paper's interval DP
+    segments = segment_melody(melody, Objective((1, 1, 1, 1), v_beats=2), limits=SegmentLimits.none())
+
+Both methods minimise the same objective (objective.py) and return the same `Segment` type.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.music import Melody
+from planner.segment.limits import SegmentLimits
+from planner.segment.objective import Objective, SegmentScorer
+from planner.segment.optimal import optimal_bounds
+from planner.segment.paper import paper_bounds
+
+METHODS = ("optimal", "paper")
+
+__all__ = ["METHODS", "Objective", "Segment", "SegmentLimits", "SegmentScorer", "Segmentation", "segment_melody"]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Melody entries [first, stop) as one segment, with its times and its score f ∈ [0, 1]."""
+
+    first: int
+    stop: int  # one past the last entry
+    start_s: float
+    end_s: float  # when the segment's last entry ends (= the next segment's start)
+    start_beat: float
+    end_beat: float
+    score: float
+
+    @property
+    def size(self) -> int:
+        return self.stop - self.first
+
+
+@dataclass(frozen=True)
+class Segmentation:
+    """The segments of a melody, the method that found them, and their mean score."""
+
+    segments: tuple[Segment, ...]
+    method: str
+    mean_score: float
+    passes: int  # DP passes (optimal) or 1 (paper)
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    def __iter__(self):
+        return iter(self.segments)
+
+
+def segment_melody(
+    melody: Melody,
+    objective: Objective | None = None,
+    method: str = "optimal",
+    limits: SegmentLimits | None = None,
+) -> Segmentation:
+    """Cut a melody into segments by minimising the mean segment score (default limits: SegmentLimits())."""
+    limits = limits or SegmentLimits()
+    scorer = SegmentScorer(melody, objective)
+    if method == "optimal":
+        bounds, passes = optimal_bounds(scorer, limits)
+    elif method == "paper":
+        bounds, passes = paper_bounds(scorer, limits), 1
+    else:
+        raise ValueError(f"unknown segmentation method {method!r} (choose from {', '.join(METHODS)})")
+    return _segmentation(melody, scorer, bounds, method, passes)
+
+
+def _segmentation(
+    melody: Melody, scorer: SegmentScorer, bounds: list[tuple[int, int]], method: str, passes: int
+) -> Segmentation:
+    starts, stops = np.array(bounds, dtype=np.int64).T
+    scores = scorer.scores(starts, stops)
+    end_beat = melody.onset_beat[stops - 1] + melody.rhythm_beats[stops - 1]
+    end_s = np.append(melody.onset_s[stops[:-1]], melody.onset_s[-1] + melody.sound_s[-1])
+    segments = tuple(
+        Segment(int(a), int(b), float(melody.onset_s[a]), float(e_s), float(melody.onset_beat[a]), float(e_b),
+                float(f))
+        for a, b, e_s, e_b, f in zip(starts, stops, end_s, end_beat, scores, strict=True)
+    )
+    return Segmentation(segments, method, float(scores.mean()), passes)
