@@ -24,6 +24,7 @@ test: lint
 
 bench: $(STAMP)
 	$(BIN)/python bench/tracks.py
+	$(BIN)/python bench/segment.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

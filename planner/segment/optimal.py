@@ -17,6 +17,7 @@ import numpy as np
 from planner.segment.limits import SegmentLimits
 from planner.segment.objective import SegmentScorer
 
+COST_BLOCK_CELLS = 1 << 16  # segment scores computed per block while building the cost matrix
 MAX_PASSES = 200  # far above what convergence needs (typically 3–8); a guard, not a tuning knob
 
 
@@ -40,16 +41,21 @@ def optimal_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None) -
 
 
 def _cost_matrix(scorer: SegmentScorer, limits: SegmentLimits, longest: int) -> np.ndarray:
-    """cost[j, k] = f([j − longest + k, j)) for k = 0 … longest − min_notes; inf where not allowed."""
+    """cost[j, k] = f([j − longest + k, j)) for k = 0 … longest − min_notes; inf where not allowed.
+
+    Built in blocks of rows so the temporaries stay small next to the matrix itself.
+    """
     n = scorer.size
     offsets = np.arange(longest - limits.min_notes + 1)
-    stops = np.arange(n + 1)[:, None]
-    starts = stops - longest + offsets[None, :]
-    rows, cols = np.nonzero(starts >= 0)
-    seg_starts, seg_stops = starts[rows, cols], stops[rows, 0]
-    keep = limits.allowed(scorer, seg_starts, seg_stops)
-    cost = np.full(starts.shape, np.inf)
-    cost[rows[keep], cols[keep]] = scorer.scores(seg_starts[keep], seg_stops[keep])
+    cost = np.full((n + 1, len(offsets)), np.inf)
+    rows_per_block = max(1, COST_BLOCK_CELLS // len(offsets))
+    for first in range(0, n + 1, rows_per_block):
+        stops = np.arange(first, min(first + rows_per_block, n + 1))[:, None]
+        starts = stops - longest + offsets[None, :]
+        rows, cols = np.nonzero(starts >= 0)
+        seg_starts, seg_stops = starts[rows, cols], stops[rows, 0]
+        keep = limits.allowed(scorer, seg_starts, seg_stops)
+        cost[first + rows[keep], cols[keep]] = scorer.scores(seg_starts[keep], seg_stops[keep])
     return cost
 
 

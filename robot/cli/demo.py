@@ -1,6 +1,6 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
-It grows as the product grows; today it shows the music model of the bundled song.
+It grows as the product grows; today it shows the music model of the bundled song and its segments.
 """
 
 from __future__ import annotations
@@ -9,8 +9,10 @@ import argparse
 
 from planner.music import extract_melody, pick_tracks, song_from_midi
 from planner.music.demo import TITLE, demo_midi
+from planner.segment import segment_melody
 from robot.cli.common import DEMO_SOURCE
 from robot.cli.music import format_melody_table, format_track_table, melody_summary, track_rows
+from robot.cli.segment import format_segment_table, segmentation_rows
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,4 +34,8 @@ def run_demo(args: argparse.Namespace) -> int:
     print(format_melody_table(melody))
     s = melody_summary(melody)
     print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat")
+    print()
+    segmentation = segment_melody(melody)
+    print(f"Segments (one sweep of the hand each; exact optimum, mean score {segmentation.mean_score:.4f}):")
+    print(format_segment_table(segmentation_rows(melody, segmentation)))
     return 0
