@@ -110,3 +110,19 @@ def test_segment_options_change_the_result(capsys):
 def test_segment_bad_options(argv, message, capsys):
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_plan_command_json(capsys):
+    assert main(["plan", "--style", "paper-a", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["summary"]["keys"] == 43 and data["summary"]["beat_keys"] == 12
+    assert len(data["keys"]) == 43 and data["keys"][0]["t_s"] == 0
+    assert main(["plan", "--keys"]) == 0
+    assert "segment" in capsys.readouterr().out
+
+
+def test_plot_command_writes_a_png(tmp_path, capsys):
+    out = tmp_path / "plan.png"
+    assert main(["plot", "-o", str(out), "--segments", "3"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    assert main(["plot", "-o", str(tmp_path / "missing" / "x.png")]) == 2

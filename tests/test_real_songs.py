@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from planner.music import load_song, melody_of
+from planner.style import preset
 from robot.cli import main
 from tests.track_truth import MELODY_TRUTH, NO_TRUTH, available_songs, judge_choice, truth_songs
 
@@ -62,6 +63,19 @@ def test_segment_command_runs(path, capsys):
         assert sum(r["entries"] for r in data["segmentation"]) == data["entries"]
         scores[method] = data["mean_score"]
     assert scores["optimal"] <= scores.get("paper", 1.0) + 1e-9
+
+
+@needs_songs
+@pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
+def test_plan_holds_its_properties_and_plots(path, tmp_path, capsys):
+    from tests.test_motion import check_plan_properties
+
+    check_plan_properties(melody_of(load_song(path)), preset("default"))
+    assert main(["plan", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["summary"]["keys"] > 0
+    out = tmp_path / "plan.png"
+    assert main(["plot", str(path), "-o", str(out), "--segments", "2"]) == 0
+    assert out.stat().st_size > 10_000
 
 
 @pytest.mark.skipif(not truth_songs(), reason="no real songs with a written-down melody truth here")

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from planner.music import GRID, Song, load_song, song_from_midi
 from planner.music.demo import demo_midi
+from planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
 
@@ -34,3 +36,23 @@ def song_from_args(args: argparse.Namespace) -> Song:
     if args.song is None:
         return song_from_midi(demo_midi(), DEMO_SOURCE)
     return load_song(args.song)
+
+
+def add_style_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--style", default="default", metavar="NAME|FILE.toml",
+                        help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default)")
+
+
+def style_from_args(args: argparse.Namespace) -> Style:
+    """The preset or TOML style file the command names."""
+    name = args.style
+    if name in PRESETS:
+        return preset(name)
+    path = Path(name)
+    if not path.is_file():
+        raise StyleError(f"{path}: no such style file (presets: {', '.join(PRESETS)})")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StyleError(f"{path}: cannot read ({exc})") from None
+    return style_from_toml(text, str(path))

@@ -1,0 +1,153 @@
+"""Right wrist (paper §5.1–5.4, Fig. 9): keys in a frontal plane, cubic Bézier paths, speed functions.
+
+Keys (eqs. 6–8, with the spec's timing decision): one key per melody entry, reached at its onset.
+Within a segment, x is linear in beats and sweeps `x_available` mm in one direction; the direction flips
+at each segment, so the wrist sweeps between the two ends of the sweep. y = centre + (pitch − the
+segment's mean pitch) · y_scale; a segment whose keys would leave the reach area has its y offsets
+scaled to fit; a rest keeps the previous height. z is the plane's distance.
+
+Control points: a non-beat key passes smoothly (handles along previous key → next key, `smooth` mm
+apart, each at most `handle_fraction` of its chord); a beat key gets G1 = L1 (scaled by the curve's
+beats) above the key and G2 = L2 toward the previous key, P2 between them by intensity, and P1 the
+mirror image of P2 moved toward the key by `reflectance`. Every control point is pulled into the reach
+box along its handle, so each curve (inside the hull of its control points) stays in reach.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.music import Melody
+from planner.music.melody import INTENSITY_MAX
+from planner.segment import Segmentation
+from planner.style import Style
+
+# Easing kinds of the right-hand curves (index into the plan's EasingSet).
+UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)
+
+
+@dataclass(frozen=True)
+class RightHandKeys:
+    """Keys and control points of the right wrist, one row per melody entry (mm, body frame)."""
+
+    times_s: np.ndarray  # (n,) onset of each entry
+    positions: np.ndarray  # (n, 3)
+    incoming: np.ndarray  # (n, 3) P2 of the curve into each key (row 0 unused)
+    outgoing: np.ndarray  # (n, 3) P1 of the curve out of each key (last row unused)
+    is_beat: np.ndarray  # (n,) beat keys: accent and pause
+    segment: np.ndarray  # (n,) index of the segment of each key
+    direction: np.ndarray  # (n,) +1 / −1: the sweep's x direction in that segment
+    y_factor: np.ndarray  # (segments,) how much each segment's pitch offsets were scaled to fit (1 = none)
+
+    def curve_points(self) -> np.ndarray:
+        """Control points (n − 1, 4, 3) of the curves between consecutive keys."""
+        return np.stack([self.positions[:-1], self.outgoing[:-1], self.incoming[1:], self.positions[1:]], axis=1)
+
+    def curve_kinds(self) -> np.ndarray:
+        """Easing kind of each curve: into a beat, beat to beat, after a beat, or uniform."""
+        start, end = self.is_beat[:-1], self.is_beat[1:]
+        return np.select([end & start, end, start], [BEAT_TO_BEAT, TO_BEAT, AFTER_BEAT], UNIFORM)
+
+
+def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style) -> RightHandKeys:
+    """Keys and control points of the right wrist for a whole melody."""
+    n = len(melody)
+    seg_of = np.zeros(n, dtype=np.int64)
+    for k, s in enumerate(segmentation):
+        seg_of[s.first : s.stop] = k
+    direction = np.where(seg_of % 2 == 0, 1.0, -1.0)
+    positions = np.empty((n, 3))
+    positions[:, 0] = _sweep_x(melody, segmentation, style)
+    positions[:, 1], y_factor = _heights(melody, segmentation, style)
+    positions[:, 2] = style.plane_z
+    is_beat = melody.is_beat & ~melody.is_rest
+    incoming, outgoing = _control_points(melody, positions, is_beat, direction, style)
+    return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
+
+
+def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style) -> np.ndarray:
+    """x of every key: linear in beats across each segment, alternating direction."""
+    x = np.empty(len(melody))
+    left_end = style.sweep_centre[0] - style.x_available / 2
+    for k, s in enumerate(segmentation):
+        span = max(s.end_beat - s.start_beat, 1e-9)
+        fraction = (melody.onset_beat[s.first : s.stop] - s.start_beat) / span
+        x[s.first : s.stop] = left_end + style.x_available * (fraction if k % 2 == 0 else 1.0 - fraction)
+    return x
+
+
+def _heights(melody: Melody, segmentation: Segmentation, style: Style) -> tuple[np.ndarray, np.ndarray]:
+    """y of every key, and the per-segment scale factor that kept it in reach."""
+    y = np.full(len(melody), np.nan)
+    centre = style.sweep_centre[1]
+    low, high = style.reach_y
+    factors = np.ones(len(segmentation))
+    for k, s in enumerate(segmentation):
+        notes = ~melody.is_rest[s.first : s.stop]
+        if not notes.any():
+            continue
+        pitch = melody.pitch[s.first : s.stop].astype(np.float64)
+        offset = (pitch - pitch[notes].mean()) * style.y_scale
+        reach = np.where(offset > 0, high - centre, centre - low)
+        needed = np.abs(offset[notes])
+        factor = float(min(1.0, np.min(np.where(needed > 0, reach[notes] / np.maximum(needed, 1e-12), np.inf))))
+        factors[k] = factor
+        y[s.first : s.stop] = np.where(notes, centre + factor * offset, np.nan)
+    # Rests (and a first entry without a note) keep the previous height.
+    filled = np.flatnonzero(~np.isnan(y))
+    if len(filled) == 0:
+        return np.full(len(melody), centre), factors
+    index = np.maximum.accumulate(np.where(~np.isnan(y), np.arange(len(y)), -1))
+    return np.where(index >= 0, y[np.maximum(index, 0)], centre), factors
+
+
+def _control_points(
+    melody: Melody, keys: np.ndarray, is_beat: np.ndarray, direction: np.ndarray, style: Style
+) -> tuple[np.ndarray, np.ndarray]:
+    """(incoming P2, outgoing P1) of every key."""
+    n = len(keys)
+    prev_key = np.vstack([keys[:1], keys[:-1]])
+    next_key = np.vstack([keys[1:], keys[-1:]])
+    chord_in = np.linalg.norm(keys - prev_key, axis=1)
+    chord_out = np.linalg.norm(next_key - keys, axis=1)
+
+    # Non-beat keys: a smooth pass, handles along previous → next key.
+    tangent = next_key - prev_key
+    tangent_norm = np.linalg.norm(tangent, axis=1)
+    fallback = np.zeros((n, 3))
+    fallback[:, 0] = direction  # no neighbours apart: along the sweep
+    tangent = np.where(tangent_norm[:, None] > 1e-9, tangent / np.maximum(tangent_norm, 1e-12)[:, None], fallback)
+    half = style.smooth / 2
+    incoming = keys - tangent * np.minimum(half, style.handle_fraction * chord_in)[:, None]
+    outgoing = keys + tangent * np.minimum(half, style.handle_fraction * chord_out)[:, None]
+
+    # Beat keys: G1 above (L1 · beats of the incoming curve), G2 toward the previous key (L2).
+    beats_in = np.concatenate([[melody.rhythm_beats[0]], melody.rhythm_beats[:-1]])
+    l1 = style.l1 * np.minimum(beats_in, style.l1_max_beats)
+    toward_prev = np.sign(prev_key[:, 0] - keys[:, 0])
+    toward_prev = np.where(toward_prev == 0, -direction, toward_prev)
+    weight = np.clip(melody.intensity / INTENSITY_MAX, 0.0, 1.0)
+    beat_in = keys.copy()
+    beat_in[:, 0] += (1.0 - weight) * toward_prev * style.l2  # G2 + w · (G1 − G2)
+    beat_in[:, 1] += weight * l1
+    reflex = beat_in.copy()
+    reflex[:, 0] = 2 * keys[:, 0] - beat_in[:, 0]  # mirror about the vertical line through the key
+    beat_out = keys + (style.reflectance / 100.0) * (reflex - keys)
+    incoming = np.where(is_beat[:, None], beat_in, incoming)
+    outgoing = np.where(is_beat[:, None], beat_out, outgoing)
+    box = (style.reach_x, style.reach_y)
+    return _into_box(keys, incoming, box), _into_box(keys, outgoing, box)
+
+
+def _into_box(keys: np.ndarray, points: np.ndarray, box: tuple[tuple[float, float], tuple[float, float]]) -> np.ndarray:
+    """Pull each control point toward its key until it lies in the x–y box (keys are inside)."""
+    handle = points - keys
+    scale = np.ones(len(keys))
+    for axis, (low, high) in enumerate(box):
+        h = handle[:, axis]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            limit = np.where(h > 0, (high - keys[:, axis]) / h, np.where(h < 0, (low - keys[:, axis]) / h, np.inf))
+        scale = np.minimum(scale, np.clip(limit, 0.0, 1.0))
+    return keys + handle * scale[:, None]

@@ -1,0 +1,189 @@
+"""Style parameters: every parameter of the paper (Table 1) and of the spec's decisions, with units and ranges.
+
+    style = preset("paper-a")                 # or "paper-b", "default"
+    style = style_from_toml(text, "mine.toml")  # a TOML file: optional `base = "paper-a"`, then any keys
+    text = style_to_toml(style)
+
+Lengths are millimetres in the body frame (origin between the shoulders; x to the character's left,
+y up, z forward), angles degrees, times beats. A wrong name or an out-of-range value raises
+`StyleError` naming the key (and the file).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+import tomli_w
+
+from planner.errors import MidiDancerError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class StyleError(MidiDancerError):
+    """A style that cannot be used: names the file (if any) and the key."""
+
+
+def _param(default: Any, unit: str, low: float, high: float, doc: str) -> Any:
+    """A style field: default, unit, valid range [low, high] (for every component of a tuple), meaning."""
+    return field(default=default, metadata={"unit": unit, "range": (low, high), "doc": doc})
+
+
+EASE = (0.0, 1.0)  # easing control point coordinates stay in [0, 1]
+
+
+@dataclass(frozen=True)
+class Style:
+    """All parameters of the motion (see docs/motion.md for what each one does)."""
+
+    # Segmentation (paper §4.2)
+    weights: tuple[float, float, float, float] = _param(
+        (1.0, 1.0, 1.0, 1.0), "", 0, 100, "w1–w4: end on beat/rest, octave range, beat density, length v")
+    v: float = _param(2.0, "beats", 0.25, 64, "preferred segment length")
+    max_segment_beats: float = _param(8.0, "beats", 0, 1000, "longest segment (0: no limit)")
+    max_segment_notes: int = _param(32, "entries", 0, 10000, "longest segment (0: no limit; else >= 3)")
+
+    # Right hand: keys (§5.1–5.2)
+    x_available: float = _param(300.0, "mm", 20, 1000, "width of one sweep of the right wrist")
+    y_scale: float = _param(10.0, "mm/semitone", 0, 60, "Y_scale: height per semitone from the segment mean")
+    sweep_centre: tuple[float, float] = _param(
+        (-180.0, -100.0), "mm", -1000, 1000, "x, y of the centre of the sweep (the right shoulder's side)")
+    plane_z: float = _param(300.0, "mm", 50, 800, "distance of the wrist's plane in front of the shoulders")
+    reach_x: tuple[float, float] = _param((-480.0, 80.0), "mm", -1000, 1000, "right wrist's reach: x min, max")
+    reach_y: tuple[float, float] = _param((-330.0, 200.0), "mm", -1000, 1000, "right wrist's reach: y min, max")
+
+    # Right hand: trajectories (§5.3)
+    smooth: float = _param(60.0, "mm", 0, 400, "distance between the two control points at a non-beat key")
+    reflectance: float = _param(60.0, "%", 0, 100, "how far the outgoing control point is mirrored at a beat")
+    l1: float = _param(60.0, "mm/beat", 0, 300, "L1: height of G1 above a beat key, per beat of the curve")
+    l2: float = _param(50.0, "mm", 0, 300, "L2: distance of G2 from a beat key toward the previous key")
+    l1_max_beats: float = _param(2.0, "beats", 0.25, 16, "L1 scales with the curve's length up to this")
+    handle_fraction: float = _param(
+        0.6, "", 0.05, 2, "a control point is at most this fraction of its curve's chord from its key")
+
+    # Speed functions (§5.4): cubic easings (x1, y1, x2, y2), normalised time → fraction of arc length
+    ease_to_beat: tuple[float, float, float, float] = _param(
+        (0.15, 0.25, 0.7, 0.35), "", *EASE, "(a) into a beat: moves off, slows, speeds up, stops dead")
+    ease_beat_to_beat: tuple[float, float, float, float] = _param(
+        (0.3, 0.0, 0.7, 0.3), "", *EASE, "(a) from a beat into a beat: starts from rest")
+    ease_after_beat: tuple[float, float, float, float] = _param(
+        (0.3, 0.0, 0.55, 0.45), "", *EASE, "(c) after a beat into a non-beat: ease in, then uniform")
+
+    # Left hand (§5.6.1)
+    left_rest: tuple[float, float, float] = _param(
+        (200.0, -280.0, 220.0), "mm", -1000, 1000, "left wrist's rest position")
+    stretch: float = _param(150.0, "mm", 0, 400, "outward stretch on a note longer than `long_note`")
+    long_note: float = _param(1.0, "beats", 0.25, 16, "a note at least this long stretches the left hand")
+    lift: float = _param(70.0, "mm", 0, 300, "height of the piano-like lift on a staccato note")
+    lift_full_beats: float = _param(1.0, "beats", 0.05, 16, "staccato notes shorter than this lift less")
+
+    # Body and head (§5.6.2)
+    swing: float = _param(7.0, "deg", 0, 45, "waist yaw amplitude (sway)")
+    nod: float = _param(10.0, "deg", 0, 45, "head pitch amplitude (nod)")
+    sway_min_beats: float = _param(1.0, "beats", 0, 16, "a beat note at least this long sways and nods")
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            _check(f, getattr(self, f.name))
+        if self.max_segment_notes not in (0,) and self.max_segment_notes < 3:
+            raise StyleError("max_segment_notes: must be 0 (no limit) or >= 3")
+        for name in ("reach_x", "reach_y"):
+            low, high = getattr(self, name)
+            if not low < high:
+                raise StyleError(f"{name}: min must be below max (got {low}, {high})")
+        for name in ("ease_beat_to_beat", "ease_after_beat"):
+            if getattr(self, name)[1] != 0:
+                raise StyleError(f"{name}: y1 must be 0 (the curve after a beat starts from rest: the pause)")
+        x1, y1, x2, y2 = self.ease_to_beat
+        if x2 >= 1 or (1 - y2) / (1 - x2) < 1:
+            raise StyleError("ease_to_beat: must arrive faster than its mean speed ((1 − y2) / (1 − x2) >= 1)")
+        left_x = (-self.reach_x[1], -self.reach_x[0])  # the left wrist's reach mirrors the right's
+        for label, (lx, ly) in {"left_rest": self.left_rest[:2],
+                                "left_rest + stretch": (self.left_rest[0] + self.stretch, self.left_rest[1]),
+                                "left_rest + lift": (self.left_rest[0], self.left_rest[1] + self.lift)}.items():
+            if not (left_x[0] <= lx <= left_x[1] and self.reach_y[0] <= ly <= self.reach_y[1]):
+                raise StyleError(f"{label}: ({lx:g}, {ly:g}) mm is outside the left wrist's reach "
+                                 f"(x {left_x[0]:g}…{left_x[1]:g}, y {self.reach_y[0]:g}…{self.reach_y[1]:g})")
+        x, y = self.sweep_centre
+        half = self.x_available / 2
+        if not (self.reach_x[0] <= x - half and x + half <= self.reach_x[1] and self.reach_y[0] < y < self.reach_y[1]):
+            raise StyleError("sweep_centre / x_available: the sweep must lie inside reach_x and reach_y")
+
+    def replace(self, **changes: Any) -> Style:
+        return dataclasses.replace(self, **changes)
+
+
+def _check(f: dataclasses.Field, value: Any) -> None:
+    low, high = f.metadata["range"]
+    values = value if isinstance(value, tuple) else (value,)
+    unit = f" {f.metadata['unit']}" if f.metadata["unit"] else ""
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
+            raise StyleError(f"{f.name}: must be a number (got {value!r})")
+        if not low <= v <= high:
+            raise StyleError(f"{f.name}: {v:g}{unit} is outside {low:g}…{high:g}{unit}")
+    if isinstance(f.default, tuple) and (not isinstance(value, tuple) or len(value) != len(f.default)):
+        raise StyleError(f"{f.name}: must be a list of {len(f.default)} numbers (got {value!r})")
+
+
+PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
+           "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0}
+PAPER_B = {**PAPER_A, "y_scale": 3.0, "smooth": 11.0, "reflectance": 12.0, "l1": 26.0, "l2": 58.0}
+PRESETS: dict[str, dict[str, Any]] = {"default": {}, "paper-a": PAPER_A, "paper-b": PAPER_B}
+
+
+def preset(name: str) -> Style:
+    """A named style: `default` (tuned), `paper-a` and `paper-b` (the paper's Table 1)."""
+    if name not in PRESETS:
+        raise StyleError(f"unknown style preset {name!r} (choose from {', '.join(PRESETS)})")
+    return Style(**PRESETS[name])
+
+
+def style_from_mapping(data: dict[str, Any], source: str | None = None) -> Style:
+    """A style from plain data: optional `base` (a preset name), then any fields (lists for tuples)."""
+    where = f"{source}: " if source else ""
+    data = dict(data)
+    base = data.pop("base", "default")
+    known = {f.name: f for f in dataclasses.fields(Style)}
+    try:
+        values = dict(PRESETS[base]) if base in PRESETS else None
+        if values is None:
+            raise StyleError(f"base: unknown preset {base!r} (choose from {', '.join(PRESETS)})")
+        for key, value in data.items():
+            if key not in known:
+                raise StyleError(f"unknown style key {key!r}")
+            values[key] = tuple(value) if isinstance(value, list) else value
+        return Style(**values)
+    except StyleError as exc:
+        raise StyleError(f"{where}{exc}") from None
+
+
+def style_from_toml(text: str, source: str | None = None) -> Style:
+    """A style from the text of a TOML style file (`source` names it in errors)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StyleError(f"{source or '<style>'}: not valid TOML ({exc})") from None
+    return style_from_mapping(data, source)
+
+
+def style_to_toml(style: Style) -> str:
+    """The style as a TOML document with every key (tuples as lists); `load_style` reads it back."""
+    data = {f.name: list(v) if isinstance(v := getattr(style, f.name), tuple) else v
+            for f in dataclasses.fields(style)}
+    return tomli_w.dumps(data)
+
+
+def describe_parameters() -> list[dict[str, Any]]:
+    """Every parameter with its default, unit, range and meaning (for docs and `--help`)."""
+    return [
+        {"name": f.name, "default": f.default, "unit": f.metadata["unit"], "range": f.metadata["range"],
+         "doc": f.metadata["doc"]}
+        for f in dataclasses.fields(Style)
+    ]

@@ -1,0 +1,94 @@
+"""`midi-dancer plan` and `midi-dancer plot`: the motion planned for a song."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from planner.motion import MotionPlan, plan_motion
+from planner.music import extract_melody, pick_tracks
+from planner.style import Style
+from robot.cli.common import (
+    add_json_option,
+    add_song_argument,
+    add_style_option,
+    add_track_options,
+    song_from_args,
+    style_from_args,
+)
+from robot.cli.output import format_table, print_json
+
+SUMMARY_HZ = 100.0  # sampling rate of the plan summary's ranges and speeds
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    plan = sub.add_parser("plan", help="plan the motion of a song: keys, beats, sway; summary or --json")
+    add_song_argument(plan)
+    add_track_options(plan)
+    add_style_option(plan)
+    plan.add_argument("--keys", action="store_true", help="list every right-hand key")
+    add_json_option(plan)
+    plan.set_defaults(handler=run_plan)
+
+    plot = sub.add_parser("plot", help="draw the wrist paths and the channels of a song's plan (PNG)")
+    add_song_argument(plot)
+    add_track_options(plot)
+    add_style_option(plot)
+    plot.add_argument("-o", "--output", required=True, metavar="FILE.png", help="picture to write")
+    plot.add_argument("--segments", type=int, default=4, metavar="N", help="segments to draw (default 4)")
+    plot.set_defaults(handler=run_plot)
+
+
+def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:
+    song = song_from_args(args)
+    style: Style = style_from_args(args)
+    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
+    return song.source, plan_motion(extract_melody(song, track, rhythm), style)
+
+
+def plan_summary(plan: MotionPlan) -> dict[str, Any]:
+    t = np.arange(0.0, plan.duration_s, 1.0 / SUMMARY_HZ)
+    frames = plan.sample(t)
+    speed = np.linalg.norm(np.diff(frames.right, axis=0), axis=1) * SUMMARY_HZ
+    return {
+        "duration_s": round(plan.duration_s, 3),
+        "segments": len(plan.segmentation),
+        "keys": len(plan.keys.times_s),
+        "beat_keys": int(plan.keys.is_beat.sum()),
+        "right_path_mm": round(float(plan.right.lengths.sum()), 1),
+        "right_x_mm": [round(float(frames.right[:, 0].min()), 1), round(float(frames.right[:, 0].max()), 1)],
+        "right_y_mm": [round(float(frames.right[:, 1].min()), 1), round(float(frames.right[:, 1].max()), 1)],
+        "right_speed_mm_s": {"median": round(float(np.median(speed)), 1) if len(speed) else 0.0,
+                             "max": round(float(speed.max()), 1) if len(speed) else 0.0},
+        "y_scaled_segments": int(np.sum(plan.keys.y_factor < 1)),
+        "waist_yaw_deg": [round(float(frames.waist_yaw.min()), 2), round(float(frames.waist_yaw.max()), 2)],
+        "head_pitch_deg": [round(float(frames.head_pitch.min()), 2), round(float(frames.head_pitch.max()), 2)],
+        "left_path_mm": round(float(plan.left.lengths.sum()), 1),
+    }
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    source, plan = plan_from_args(args)
+    summary = plan_summary(plan)
+    if args.json:
+        print_json({"source": source, "style": args.style, "summary": summary, "keys": plan.events()})
+        return 0
+    print(f"{source}: style {args.style}")
+    for key, value in summary.items():
+        print(f"  {key:20s} {value}")
+    if args.keys:
+        rows = [(i, f"{e['t_s']:.3f}", f"{e['x_mm']:.1f}", f"{e['y_mm']:.1f}", "beat" if e["beat"] else "",
+                 e["segment"]) for i, e in enumerate(plan.events())]
+        print(format_table(("#", "t s", "x mm", "y mm", "", "segment"), rows))
+    return 0
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    from robot.plots import plot_plan
+
+    source, plan = plan_from_args(args)
+    out = plot_plan(plan, args.output, args.segments, title=f"{source} — style {args.style}")
+    print(f"wrote {out}")
+    return 0

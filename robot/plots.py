@@ -1,0 +1,87 @@
+"""Pictures of a MotionPlan (matplotlib, the `viz` extra): the wrist paths like the paper's Fig. 13, and
+every channel against time with the beats marked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from planner.errors import MidiDancerError
+from planner.motion import MotionPlan
+
+SAMPLE_HZ = 200.0
+
+
+def _pyplot():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise MidiDancerError("plotting needs matplotlib: pip install 'midi-dancer[viz]'") from exc
+    return plt
+
+
+def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str = "") -> Path:
+    """Write a PNG: the right wrist path of the first `segments` segments (keys, control points), and the
+    channels against time for the same stretch, with beat lines. Returns the path written."""
+    plt = _pyplot()
+    segs = list(plan.segmentation)[: max(1, segments)]
+    t_end = segs[-1].end_s
+    keys = plan.keys
+    shown = keys.times_s <= t_end + 1e-9
+    t = np.arange(0.0, t_end, 1.0 / SAMPLE_HZ)
+    frames = plan.sample(t)
+
+    fig = plt.figure(figsize=(12, 9), constrained_layout=True)
+    grid = fig.add_gridspec(3, 2, height_ratios=[2.2, 1, 1])
+    ax = fig.add_subplot(grid[0, :])
+    colours = plt.cm.tab10(np.arange(len(segs)) % 10)
+    for k, s in enumerate(segs):
+        inside = (t >= s.start_s) & (t <= s.end_s)
+        ax.plot(frames.right[inside, 0], frames.right[inside, 1], color=colours[k], lw=1.8,
+                label=f"segment {k} ({s.size} entries, {s.end_beat - s.start_beat:.1f} beats)")
+    idx = np.flatnonzero(shown)
+    for i in idx:  # control points: the handles of each key
+        for handle in (keys.incoming[i], keys.outgoing[i]):
+            ax.plot([keys.positions[i, 0], handle[0]], [keys.positions[i, 1], handle[1]], color="0.6", lw=0.7)
+            ax.plot(handle[0], handle[1], marker=".", color="0.5", ms=4)
+    beat = idx[keys.is_beat[idx]]
+    plain = idx[~keys.is_beat[idx]]
+    ax.plot(keys.positions[plain, 0], keys.positions[plain, 1], "o", color="k", ms=4, label="key")
+    ax.plot(keys.positions[beat, 0], keys.positions[beat, 1], "v", color="crimson", ms=8, label="beat key")
+    (x0, x1), (y0, y1) = plan.style.reach_x, plan.style.reach_y
+    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", color="0.7"))
+    ax.set_xlabel("x (mm, to the character's left)")
+    ax.set_ylabel("y (mm, up)")
+    ax.set_aspect("equal")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or "Right wrist path: keys, control points and reach")
+
+    channels = [
+        (grid[1, 0], "right wrist (mm)", [(frames.right[:, 0], "x"), (frames.right[:, 1], "y")]),
+        (grid[1, 1], "left wrist (mm)", [(frames.left[:, 0], "x"), (frames.left[:, 1], "y")]),
+        (grid[2, 0], "waist yaw (deg)", [(frames.waist_yaw, "yaw")]),
+        (grid[2, 1], "head pitch (deg)", [(frames.head_pitch, "pitch")]),
+    ]
+    beats = plan.beat_times[plan.beat_times <= t_end]
+    for cell, label, series in channels:
+        a = fig.add_subplot(cell)
+        for b in beats:
+            a.axvline(b, color="crimson", lw=0.6, alpha=0.5)
+        for values, name in series:
+            a.plot(t, values, label=name, lw=1.2)
+        a.set_title(label, fontsize=10)
+        a.set_xlabel("time (s); red lines: beat keys")
+        if len(series) > 1:
+            a.legend(fontsize=8)
+    out = Path(path)
+    try:
+        fig.savefig(out, dpi=110)
+    except OSError as exc:
+        raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+    finally:
+        plt.close(fig)
+    return out

@@ -1,0 +1,78 @@
+"""Style parameters: presets, validation with one-line errors naming the key, TOML round trip."""
+
+import pytest
+
+from planner.style import (
+    PRESETS,
+    Style,
+    StyleError,
+    describe_parameters,
+    preset,
+    style_from_mapping,
+    style_from_toml,
+    style_to_toml,
+)
+from robot.cli import main
+
+
+def test_presets_are_the_papers_table_1():
+    a, b = preset("paper-a"), preset("paper-b")
+    assert (a.weights, a.v, a.swing, a.nod, a.y_scale, a.smooth, a.reflectance, a.l1, a.l2) == (
+        (1, 1, 1, 1), 2, 7, 10, 14, 100, 100, 85, 50)
+    assert (b.y_scale, b.smooth, b.reflectance, b.l1, b.l2) == (3, 11, 12, 26, 58)
+    assert preset("default") == Style()
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_toml_round_trip(name):
+    style = preset(name)
+    assert style_from_toml(style_to_toml(style)) == style
+
+
+def test_a_file_may_name_a_base_and_change_some_keys():
+    style = style_from_toml('base = "paper-b"\nsmooth = 42\nsweep_centre = [-150, -80]\n', "mine.toml")
+    assert style.smooth == 42 and style.l1 == 26 and style.sweep_centre == (-150, -80)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"smoth": 3}, "mine.toml: unknown style key 'smoth'"),
+    ({"smooth": -1}, "mine.toml: smooth: -1 mm is outside 0…400 mm"),
+    ({"reflectance": 120}, "reflectance: 120 % is outside 0…100 %"),
+    ({"weights": [1, 1, 1]}, "weights: must be a list of 4 numbers"),
+    ({"swing": "lots"}, "swing: must be a number"),
+    ({"base": "paper-c"}, "base: unknown preset 'paper-c'"),
+    ({"reach_y": [100, -100]}, "reach_y: min must be below max"),
+    ({"x_available": 900}, "the sweep must lie inside reach_x"),
+    ({"ease_after_beat": [0.3, 0.2, 0.5, 0.5]}, "ease_after_beat: y1 must be 0"),
+    ({"ease_to_beat": [0.2, 0.2, 0.5, 0.8]}, "ease_to_beat: must arrive faster"),
+    ({"stretch": 400}, "left_rest + stretch"),
+    ({"max_segment_notes": 2}, "max_segment_notes: must be 0 (no limit) or >= 3"),
+])
+def test_bad_values_name_the_key(data, message):
+    with pytest.raises(StyleError) as caught:
+        style_from_mapping(data, "mine.toml")
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_invalid_toml():
+    with pytest.raises(StyleError, match="x.toml: not valid TOML"):
+        style_from_toml("smooth = = 3", "x.toml")
+
+
+def test_every_parameter_is_described():
+    params = describe_parameters()
+    assert {p["name"] for p in params} >= {"weights", "v", "swing", "nod", "y_scale", "smooth", "reflectance", "l1",
+                                           "l2", "x_available"}
+    assert all(p["doc"] and p["range"][0] <= p["range"][1] for p in params)
+
+
+def test_style_file_from_the_cli(tmp_path, capsys):
+    good = tmp_path / "mine.toml"
+    good.write_text('base = "paper-a"\nswing = 0\n')
+    assert main(["plan", "--style", str(good), "--json"]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text("nod = 99\n")
+    capsys.readouterr()
+    assert main(["plan", "--style", str(bad)]) == 2
+    assert capsys.readouterr().err.strip() == f"midi-dancer: error: {bad}: nod: 99 deg is outside 0…45 deg"
+    assert main(["plan", "--style", "nope"]) == 2
