@@ -25,6 +25,7 @@ test: lint
 bench: $(STAMP)
 	$(BIN)/python bench/tracks.py
 	$(BIN)/python bench/segment.py
+	$(BIN)/python bench/plan.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

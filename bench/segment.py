@@ -28,36 +28,16 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from melodies import melody_from  # noqa: E402
-from track_truth import available_songs  # noqa: E402
+from songs import available_songs, long_melody  # noqa: E402
 
-from planner.music import Melody, load_song, melody_of, song_from_midi  # noqa: E402
-from planner.music.demo import demo_midi  # noqa: E402
+from planner.music import Melody  # noqa: E402
 from planner.segment import SegmentLimits, segment_melody  # noqa: E402
 
 PAPER_SIZES = (250, 500, 1000, 2000)
 OPTIMAL_SIZES = (250, 500, 1000, 2000, 5000, 10000, 20000)
 UNLIMITED_OPTIMAL_MAX = 2000  # no limits: the cost matrix is n², fine up to here
-
-
-def long_melody(size: int) -> Melody:
-    """Real melodies end to end, repeated as needed, cut to `size` entries."""
-    melodies = [melody_of(load_song(p)) for p in available_songs()]
-    if not melodies:
-        melodies = [melody_of(song_from_midi(demo_midi(), "demo"))]
-    pitch, rhythm, beat = [], [], []
-    total = 0
-    while total < size:
-        for m in melodies:
-            pitch.append(m.pitch)
-            rhythm.append(m.rhythm_beats)
-            beat.append(m.is_beat)
-            total += len(m)
-    pitch_all, rhythm_all, beat_all = (np.concatenate(x)[:size] for x in (pitch, rhythm, beat))
-    return melody_from(pitch_all, rhythm_all, beat_all)
 
 
 def timed(melody: Melody, method: str, limits: SegmentLimits, repeats: int) -> dict:
@@ -85,14 +65,13 @@ def main() -> None:
     args = parser.parse_args()
     paper_sizes = PAPER_SIZES[:2] if args.quick else PAPER_SIZES
     optimal_sizes = OPTIMAL_SIZES[:3] if args.quick else OPTIMAL_SIZES
-    source = long_melody(max(optimal_sizes))
     settings = {"default limits": SegmentLimits(), "no limits": SegmentLimits.none()}
     rows = []
     for label, limits in settings.items():
         for n in optimal_sizes:
             if limits.max_notes is None and n > UNLIMITED_OPTIMAL_MAX:
                 continue
-            melody = long_melody(n) if n != len(source) else source
+            melody = long_melody(entries=n)
             row = {"limits": label, "n": n, "optimal": timed(melody, "optimal", limits, repeats=5)}
             if n in paper_sizes:
                 row["paper"] = timed(melody, "paper", limits, repeats=3 if n <= 500 else 1)

@@ -85,3 +85,32 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
     finally:
         plt.close(fig)
     return out
+
+
+def plot_parameter_effects(
+    plan_for, base, variations: dict[str, tuple[float, float]], path: str | Path, segments: int = 3
+) -> Path:
+    """One panel per style parameter: the right wrist path of the first segments with the parameter at a
+    low and a high value. `plan_for(style)` plans the song; `base` is the style the others start from."""
+    plt = _pyplot()
+    cols = 2
+    rows = (len(variations) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(6 * cols, 3.6 * rows), constrained_layout=True, squeeze=False)
+    for ax, (name, (low, high)) in zip(axes.flat, variations.items(), strict=False):
+        for value, colour in ((low, "tab:blue"), (high, "tab:red")):
+            plan = plan_for(base.replace(**{name: value}))
+            end = list(plan.segmentation)[: max(1, segments)][-1].end_s
+            t = np.arange(0.0, end, 1.0 / SAMPLE_HZ)
+            right = plan.sample(t).right
+            ax.plot(right[:, 0], right[:, 1], color=colour, lw=1.4, label=f"{name} = {value:g}")
+            beat = plan.keys.is_beat & (plan.keys.times_s <= end)
+            ax.plot(plan.keys.positions[beat, 0], plan.keys.positions[beat, 1], "v", color=colour, ms=6)
+        ax.set_aspect("equal")
+        ax.legend(fontsize=8, loc="upper right")
+        ax.set_title(name, fontsize=10)
+    for ax in list(axes.flat)[len(variations):]:
+        ax.axis("off")
+    out = Path(path)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

@@ -1,22 +1,31 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
-It grows as the product grows; today it shows the music model of the bundled song and its segments.
+It grows as the product grows; today it shows the music model of the bundled song, its segments, and
+the motion plan (with a picture).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from planner.errors import MidiDancerError
+from planner.motion import plan_motion, segment_with_style
 from planner.music import extract_melody, pick_tracks, song_from_midi
 from planner.music.demo import TITLE, demo_midi
-from planner.segment import segment_melody
+from planner.style import Style
 from robot.cli.common import DEMO_SOURCE
+from robot.cli.motion import plan_summary
 from robot.cli.music import format_melody_table, format_track_table, melody_summary, track_rows
 from robot.cli.segment import format_segment_table, segmentation_rows
+
+DEFAULT_OUTPUT = Path("demo-output")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="run the main job on the bundled song with default settings")
+    demo.add_argument("--output-dir", type=Path, default=DEFAULT_OUTPUT, metavar="DIR",
+                      help=f"where the demo writes its pictures (default: {DEFAULT_OUTPUT}/)")
     demo.set_defaults(handler=run_demo)
 
 
@@ -35,7 +44,20 @@ def run_demo(args: argparse.Namespace) -> int:
     s = melody_summary(melody)
     print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat")
     print()
-    segmentation = segment_melody(melody)
+    segmentation = segment_with_style(melody, Style())
     print(f"Segments (one sweep of the hand each; exact optimum, mean score {segmentation.mean_score:.4f}):")
     print(format_segment_table(segmentation_rows(melody, segmentation)))
+    print()
+    plan = plan_motion(melody, Style(), segmentation)
+    print("Motion plan (style default):")
+    for key, value in plan_summary(plan).items():
+        print(f"  {key:20s} {value}")
+    try:
+        args.output_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MidiDancerError(f"{args.output_dir}: cannot create ({exc.strerror or exc})") from exc
+    from robot.plots import plot_plan
+
+    picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
+    print(f"Wrist paths and channels: {picture}")
     return 0

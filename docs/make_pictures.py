@@ -1,0 +1,32 @@
+"""Regenerate the pictures in docs/images from the bundled demo song: `.venv/bin/python docs/make_pictures.py`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from planner.motion import plan_motion
+from planner.music import melody_of, song_from_midi
+from planner.music.demo import demo_midi
+from planner.style import preset
+from robot.plots import plot_parameter_effects, plot_plan
+
+IMAGES = Path(__file__).resolve().parent / "images"
+
+
+def main() -> None:
+    IMAGES.mkdir(exist_ok=True)
+    melody = melody_of(song_from_midi(demo_midi(), "demo"))
+    for name in ("default", "paper-a", "paper-b"):
+        plot_plan(plan_motion(melody, preset(name)), IMAGES / f"plan-{name}.png", 4,
+                  title=f"Bach, Air (bundled demo) — style {name}")
+    variations = {
+        "y_scale": (3, 14), "smooth": (11, 150), "reflectance": (0, 100), "l1": (10, 120),
+        "l2": (0, 120), "x_available": (150, 400),
+    }
+    plot_parameter_effects(lambda style: plan_motion(melody, style), preset("default"), variations,
+                           IMAGES / "parameters.png")
+    print(f"wrote pictures to {IMAGES}")
+
+
+if __name__ == "__main__":
+    main()
