@@ -56,3 +56,18 @@ def style_from_args(args: argparse.Namespace) -> Style:
     except (OSError, UnicodeDecodeError) as exc:
         raise StyleError(f"{path}: cannot read ({exc})") from None
     return style_from_toml(text, str(path))
+
+
+def add_song_command(
+    sub: argparse._SubParsersAction, name: str, help: str, handler, *, style: bool = False, json: bool = True
+) -> argparse.ArgumentParser:
+    """A subcommand on one song: the SONG argument, track options, optionally --style and --json."""
+    parser = sub.add_parser(name, help=help)
+    add_song_argument(parser)
+    add_track_options(parser)
+    if style:
+        add_style_option(parser)
+    if json:
+        add_json_option(parser)
+    parser.set_defaults(handler=handler)
+    return parser

@@ -10,35 +10,20 @@ import numpy as np
 from planner.motion import MotionPlan, plan_motion
 from planner.music import extract_melody, pick_tracks
 from planner.style import Style
-from robot.cli.common import (
-    add_json_option,
-    add_song_argument,
-    add_style_option,
-    add_track_options,
-    song_from_args,
-    style_from_args,
-)
+from robot.cli.common import add_song_command, song_from_args, style_from_args
 from robot.cli.output import format_table, print_json
 
 SUMMARY_HZ = 100.0  # sampling rate of the plan summary's ranges and speeds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    plan = sub.add_parser("plan", help="plan the motion of a song: keys, beats, sway; summary or --json")
-    add_song_argument(plan)
-    add_track_options(plan)
-    add_style_option(plan)
+    plan = add_song_command(sub, "plan", "plan the motion of a song: keys, beats, sway; summary or --json",
+                            run_plan, style=True)
     plan.add_argument("--keys", action="store_true", help="list every right-hand key")
-    add_json_option(plan)
-    plan.set_defaults(handler=run_plan)
-
-    plot = sub.add_parser("plot", help="draw the wrist paths and the channels of a song's plan (PNG)")
-    add_song_argument(plot)
-    add_track_options(plot)
-    add_style_option(plot)
+    plot = add_song_command(sub, "plot", "draw the wrist paths and the channels of a song's plan (PNG)",
+                            run_plot, style=True, json=False)
     plot.add_argument("-o", "--output", required=True, metavar="FILE.png", help="picture to write")
     plot.add_argument("--segments", type=int, default=4, metavar="N", help="segments to draw (default 4)")
-    plot.set_defaults(handler=run_plot)
 
 
 def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:

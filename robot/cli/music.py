@@ -10,22 +10,13 @@ from planner.errors import MidiDancerError
 from planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
 from planner.music.melody import extract_melody
 from planner.music.pitch import note_name
-from robot.cli.common import add_json_option, add_song_argument, add_track_options, song_from_args
+from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    tracks = sub.add_parser("tracks", help="the song's tracks with their role scores and the automatic choice")
-    add_song_argument(tracks)
-    add_track_options(tracks)
-    add_json_option(tracks)
-    tracks.set_defaults(handler=run_tracks)
-
-    melody = sub.add_parser("melody", help="the melody note list: pitch, rhythm, intensity, isBeat, rests")
-    add_song_argument(melody)
-    add_track_options(melody)
-    add_json_option(melody)
-    melody.set_defaults(handler=run_melody)
+    add_song_command(sub, "tracks", "the song's tracks with their role scores and the automatic choice", run_tracks)
+    add_song_command(sub, "melody", "the melody note list: pitch, rhythm, intensity, isBeat, rests", run_melody)
 
     demo_song = sub.add_parser("demo-song", help="write the bundled demo song (Bach, Air) as a MIDI file")
     demo_song.add_argument("-o", "--output", required=True, metavar="OUT.mid", help="file to write")

@@ -11,16 +11,14 @@ from planner.errors import MidiDancerError
 from planner.music import Melody, extract_melody, pick_tracks
 from planner.music.pitch import note_name
 from planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
-from robot.cli.common import add_json_option, add_song_argument, add_track_options, song_from_args
+from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
 
 PAPER_MAX_ENTRIES = 3000  # the paper's O(n²)-memory table: 3000 entries ≈ 150 MB, minutes of work
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("segment", help="cut the melody into segments by the paper's objective")
-    add_song_argument(parser)
-    add_track_options(parser)
+    parser = add_song_command(sub, "segment", "cut the melody into segments by the paper's objective", run_segment)
     parser.add_argument("--method", choices=METHODS, default="optimal",
                         help="optimal: exact least mean score (default); paper: the paper's interval DP")
     parser.add_argument("--weights", default="1,1,1,1", metavar="W1,W2,W3,W4",
@@ -33,8 +31,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--max-beats", type=float, default=SegmentLimits.max_beats, metavar="BEATS",
                         help="longest segment in beats, 0 for no limit (default %(default)s); "
                              "--max-notes 0 --max-beats 0 --method paper is the paper as written")
-    add_json_option(parser)
-    parser.set_defaults(handler=run_segment)
 
 
 def parse_weights(text: str) -> tuple[float, float, float, float]:
