@@ -78,6 +78,22 @@ def test_plan_holds_its_properties_and_plots(path, tmp_path, capsys):
     assert out.stat().st_size > 10_000
 
 
+@needs_songs
+@pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
+def test_both_default_rigs_retarget_every_song(path):
+    from planner.motion import plan_motion
+    from robot.retarget import retarget
+    from robot.rig import load_rig
+    from tests.test_retarget import check_within_limits
+
+    plan = plan_motion(melody_of(load_song(path)))
+    for name in ("upper-body-8", "arm-torso-4"):
+        rig = load_rig(name)
+        trajectory, report = retarget(plan, rig)
+        check_within_limits(rig, trajectory)
+        assert report.worst_speed_ratio <= 1 + 1e-9 and report.samples == len(trajectory.times_s)
+
+
 @pytest.mark.skipif(not truth_songs(), reason="no real songs with a written-down melody truth here")
 def test_automatic_melody_choice_accuracy():
     results = [judge_choice(path) for path in truth_songs()]

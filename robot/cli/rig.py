@@ -1,0 +1,55 @@
+"""`midi-dancer retarget`: the plan of a song as a rig's joint trajectory, with a feasibility report."""
+
+from __future__ import annotations
+
+import argparse
+
+from robot.cli.common import add_song_command
+from robot.cli.motion import plan_from_args
+from robot.cli.output import format_table, print_json
+from robot.retarget import RetargetReport, retarget
+from robot.rig import load_rig
+
+DEFAULT_RIG = "upper-body-8"
+
+
+def add_rig_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rig", default=DEFAULT_RIG, metavar="RIG",
+                        help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG})")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = add_song_command(sub, "retarget", "the plan as the rig's joint trajectory (CSV or NPZ) + feasibility",
+                              run_retarget, style=True)
+    add_rig_option(parser)
+    parser.add_argument("-o", "--output", metavar="OUT.csv|OUT.npz", help="write the trajectory")
+    parser.add_argument("--report", action="store_true", help="print the feasibility report per joint")
+
+
+def format_report(report: RetargetReport) -> str:
+    rows = [(j.name, j.limited_samples, f"{j.largest_change_deg:.2f}", f"{j.demanded_speed_ratio:.2f}",
+             f"{j.speed_ratio:.2f}", f"{j.acceleration_ratio:.2f}") for j in report.joints]
+    table = format_table(("joint", "limited", "max change °", "plan speed/limit", "speed/limit", "accel/limit"), rows)
+    scales = ", ".join(f"{side} ×{k:.3f}" for side, k in report.workspace_scale.items())
+    unreachable = sum(report.unreachable_samples.values())
+    return (f"{table}\nworkspace scale: {scales}; unreachable wrist targets: {unreachable}; "
+            f"feasibility iterations: {report.iterations}")
+
+
+def run_retarget(args: argparse.Namespace) -> int:
+    rig = load_rig(args.rig)
+    source, plan = plan_from_args(args)
+    trajectory, report = retarget(plan, rig)
+    written = trajectory.save(args.output) if args.output else None
+    if args.json:
+        print_json({"source": source, "rig": rig.source, "output": str(written) if written else None,
+                    "report": report.as_dict()})
+        return 0
+    print(f"{source} → {rig.name}: {report.samples} samples at {report.rate_hz:g} Hz, "
+          f"{len(trajectory.names)} joints; limited samples {report.limited_samples}, largest change "
+          f"{report.largest_change_deg:.2f}°, worst speed {report.worst_speed_ratio:.2f} of the limit")
+    if args.report:
+        print(format_report(report))
+    if written:
+        print(f"wrote {written}")
+    return 0

@@ -1,0 +1,50 @@
+"""Servo models the project supports, with the figures the rig and the simulator need.
+
+Sources: the ROBOTIS e-manual X-series pages (model numbers, resolution, Velocity Limit defaults) and
+../shared/dynamixel-notes.md (no-load speeds). Position mode covers one turn: ticks 0–4095, 0.088°/tick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+TICKS_PER_REV = 4096
+VELOCITY_UNIT_RPM = 0.229  # Velocity Limit / Profile Velocity unit (velocity-based profile)
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """One Dynamixel model: identity, resolution and speed."""
+
+    name: str
+    model_number: int
+    no_load_rpm: float  # at the rated voltage
+    rated_voltage: float
+    velocity_limit_default: int  # register 44, 0.229 rpm units
+    temperature_limit_c: int
+    tick_min: int = 0
+    tick_max: int = TICKS_PER_REV - 1
+
+    @property
+    def degrees_per_tick(self) -> float:
+        return 360.0 / TICKS_PER_REV
+
+    @property
+    def no_load_dps(self) -> float:
+        """No-load speed in degrees per second: the hard physical limit of the output shaft."""
+        return self.no_load_rpm * 6.0
+
+    @property
+    def no_load_ticks_per_s(self) -> float:
+        return self.no_load_rpm * TICKS_PER_REV / 60.0
+
+
+MODELS: dict[str, ServoModel] = {
+    m.name: m
+    for m in (
+        ServoModel("XL430-W250", 1060, 57.0, 11.1, 265, 72),
+        ServoModel("XM430-W350", 1020, 46.0, 12.0, 200, 80),
+        ServoModel("XL330-M288", 1200, 103.0, 5.0, 445, 70),
+    )
+}
+BY_NUMBER: dict[int, ServoModel] = {m.model_number: m for m in MODELS.values()}

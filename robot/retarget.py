@@ -1,0 +1,216 @@
+"""MotionPlan → JointTrajectory for a rig: workspace scaling, arm IK, direct waist/head, feasibility.
+
+1. Sample the plan at the rig's control rate.
+2. Each wrist path is mapped into the rig's workspace by one uniform scale about the shoulder (the
+   path keeps its shape): p_rig = shoulder_rig + k · (p − shoulder_character). k is the rig's
+   `workspace_scale`, or by default the largest scale that puts the style's whole reach area within
+   90 % of the arm's reach.
+3. Closed-form arm IK (robot.kinematics); the waist yaw and head pitch channels map directly.
+4. Beat accents: the plan stops dead on a beat; a servo cannot. The plan is sampled on a warped clock
+   near each beat (robot.feasibility.stop_warp) so the arm brakes at its acceleration limit along the
+   same path and comes to rest exactly on the beat.
+5. Position limits clip (hard); then robot.feasibility makes speed and acceleration feasible by making
+   the motion smaller where it must, never later. A rig without a channel's joints does not perform it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.motion import MotionPlan
+from planner.style import Style
+from robot.feasibility import Limits, make_feasible, stop_warp
+from robot.kinematics import forward, inverse
+from robot.rig import ARM_ROLES, Arm, Rig
+from robot.trajectory import JointTrajectory
+
+REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of the arm's reach
+MAX_BRAKING_FRACTION = 1.0  # a beat's braking takes at most this share of the curve into it
+BRAKING_MARGIN = 1.25  # brake a little longer than the limit needs, so the exact pass never lags
+LIMITED_DEG = 0.05  # a sample moved more than this by the limits counts as limited
+
+
+@dataclass(frozen=True)
+class JointReport:
+    name: str
+    limited_samples: int
+    largest_change_deg: float
+    demanded_speed_ratio: float  # the plan's peak speed over the joint's limit (before)
+    speed_ratio: float  # after: at most 1
+    acceleration_ratio: float  # after: at most 1 (up to the final position clamp)
+
+
+@dataclass(frozen=True)
+class RetargetReport:
+    rig: str
+    samples: int
+    rate_hz: float
+    workspace_scale: dict[str, float]
+    unreachable_samples: dict[str, int]
+    iterations: int
+    joints: tuple[JointReport, ...] = field(default=())
+
+    @property
+    def limited_samples(self) -> int:
+        return max((j.limited_samples for j in self.joints), default=0)
+
+    @property
+    def largest_change_deg(self) -> float:
+        return max((j.largest_change_deg for j in self.joints), default=0.0)
+
+    @property
+    def worst_speed_ratio(self) -> float:
+        return max((j.speed_ratio for j in self.joints), default=0.0)
+
+    def as_dict(self) -> dict:
+        return {
+            "rig": self.rig, "samples": self.samples, "rate_hz": self.rate_hz,
+            "workspace_scale": {k: round(v, 5) for k, v in self.workspace_scale.items()},
+            "unreachable_samples": self.unreachable_samples, "iterations": self.iterations,
+            "limited_samples": self.limited_samples, "largest_change_deg": round(self.largest_change_deg, 3),
+            "worst_speed_ratio": round(self.worst_speed_ratio, 4),
+            "joints": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in j.__dict__.items()}
+                       for j in self.joints],
+        }
+
+
+def workspace_scale(rig: Rig, arm: Arm, style: Style) -> float:
+    """The uniform scale from the plan's wrist space to this arm's (rig setting, or automatic)."""
+    if rig.workspace_scale > 0:
+        return rig.workspace_scale
+    shoulder = character_shoulder(rig, arm.side)
+    side = 1.0 if arm.side == "left" else -1.0  # the left arm's reach area mirrors the right's
+    corners = np.array([[side * -x, y, style.plane_z] for x, y in itertools.product(style.reach_x, style.reach_y)])
+    farthest = float(np.max(np.linalg.norm(corners - shoulder, axis=1)))
+    return REACH_FRACTION * arm.reach_mm / farthest
+
+
+def character_shoulder(rig: Rig, side: str) -> np.ndarray:
+    return np.array([rig.character_shoulder_mm * (1.0 if side == "left" else -1.0), 0.0, 0.0])
+
+
+def rig_wrist_targets(rig: Rig, arm: Arm, wrist_mm: np.ndarray, scale: float) -> np.ndarray:
+    """The plan's wrist positions mapped into the rig's workspace (mm, body frame)."""
+    return np.asarray(arm.shoulder_mm) + scale * (wrist_mm - character_shoulder(rig, arm.side))
+
+
+def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetReport]:
+    """The rig's joint trajectory for a plan, feasible for every joint, and what it took."""
+    dt = 1.0 / rig.control_hz
+    times = np.arange(0.0, plan.duration_s + dt / 2, dt)
+    beats, braking = _braking_times(plan, rig)
+    wanted, scales, unreachable = _joint_targets(plan, rig, stop_warp(times, beats, braking))
+    joints = [j for j in rig.joints if j.role in wanted]
+    q = np.array([wanted[j.role] for j in joints])
+    limits = Limits(
+        low=np.array([j.limits_rad[0] for j in joints]), high=np.array([j.limits_rad[1] for j in joints]),
+        speed=np.radians([j.max_velocity_dps for j in joints]),
+        acceleration=np.radians([j.max_acceleration_dps2 for j in joints]),
+    )
+    feasible, iterations = make_feasible(q, limits, dt)
+    reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
+    trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T.copy(), rig.control_hz)
+    report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
+    return trajectory, report
+
+
+def _joint_targets(plan: MotionPlan, rig: Rig, plan_times: np.ndarray) -> tuple[dict[str, np.ndarray], dict, dict]:
+    """Joint angles (rad) by role for the plan sampled at `plan_times`; workspace scales; unreachable counts."""
+    frames = plan.sample(plan_times)
+    wanted: dict[str, np.ndarray] = {}
+    scales, unreachable = {}, {}
+    for side, arm in rig.arms.items():
+        scale = workspace_scale(rig, arm, plan.style)
+        wrist = frames.right if side == "right" else frames.left
+        ik = inverse(arm, rig_wrist_targets(rig, arm, wrist, scale))
+        for k, part in enumerate(ARM_ROLES):
+            wanted[f"{side}_{part}"] = ik.angles[:, k]
+        scales[side], unreachable[side] = scale, int(ik.unreachable.sum())
+    wanted["waist_yaw"] = np.radians(frames.waist_yaw)
+    wanted["head_pitch"] = np.radians(frames.head_pitch)
+    return wanted, scales, unreachable
+
+
+def _braking_times(plan: MotionPlan, rig: Rig) -> tuple[np.ndarray, np.ndarray]:
+    """For each beat key: the braking time τ = 4·v/a·margin for the arm joint that needs longest (v its
+    speed arriving at the beat), capped at `MAX_BRAKING_FRACTION` of the curve into the beat."""
+    keys = plan.keys.times_s
+    index = np.flatnonzero(plan.keys.is_beat)
+    index = index[index > 0]
+    if len(index) == 0 or not rig.arms:
+        return keys[index], np.zeros(len(index))
+    beats = keys[index]
+    h = 1e-3
+    wanted, _, _ = _joint_targets(plan, rig, np.concatenate([beats - h, beats]))
+    need = np.zeros(len(beats))
+    for j in rig.joints:
+        if j.role in wanted and not j.role.startswith(("waist", "head")):
+            before, at = wanted[j.role][: len(beats)], wanted[j.role][len(beats):]
+            need = np.maximum(need, np.abs(at - before) / h / np.radians(j.max_acceleration_dps2))
+    braking = np.minimum(4.0 * BRAKING_MARGIN * need, MAX_BRAKING_FRACTION * (keys[index] - keys[index - 1]))
+    return beats, braking
+
+
+def _joint_report(name: str, wanted: np.ndarray, got: np.ndarray, limits: Limits, i: int, dt: float) -> JointReport:
+    change = np.degrees(np.abs(got - wanted))
+    demanded = np.abs(np.diff(wanted)) / dt if len(wanted) > 1 else np.zeros(1)
+    speed = np.abs(np.diff(got)) / dt if len(got) > 1 else np.zeros(1)
+    acc = np.abs(np.diff(got, 2)) / dt**2 if len(got) > 2 else np.zeros(1)
+    return JointReport(
+        name=name,
+        limited_samples=int(np.sum(change > LIMITED_DEG)),
+        largest_change_deg=float(change.max(initial=0.0)),
+        demanded_speed_ratio=float(demanded.max(initial=0.0) / limits.speed[i]),
+        speed_ratio=float(speed.max(initial=0.0) / limits.speed[i]),
+        acceleration_ratio=float(acc.max(initial=0.0) / limits.acceleration[i]),
+    )
+
+
+def rig_wrist_path(rig: Rig, trajectory: JointTrajectory, side: str) -> np.ndarray:
+    """Forward kinematics of a trajectory: the rig's wrist positions (k, 3) mm for one arm."""
+    arm = rig.arms[side]
+    names = [next(j.name for j in rig.joints if j.role == f"{side}_{part}") for part in ARM_ROLES]
+    return forward(arm, np.stack([trajectory.column(n) for n in names], axis=1))
+
+
+
+
+STOPPED = 0.25  # an accent has stopped when the wrist is below this fraction of its approach's peak speed
+APPROACH_S = 0.25  # the approach to a beat: this long before it
+
+
+def _stop_times(path: np.ndarray, times: np.ndarray, beats: np.ndarray) -> dict[float, float]:
+    """For each beat: the start of the first control period after the approach's peak speed (within
+    APPROACH_S before the beat) in which the wrist moves slower than STOPPED × that peak."""
+    dt = times[1] - times[0]
+    speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
+    out = {}
+    for beat in beats:
+        before = np.flatnonzero((times[:-1] >= beat - APPROACH_S) & (times[:-1] < beat - 1e-9))
+        if len(before) < 3 or beat > times[-1] - APPROACH_S:
+            continue
+        peak = before[np.argmax(speed[before])]
+        if speed[peak] < 5.0:  # mm/s: no real approach to this beat
+            continue
+        later = np.flatnonzero(speed[peak:] < STOPPED * speed[peak])
+        if len(later):
+            out[float(beat)] = float(times[peak + later[0]])
+    return out
+
+
+def accent_offsets(plan: MotionPlan, rig: Rig, trajectory: JointTrajectory) -> np.ndarray:
+    """Seconds by which the rig's right wrist ends each beat accent's stop later (+) or earlier (−) than
+    the plan does, for the accents the plan stops sharply on (within one period of the beat)."""
+    if "right" not in rig.arms or len(trajectory.times_s) < 2:
+        return np.zeros(0)
+    arm = rig.arms["right"]
+    times = trajectory.times_s
+    planned = rig_wrist_targets(rig, arm, plan.sample(times).right, workspace_scale(rig, arm, plan.style))
+    want = _stop_times(planned, times, plan.beat_times)
+    got = _stop_times(rig_wrist_path(rig, trajectory, "right"), times, plan.beat_times)
+    dt = 1.0 / rig.control_hz
+    accents = sorted(b for b in set(want) & set(got) if abs(want[b] - b) <= dt + 1e-9)
+    return np.array([got[b] - want[b] for b in accents])

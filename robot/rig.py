@@ -1,0 +1,295 @@
+"""Rig files (calibration/*.toml) → `Rig`: the bus, the joints with their servos and limits, arm kinematics.
+
+Every problem is a `RigError` on one line naming the file and the key (docs/rig-file.md). Angles in
+the file are degrees; `Joint` converts between joint angles (radians) and servo ticks.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.errors import MidiDancerError
+from robot.dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
+SIDES = ("right", "left")
+ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "head_pitch")
+BAUD_RATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+STREAMING = ("dense", "profiled")
+CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
+MAX_ID = 252
+
+
+class RigError(MidiDancerError):
+    """A rig file that cannot be used: names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One servo-driven joint. Angles: degrees in the file, radians in code; `direction` maps joint to servo."""
+
+    name: str
+    role: str
+    servo_id: int
+    model: ServoModel
+    zero_tick: int
+    direction: int  # +1 or −1
+    min_deg: float
+    max_deg: float
+    max_velocity_dps: float
+    max_acceleration_dps2: float
+    rest_deg: float
+
+    @property
+    def limits_rad(self) -> tuple[float, float]:
+        return math.radians(self.min_deg), math.radians(self.max_deg)
+
+    def to_ticks(self, angle_rad: np.ndarray) -> np.ndarray:
+        """Servo ticks (int) of joint angles; refuses anything outside the calibrated limits."""
+        angle = np.asarray(angle_rad, dtype=np.float64)
+        lo, hi = self.limits_rad
+        if np.any(angle < lo - 1e-9) or np.any(angle > hi + 1e-9):
+            raise ValueError(f"joint {self.name}: angle outside its limits {self.min_deg}…{self.max_deg}°")
+        ticks = np.rint(self.zero_tick + self.direction * angle * TICKS_PER_REV / (2 * math.pi)).astype(np.int64)
+        return np.clip(ticks, *self.tick_limits())
+
+    def from_ticks(self, ticks: np.ndarray) -> np.ndarray:
+        """Joint angles (radians) of servo ticks."""
+        return (np.asarray(ticks, dtype=np.float64) - self.zero_tick) * self.direction * 2 * math.pi / TICKS_PER_REV
+
+    def tick_limits(self) -> tuple[int, int]:
+        """The calibrated limits in ticks (low, high), rounded inward so no tick lies outside them."""
+        a, b = (self.zero_tick + self.direction * d * TICKS_PER_REV / 360.0 for d in (self.min_deg, self.max_deg))
+        return int(math.ceil(min(a, b) - 1e-9)), int(math.floor(max(a, b) + 1e-9))
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A 3-DoF arm (shoulder pitch, shoulder roll, elbow): shoulder position (mm, body frame) and links."""
+
+    side: str
+    shoulder_mm: tuple[float, float, float]
+    upper_arm_mm: float
+    forearm_mm: float
+
+    @property
+    def reach_mm(self) -> float:
+        return self.upper_arm_mm + self.forearm_mm
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A robot: its bus settings, joints (by role) and arm kinematics."""
+
+    name: str
+    source: str
+    port: str
+    baud: int
+    control_hz: float
+    latency_ms: float
+    streaming: str
+    joints: tuple[Joint, ...]
+    arms: dict[str, Arm]
+    character_shoulder_mm: float
+    workspace_scale: float  # 0: automatic
+
+    def joint(self, role: str) -> Joint | None:
+        return next((j for j in self.joints if j.role == role), None)
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        return tuple(j.role for j in self.joints)
+
+
+def load_rig(name_or_path: str | Path) -> Rig:
+    """A rig file by path, or a default rig by name (e.g. `upper-body-8`)."""
+    path = resolve_rig_path(name_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RigError(f"{path}: cannot read ({exc})") from None
+    return rig_from_toml(text, str(path))
+
+
+def resolve_rig_path(name_or_path: str | Path) -> Path:
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    for folder in (Path("calibration"), CALIBRATION_DIR):
+        candidate = folder / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
+        if candidate.is_file():
+            return candidate
+    known = ", ".join(sorted(p.stem for p in CALIBRATION_DIR.glob("*.toml")))
+    raise RigError(f"{name_or_path}: no such rig file (default rigs: {known})")
+
+
+def rig_from_toml(text: str, source: str = "<rig>") -> Rig:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RigError(f"{source}: not valid TOML ({exc})") from None
+    try:
+        return _rig_from_mapping(data, source)
+    except RigError as exc:
+        raise RigError(f"{source}: {exc}") from None
+
+
+class _Section:
+    """Typed access to one table of the file, with the key path in every error."""
+
+    def __init__(self, data: Any, where: str, known: set[str]) -> None:
+        if not isinstance(data, dict):
+            raise RigError(f"{where}: must be a table")
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise RigError(f"{where}.{unknown[0]}: unknown key" if where else f"{unknown[0]}: unknown key")
+        self.data, self.where = data, where
+
+    def _key(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def get(self, key: str, default: Any = ...) -> Any:
+        if key not in self.data:
+            if default is ...:
+                raise RigError(f"{self._key(key)}: missing")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, unit: str, default: Any = ..., low: float = -math.inf, high: float = math.inf,
+               integer: bool = False) -> float:
+        value = self.get(key, default)
+        kind = int if integer else (int, float)
+        if isinstance(value, bool) or not isinstance(value, kind) or (isinstance(value, float) and value != value):
+            what = "an integer" if integer else "a number"
+            raise RigError(f"{self._key(key)}: must be {what}{' in ' + unit if unit else ''} (got {value!r})")
+        if not low <= value <= high:
+            raise RigError(f"{self._key(key)}: {value:g} {unit} is outside {low:g}…{high:g}".replace("  ", " "))
+        return value
+
+    def text(self, key: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        value = self.get(key, default)
+        if not isinstance(value, str):
+            raise RigError(f"{self._key(key)}: must be a string (got {value!r})")
+        if choices and value not in choices:
+            raise RigError(f"{self._key(key)}: {value!r} is not one of {', '.join(choices)}")
+        return value
+
+    def vector(self, key: str, size: int, unit: str) -> tuple[float, ...]:
+        value = self.get(key)
+        if not (isinstance(value, list) and len(value) == size
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            raise RigError(f"{self._key(key)}: must be a list of {size} numbers in {unit} (got {value!r})")
+        return tuple(float(v) for v in value)
+
+
+def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
+    top = _Section(data, "", {"name", "description", "bus", "retarget", "arms", "joints"})
+    bus = _Section(top.get("bus"), "bus", {"port", "baud", "protocol", "control_hz", "latency_ms", "streaming"})
+    baud = int(bus.number("baud", "bit/s", integer=True))
+    if baud not in BAUD_RATES:
+        raise RigError(f"bus.baud: {baud} is not a Dynamixel baud rate ({', '.join(map(str, BAUD_RATES))})")
+    protocol = bus.number("protocol", "", 2.0)
+    if protocol != 2.0:
+        raise RigError(f"bus.protocol: only Protocol 2.0 is supported (got {protocol:g})")
+    retarget = _Section(top.get("retarget", {}), "retarget", {"character_shoulder_mm", "workspace_scale"})
+
+    arms: dict[str, Arm] = {}
+    arm_tables = _Section(top.get("arms", {}), "arms", set(SIDES))
+    for side in SIDES:
+        if side in arm_tables.data:
+            arm = _Section(arm_tables.data[side], f"arms.{side}", {"shoulder_mm", "upper_arm_mm", "forearm_mm"})
+            arms[side] = Arm(side, arm.vector("shoulder_mm", 3, "mm"),  # type: ignore[arg-type]
+                             arm.number("upper_arm_mm", "mm", low=10, high=2000),
+                             arm.number("forearm_mm", "mm", low=10, high=2000))
+
+    raw_joints = top.get("joints")
+    if not isinstance(raw_joints, list) or not raw_joints:
+        raise RigError("joints: must be a list of [[joints]] tables with at least one joint")
+    joints = tuple(_joint(j, i) for i, j in enumerate(raw_joints))
+    _check_joint_set(joints, arms)
+    return Rig(
+        name=top.text("name", Path(source).stem),
+        source=source,
+        port=bus.text("port", "/dev/ttyUSB0"),
+        baud=baud,
+        control_hz=bus.number("control_hz", "Hz", 50.0, low=1, high=1000),
+        latency_ms=bus.number("latency_ms", "ms", 0.0, low=0, high=500),
+        streaming=bus.text("streaming", "dense", choices=STREAMING),
+        joints=joints,
+        arms=arms,
+        character_shoulder_mm=retarget.number("character_shoulder_mm", "mm", 180.0, low=0, high=1000),
+        workspace_scale=retarget.number("workspace_scale", "", 0.0, low=0, high=10),
+    )
+
+
+_JOINT_KEYS = {"name", "role", "id", "model", "zero_tick", "direction", "min_deg", "max_deg", "max_velocity_dps",
+               "max_acceleration_dps2", "rest_deg"}
+
+
+def _joint(data: Any, index: int) -> Joint:
+    where = f"joints[{index}]"
+    if isinstance(data, dict) and isinstance(data.get("name"), str):
+        where += f" ({data['name']!r})"
+    j = _Section(data, where, _JOINT_KEYS)
+    model_name = j.text("model")
+    if model_name not in MODELS:
+        raise RigError(f"{where}.model: unknown servo model {model_name!r} (known: {', '.join(MODELS)})")
+    model = MODELS[model_name]
+    direction = int(j.number("direction", "", 1, integer=True))
+    if direction not in (1, -1):
+        raise RigError(f"{where}.direction: must be 1 or -1 (got {direction})")
+    joint = Joint(
+        name=j.text("name"),
+        role=j.text("role", choices=ROLES),
+        servo_id=int(j.number("id", "", integer=True, low=0, high=MAX_ID)),
+        model=model,
+        zero_tick=int(j.number("zero_tick", "ticks", integer=True, low=model.tick_min, high=model.tick_max)),
+        direction=direction,
+        min_deg=j.number("min_deg", "deg", low=-360, high=360),
+        max_deg=j.number("max_deg", "deg", low=-360, high=360),
+        max_velocity_dps=j.number("max_velocity_dps", "deg/s", low=1e-3, high=model.no_load_dps),
+        max_acceleration_dps2=j.number("max_acceleration_dps2", "deg/s²", low=1e-3, high=1e6),
+        rest_deg=j.number("rest_deg", "deg", 0.0, low=-360, high=360),
+    )
+    if not joint.min_deg < joint.max_deg:
+        raise RigError(f"{where}: min_deg {joint.min_deg:g} must be below max_deg {joint.max_deg:g}")
+    for key, deg in (("min_deg", joint.min_deg), ("max_deg", joint.max_deg)):
+        tick = joint.zero_tick + direction * deg * TICKS_PER_REV / 360.0
+        if not model.tick_min <= tick <= model.tick_max:
+            raise RigError(f"{where}.{key}: {deg:g} deg is tick {tick:.0f}, outside {model.name}'s range "
+                           f"{model.tick_min}–{model.tick_max} (zero_tick {joint.zero_tick})")
+    if not joint.min_deg <= joint.rest_deg <= joint.max_deg:
+        raise RigError(f"{where}.rest_deg: {joint.rest_deg:g} deg is outside its limits "
+                       f"{joint.min_deg:g}…{joint.max_deg:g}")
+    return joint
+
+
+def _check_joint_set(joints: tuple[Joint, ...], arms: dict[str, Arm]) -> None:
+    for attr, label in (("servo_id", "servo ID"), ("name", "joint name"), ("role", "role")):
+        seen: dict[Any, str] = {}
+        for j in joints:
+            value = getattr(j, attr)
+            if value in seen:
+                raise RigError(f"joints: {label} {value!r} is used by both {seen[value]!r} and {j.name!r}")
+            seen[value] = j.name
+    roles = {j.role for j in joints}
+    for side in SIDES:
+        present = [f"{side}_{p}" for p in ARM_ROLES if f"{side}_{p}" in roles]
+        if present and len(present) < len(ARM_ROLES):
+            missing = [f"{side}_{p}" for p in ARM_ROLES if f"{side}_{p}" not in roles]
+            raise RigError(f"joints: the {side} arm is missing {', '.join(missing)}")
+        if present and side not in arms:
+            raise RigError(f"arms.{side}: missing (the {side} arm's joints need its shoulder and link lengths)")
+        if not present and side in arms:
+            raise RigError(f"arms.{side}: the rig has no {side} arm joints")

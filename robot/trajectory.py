@@ -1,0 +1,84 @@
+"""JointTrajectory: rig joint angles (radians) against time at the control rate; CSV and NPZ files."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planner.errors import MidiDancerError
+from robot.rig import Rig
+
+
+class TrajectoryError(MidiDancerError):
+    """A trajectory file that cannot be read or does not fit the rig."""
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """Angles (k, J) in radians of the named joints at times (k,) seconds, evenly spaced at `rate_hz`."""
+
+    times_s: np.ndarray
+    names: tuple[str, ...]
+    angles_rad: np.ndarray
+    rate_hz: float
+
+    def column(self, name: str) -> np.ndarray:
+        return self.angles_rad[:, self.names.index(name)]
+
+    def to_ticks(self, rig: Rig) -> np.ndarray:
+        """Servo ticks (k, J), int; raises if any angle lies outside its joint's calibrated limits."""
+        by_name = {j.name: j for j in rig.joints}
+        return np.stack([by_name[n].to_ticks(self.angles_rad[:, i]) for i, n in enumerate(self.names)], axis=1)
+
+    @classmethod
+    def from_ticks(cls, rig: Rig, times_s: np.ndarray, ticks: np.ndarray, names: tuple[str, ...],
+                   rate_hz: float) -> JointTrajectory:
+        by_name = {j.name: j for j in rig.joints}
+        angles = np.stack([by_name[n].from_ticks(ticks[:, i]) for i, n in enumerate(names)], axis=1)
+        return cls(np.asarray(times_s, dtype=np.float64), names, angles, rate_hz)
+
+    def save(self, path: str | Path) -> Path:
+        """Write CSV (t_s, then one `<joint>_rad` column per joint) or NPZ, by the file's suffix."""
+        out = Path(path)
+        try:
+            if out.suffix == ".npz":
+                np.savez_compressed(out, times_s=self.times_s, angles_rad=self.angles_rad,
+                                    names=np.array(self.names), rate_hz=self.rate_hz)
+            else:
+                with out.open("w", newline="") as f:
+                    writer = csv.writer(f)
+                    writer.writerow(["t_s"] + [f"{n}_rad" for n in self.names])
+                    for t, row in zip(self.times_s, self.angles_rad, strict=True):
+                        writer.writerow([f"{t:.6f}"] + [f"{v:.9f}" for v in row])
+        except OSError as exc:
+            raise TrajectoryError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+        return out
+
+
+def load_trajectory(path: str | Path) -> JointTrajectory:
+    """Read a trajectory written by `JointTrajectory.save` (CSV or NPZ)."""
+    src = Path(path)
+    try:
+        if src.suffix == ".npz":
+            with np.load(src) as data:
+                return JointTrajectory(data["times_s"], tuple(str(n) for n in data["names"]), data["angles_rad"],
+                                       float(data["rate_hz"]))
+        with src.open(newline="") as f:
+            rows = list(csv.reader(f))
+    except (OSError, KeyError, ValueError) as exc:
+        raise TrajectoryError(f"{src}: cannot read a trajectory ({exc})") from None
+    header = rows[0] if rows else []
+    if len(header) < 2 or header[0] != "t_s" or not all(h.endswith("_rad") for h in header[1:]):
+        raise TrajectoryError(f"{src}: not a trajectory CSV (header must be t_s, <joint>_rad, ...)")
+    try:
+        values = np.array([[float(v) for v in row] for row in rows[1:]], dtype=np.float64)
+    except ValueError as exc:
+        raise TrajectoryError(f"{src}: bad number ({exc})") from None
+    if values.ndim != 2 or values.shape[1] != len(header) or len(values) < 2:
+        raise TrajectoryError(f"{src}: rows must have {len(header)} numbers and there must be at least two")
+    times = values[:, 0]
+    rate = 1.0 / float(np.median(np.diff(times)))
+    return JointTrajectory(times, tuple(h[: -len("_rad")] for h in header[1:]), values[:, 1:], rate)
