@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/tracks.py
 	$(BIN)/python bench/segment.py
 	$(BIN)/python bench/plan.py
+	$(BIN)/python bench/retarget.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

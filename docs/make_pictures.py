@@ -30,3 +30,18 @@ def main() -> None:
 
 if __name__ == "__main__":
     main()
+
+
+def retarget_picture() -> None:
+    from robot.plots import plot_retarget
+    from robot.retarget import retarget
+    from robot.rig import load_rig
+
+    plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
+    rig = load_rig("upper-body-8")
+    trajectory, _ = retarget(plan, rig)
+    plot_retarget(plan, rig, trajectory, IMAGES / "retarget.png")
+
+
+if __name__ == "__main__":
+    retarget_picture()

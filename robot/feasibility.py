@@ -3,11 +3,10 @@
 Position limits are hard. The plan may ask for more speed than a joint has (its beat accents, which
 stop dead, are reshaped before this, by `stop_warp`). Each step keeps key times where they are:
 
-1. **Speed → smaller motion.** Where a joint would move or accelerate faster than `SPEED_MARGIN` of its
-   limits (acceleration scales with the size of a motion too), that
-   stretch of motion (widened by `ENVELOPE_S`) is scaled down about its own mean by one constant, with
-   smooth tapers at its ends; repeated until the speed fits. Times do not move and stops stay stops;
-   the stretch just gets smaller.
+1. **Between beat stops → smaller motion.** The beat keys (where the arm is at rest, on the beat) are
+   anchors: they keep their position and time. Each stretch between two anchors is scaled, per joint,
+   about a smooth baseline joining its ends, by the largest factor that keeps its speed and
+   acceleration within `SPEED_MARGIN` of the limits. Times do not move; the stretch just gets smaller.
 2. **Exact pass.** A limiter follows the result sample by sample within speed and acceleration (from
    rest at the start), then the position clamp. After it every sample is within all limits (the clamp
    can only shorten a move).
@@ -18,12 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
-SPEED_MARGIN = 0.9  # step 1 scales toward this fraction of the speed limit, leaving room for step 2
-SPEED_DONE = 0.95  # ... and stops once every sample is below this fraction
-ENVELOPE_S = 0.5  # margin and taper of a scaled stretch, seconds
-MAX_ROUNDS = 8
+SPEED_MARGIN = 0.9  # step 1 keeps speed and acceleration below this fraction of the limits
+ACCEL_WINDOW_S = 0.1  # step 1 judges acceleration over this window
 
 
 @dataclass(frozen=True)
@@ -36,61 +32,58 @@ class Limits:
     acceleration: np.ndarray
 
 
-def make_feasible(q: np.ndarray, limits: Limits, dt: float) -> tuple[np.ndarray, int]:
-    """A trajectory within every limit, near q (J, k) and with its timing; also the scaling rounds used."""
+def make_feasible(
+    q: np.ndarray, limits: Limits, dt: float, anchors: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
+    """A trajectory within every limit, near q (J, k), with its timing.
+
+    `anchors` are sample indices where the motion is at rest on a key (the beat stops): they stay exactly
+    where they are, and each stretch between two anchors is made smaller as far as it must be.
+    Returns the trajectory and the number of stretches that were scaled down.
+    """
     x = _clamp(q, limits)
-    rounds = 0
-    if x.shape[1] >= 3:
-        for rounds in range(1, MAX_ROUNDS + 1):  # noqa: B007
-            speed = np.abs(np.gradient(x, dt, axis=1))
-            acceleration = np.abs(np.gradient(np.gradient(x, dt, axis=1), dt, axis=1))
-            if np.all(speed <= SPEED_DONE * limits.speed[:, None]) and np.all(
-                acceleration <= SPEED_DONE * limits.acceleration[:, None]
-            ):
-                rounds -= 1
-                break
-            scale = np.minimum(SPEED_MARGIN * limits.speed[:, None] / np.maximum(speed, 1e-12),
-                               SPEED_MARGIN * limits.acceleration[:, None] / np.maximum(acceleration, 1e-12))
-            x = _clamp(_shrink(x, np.minimum(1.0, scale), dt), limits)
-    return _clamp(_limit(x, limits, dt), limits), rounds
+    bounds = np.unique(np.r_[0, np.asarray(anchors if anchors is not None else [], dtype=np.int64), x.shape[1] - 1])
+    bounds = bounds[(bounds >= 0) & (bounds < x.shape[1])]
+    scaled = 0
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if b - a >= 2:
+            x[:, a : b + 1], n = _shrink_stretch(x[:, a : b + 1], limits, dt)
+            scaled += n
+    return _clamp(_limit(x, limits, dt), limits), scaled
 
 
 def _clamp(x: np.ndarray, limits: Limits) -> np.ndarray:
     return np.clip(x, limits.low[:, None], limits.high[:, None])
 
 
-def _moving_min(x: np.ndarray, width: int) -> np.ndarray:
-    if width <= 1:
-        return x.copy()
-    pad = width // 2
-    padded = np.pad(x, ((0, 0), (pad, width - 1 - pad)), mode="edge")
-    return sliding_window_view(padded, width, axis=1).min(axis=2)
+def _shrink_stretch(x: np.ndarray, limits: Limits, dt: float) -> tuple[np.ndarray, int]:
+    """Scale one stretch (J, m) between two anchors about a smooth baseline through its end points.
 
-
-def _shrink(x: np.ndarray, scale: np.ndarray, dt: float) -> np.ndarray:
-    """Scale each too-fast stretch of x (scale < 1) about its own constant centre.
-
-    A stretch is a run of samples needing scale < 1, widened by `ENVELOPE_S`. Inside it the motion is
-    multiplied by the stretch's smallest scale, about the stretch's mean, with a raised-cosine taper of
-    `ENVELOPE_S` at each end back to 1 — so samples outside are untouched, and inside (past the tapers)
-    every velocity is scaled by the same constant: stops stay stops, at the same times.
+    The baseline b(t) moves from the first to the last sample with a smoothstep (at rest at both ends);
+    x' = b + s·(x − b) with one factor s per joint, the largest that keeps speed and acceleration within
+    `SPEED_MARGIN` of the limits. End points and their rest are kept; the excursions in between shrink.
     """
-    widen = max(1, round(ENVELOPE_S / dt))
-    out = x.copy()
-    for j in range(x.shape[0]):
-        need = _moving_min(scale[j : j + 1], 2 * widen + 1)[0] < 1.0
-        edges = np.flatnonzero(np.diff(np.r_[0, need.astype(np.int8), 0]))
-        for a, b in zip(edges[::2], edges[1::2], strict=True):
-            smallest = float(scale[j, a:b].min())
-            centre = float(x[j, a:b].mean())
-            taper = min(widen, (b - a) // 2)
-            envelope = np.full(b - a, smallest)
-            if taper > 0:
-                ramp = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, taper + 2)[1:-1])  # 0 → 1, ends excluded
-                envelope[:taper] = 1.0 - (1.0 - smallest) * ramp
-                envelope[-taper:] = 1.0 - (1.0 - smallest) * ramp[::-1]
-            out[j, a:b] = centre + envelope * (x[j, a:b] - centre)
-    return out
+    m = x.shape[1]
+    u = np.linspace(0.0, 1.0, m)
+    base = x[:, :1] + (x[:, -1:] - x[:, :1]) * (3 * u * u - 2 * u**3)
+    dev = x - base
+    v_dev, v_base = np.gradient(dev, dt, axis=1), np.gradient(base, dt, axis=1)
+    a_dev, a_base = _windowed_acceleration(v_dev, dt), _windowed_acceleration(v_base, dt)
+    v_room = SPEED_MARGIN * limits.speed[:, None] - np.abs(v_base)
+    a_room = SPEED_MARGIN * limits.acceleration[:, None] - np.abs(a_base)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_v = np.where(np.abs(v_dev) > 1e-12, v_room / np.abs(v_dev), np.inf)
+        s_a = np.where(np.abs(a_dev) > 1e-12, a_room / np.abs(a_dev), np.inf)
+    scale = np.clip(np.minimum(s_v.min(axis=1), s_a.min(axis=1)), 0.0, 1.0)
+    return base + scale[:, None] * dev, int(np.sum(scale < 1.0))
+
+
+def _windowed_acceleration(v: np.ndarray, dt: float) -> np.ndarray:
+    """Acceleration as the change of velocity across ±ACCEL_WINDOW_S / 2: a kink in the plan's speed
+    (which the exact pass follows within a few samples) does not shrink a whole stretch."""
+    n = max(1, round(ACCEL_WINDOW_S / dt / 2))
+    padded = np.pad(v, ((0, 0), (n, n)), mode="edge")
+    return (padded[:, 2 * n :] - padded[:, : -2 * n]) / (2 * n * dt)
 
 
 def _limit(q: np.ndarray, limits: Limits, dt: float) -> np.ndarray:

@@ -114,3 +114,47 @@ def plot_parameter_effects(
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
+
+
+def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: float = 8.0) -> Path:
+    """Write a PNG: the rig's right wrist (forward kinematics of the trajectory) against the plan scaled
+    into the rig's workspace, and every joint angle against time with its limits and the beats."""
+    from robot.retarget import rig_wrist_path, rig_wrist_targets, workspace_scale
+
+    plt = _pyplot()
+    times = trajectory.times_s
+    shown = times <= seconds
+    fig = plt.figure(figsize=(12, 8), constrained_layout=True)
+    grid = fig.add_gridspec(2, 2)
+    if "right" in rig.arms:
+        arm = rig.arms["right"]
+        planned = rig_wrist_targets(rig, arm, plan.sample(times).right, workspace_scale(rig, arm, plan.style))
+        actual = rig_wrist_path(rig, trajectory, "right")
+        ax = fig.add_subplot(grid[0, 0])
+        ax.plot(planned[shown, 0], planned[shown, 1], color="0.6", lw=2.5, label="plan, scaled to the rig")
+        ax.plot(actual[shown, 0], actual[shown, 1], color="tab:red", lw=1.2, label="rig (forward kinematics)")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"right wrist, first {seconds:g} s", fontsize=10)
+        ax.legend(fontsize=8)
+    beats = plan.beat_times[plan.beat_times <= seconds]
+    by_name = {j.name: j for j in rig.joints}
+    for cell, names in ((grid[0, 1], trajectory.names[:3]), (grid[1, :], trajectory.names[3:])):
+        if not names:
+            continue
+        ax = fig.add_subplot(cell)
+        for b in beats:
+            ax.axvline(b, color="crimson", lw=0.5, alpha=0.4)
+        for name in names:
+            line, = ax.plot(times[shown], np.degrees(trajectory.column(name)[shown]), lw=1.2, label=name)
+            joint = by_name[name]
+            for limit in (joint.min_deg, joint.max_deg):
+                ax.axhline(limit, color=line.get_color(), lw=0.6, ls=":")
+        ax.set_xlabel("time (s); red: beat keys; dotted: joint limits")
+        ax.set_ylabel("joint angle (deg)")
+        ax.legend(fontsize=8, ncol=3)
+    out = Path(path)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

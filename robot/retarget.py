@@ -110,7 +110,8 @@ def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetRepor
         speed=np.radians([j.max_velocity_dps for j in joints]),
         acceleration=np.radians([j.max_acceleration_dps2 for j in joints]),
     )
-    feasible, iterations = make_feasible(q, limits, dt)
+    anchors = np.unique(np.clip(np.rint(beats / dt).astype(np.int64), 0, len(times) - 1))
+    feasible, iterations = make_feasible(q, limits, dt, anchors)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T.copy(), rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
