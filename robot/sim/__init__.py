@@ -1,0 +1,23 @@
+"""Simulated Dynamixel servos speaking Protocol 2.0 on a pseudo-terminal, with servo dynamics.
+
+    sim = simulated_rig(rig)                 # the rig's servos at their rest poses
+    with PtyServer(sim) as server:           # serve it; the SDK opens server.path like /dev/ttyUSB0
+        ...
+
+See docs/simulator.md for what is modelled and what is not.
+"""
+
+from robot.sim.faults import FaultPlan, parse_faults
+from robot.sim.record import Recorder, load_recording
+from robot.sim.server import LoopbackSerial, PtyServer, SimulatedBus
+
+__all__ = ["FaultPlan", "LoopbackSerial", "PtyServer", "Recorder", "SimulatedBus", "load_recording",
+           "parse_faults", "simulated_rig"]
+
+
+def simulated_rig(rig, **kwargs) -> SimulatedBus:
+    """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose."""
+    import numpy as np
+
+    specs = [(j.servo_id, j.model.name, float(j.to_ticks(np.radians([j.rest_deg]))[0])) for j in rig.joints]
+    return SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)

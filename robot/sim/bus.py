@@ -1,0 +1,240 @@
+"""The servo side of a Protocol 2.0 bus: decode instruction packets, let each servo answer.
+
+`SimBus.handle(packet, now_s)` advances every servo to `now_s`, applies the instruction and returns the
+status packets in the order the servos send them (each with the sender, so the transport can add its
+Return Delay Time). Broadcast: only Ping, Sync Read, Fast Sync Read, Bulk Read and Fast Bulk Read get
+replies; Status Return Level 0 answers only Ping, 1 answers Ping and reads, 2 everything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from robot.sim import protocol as p
+from robot.sim.servo import SimServo
+
+
+@dataclass(frozen=True)
+class Reply:
+    servo: SimServo | None
+    data: bytes
+
+
+@dataclass
+class SimBus:
+    servos: dict[int, SimServo] = field(default_factory=dict)
+
+    def add(self, servo: SimServo) -> None:
+        if servo.servo_id in self.servos:
+            raise ValueError(f"two simulated servos with ID {servo.servo_id}")
+        self.servos[servo.servo_id] = servo
+
+    def advance(self, now_s: float) -> None:
+        for servo in self.servos.values():
+            servo.advance(now_s)
+
+    def _rekey(self) -> None:
+        self.servos = {s.servo_id: s for s in self.servos.values()}
+
+    def handle(self, packet: p.Packet, now_s: float) -> list[Reply]:
+        self.advance(now_s)
+        target = packet.servo_id
+        if not packet.crc_ok:
+            servo = self.servos.get(target)
+            return [self._status(servo, p.CRC_ERROR, read=False)] if servo and target != p.BROADCAST_ID else []
+        for servo in self._addressed(packet):
+            servo.heard()
+        handler = _HANDLERS.get(packet.instruction)
+        if handler is None:
+            servo = self.servos.get(target)
+            return [self._status(servo, p.INSTRUCTION_ERROR, read=False)] if servo else []
+        replies = handler(self, packet)
+        self._rekey()
+        return [r for r in replies if r is not None]
+
+    def _addressed(self, packet: p.Packet) -> list[SimServo]:
+        if packet.servo_id == p.BROADCAST_ID:
+            return list(self.servos.values())
+        servo = self.servos.get(packet.servo_id)
+        return [servo] if servo else []
+
+    @staticmethod
+    def _status(servo: SimServo | None, error: int, params: bytes = b"", read: bool = False,
+                ping: bool = False, reply_id: int | None = None, level: int | None = None) -> Reply | None:
+        """A status packet, unless the servo's Status Return Level withholds it."""
+        if servo is None:
+            return None
+        level = servo.get("status_return_level") if level is None else level
+        if not ping and (level == 0 or (level == 1 and not read)):
+            return None
+        sender = servo.servo_id if reply_id is None else reply_id
+        return Reply(servo, p.status_packet(sender, servo.status_error(error), params))
+
+    # ---- instructions ---------------------------------------------------------------------------
+    def _ping(self, packet: p.Packet) -> list[Reply | None]:
+        def answer(servo: SimServo) -> Reply | None:
+            info = servo.get("model_number").to_bytes(2, "little") + bytes([servo.get("firmware_version")])
+            return self._status(servo, 0, info, ping=True)
+
+        return [answer(s) for s in sorted(self._addressed(packet), key=lambda s: s.servo_id)]
+
+    def _read(self, packet: p.Packet) -> list[Reply | None]:
+        servo = self.servos.get(packet.servo_id)
+        if servo is None or len(packet.params) != 4:
+            return [self._status(servo, p.DATA_LENGTH, read=True)] if servo else []
+        address, length = _word(packet.params, 0), _word(packet.params, 2)
+        error, data = servo.read(address, length)
+        return [self._status(servo, error, data, read=True)]
+
+    def _write(self, packet: p.Packet) -> list[Reply | None]:
+        if len(packet.params) < 3:
+            if packet.servo_id == p.BROADCAST_ID:
+                return []
+            return [self._status(s, p.DATA_LENGTH) for s in self._addressed(packet)]
+        address, data = _word(packet.params, 0), packet.params[2:]
+        replies = []
+        for servo in self._addressed(packet):
+            # A new ID or Status Return Level takes effect after this reply.
+            addressed_as, level = servo.servo_id, servo.get("status_return_level")
+            error = servo.write(address, data)
+            if packet.servo_id != p.BROADCAST_ID:
+                replies.append(self._status(servo, error, reply_id=addressed_as, level=level))
+        return replies
+
+    def _reg_write(self, packet: p.Packet) -> list[Reply | None]:
+        address, data = _word(packet.params, 0), packet.params[2:]
+        replies = []
+        for servo in self._addressed(packet):
+            error = servo.check_write(address, data)
+            if not error:
+                servo.registered = (address, bytes(data))
+                servo.set("registered_instruction", 1)
+            if packet.servo_id != p.BROADCAST_ID:
+                replies.append(self._status(servo, error))
+        return replies
+
+    def _action(self, packet: p.Packet) -> list[Reply | None]:
+        replies = []
+        for servo in self._addressed(packet):
+            if servo.registered is None:
+                error = p.INSTRUCTION_ERROR
+            else:
+                error = servo.write(*servo.registered)
+                servo.registered = None
+                servo.set("registered_instruction", 0)
+            if packet.servo_id != p.BROADCAST_ID:
+                replies.append(self._status(servo, error))
+        return replies
+
+    def _reboot(self, packet: p.Packet) -> list[Reply | None]:
+        replies = []
+        for servo in self._addressed(packet):
+            if packet.servo_id != p.BROADCAST_ID:
+                replies.append(self._status(servo, 0))
+            servo.reboot()
+        return replies
+
+    def _factory_reset(self, packet: p.Packet) -> list[Reply | None]:
+        mode = packet.params[0] if packet.params else 0xFF
+        replies = []
+        for servo in self._addressed(packet):
+            if packet.servo_id == p.BROADCAST_ID and mode == 0xFF:
+                continue  # the e-manual: a broadcast reset of everything is refused
+            reply = self._status(servo, 0) if packet.servo_id != p.BROADCAST_ID else None
+            error = servo.factory_reset(mode)
+            replies.append(reply if not error else self._status(servo, error))
+        return replies
+
+    def _clear(self, packet: p.Packet) -> list[Reply | None]:
+        replies = []
+        for servo in self._addressed(packet):
+            ok = packet.params[:5] == bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
+            error = servo.clear_multi_turn() if ok else p.DATA_RANGE
+            if packet.servo_id != p.BROADCAST_ID:
+                replies.append(self._status(servo, error))
+        return replies
+
+    def _sync_read(self, packet: p.Packet) -> list[Reply | None]:
+        address, length = _word(packet.params, 0), _word(packet.params, 2)
+        replies = []
+        for servo_id in packet.params[4:]:
+            servo = self.servos.get(servo_id)
+            if servo is not None:
+                error, data = servo.read(address, length)
+                replies.append(self._status(servo, error, data, read=True))
+        return replies
+
+    def _fast_sync_read(self, packet: p.Packet) -> list[Reply | None]:
+        address, length = _word(packet.params, 0), _word(packet.params, 2)
+        parts = []
+        for servo_id in packet.params[4:]:
+            servo = self.servos.get(servo_id)
+            if servo is None or servo.get("status_return_level") == 0:
+                continue
+            error, data = servo.read(address, length)
+            parts.append((servo, servo.status_error(error), data if not error else bytes(length)))
+        return [_fast_reply(parts)] if parts else []
+
+    def _sync_write(self, packet: p.Packet) -> list[Reply | None]:
+        address, length = _word(packet.params, 0), _word(packet.params, 2)
+        block = packet.params[4:]
+        for start in range(0, len(block) - length, length + 1):
+            servo = self.servos.get(block[start])
+            if servo is not None:
+                servo.write(address, block[start + 1 : start + 1 + length])
+        return []
+
+    def _bulk_read(self, packet: p.Packet) -> list[Reply | None]:
+        replies = []
+        for start in range(0, len(packet.params) - 4, 5):
+            servo = self.servos.get(packet.params[start])
+            if servo is not None:
+                address, length = _word(packet.params, start + 1), _word(packet.params, start + 3)
+                error, data = servo.read(address, length)
+                replies.append(self._status(servo, error, data, read=True))
+        return replies
+
+    def _fast_bulk_read(self, packet: p.Packet) -> list[Reply | None]:
+        parts = []
+        for start in range(0, len(packet.params) - 4, 5):
+            servo = self.servos.get(packet.params[start])
+            if servo is not None:
+                address, length = _word(packet.params, start + 1), _word(packet.params, start + 3)
+                error, data = servo.read(address, length)
+                parts.append((servo, servo.status_error(error), data if not error else bytes(length)))
+        return [_fast_reply(parts)] if parts else []
+
+    def _bulk_write(self, packet: p.Packet) -> list[Reply | None]:
+        params, position = packet.params, 0
+        while position + 5 <= len(params):
+            servo = self.servos.get(params[position])
+            address, length = _word(params, position + 1), _word(params, position + 3)
+            data = params[position + 5 : position + 5 + length]
+            if servo is not None:
+                servo.write(address, data)
+            position += 5 + length
+        return []
+
+
+def _word(data: bytes, at: int) -> int:
+    return data[at] | (data[at + 1] << 8) if len(data) >= at + 2 else 0
+
+
+def _fast_reply(parts: list[tuple[SimServo, int, bytes]]) -> Reply:
+    """One status packet for a fast read: ERR ID DATA CRC per servo, each CRC the running CRC so far."""
+    length = 1 + sum(4 + len(data) for _, _, data in parts)
+    packet = bytearray(p.HEADER + bytes([p.BROADCAST_ID, length & 0xFF, length >> 8, p.STATUS]))
+    for servo, error, data in parts:
+        packet += bytes([error, servo.servo_id]) + data
+        crc = p.crc16(bytes(packet))
+        packet += bytes([crc & 0xFF, crc >> 8])
+    return Reply(parts[0][0], bytes(packet))
+
+
+_HANDLERS = {
+    p.PING: SimBus._ping, p.READ: SimBus._read, p.WRITE: SimBus._write, p.REG_WRITE: SimBus._reg_write,
+    p.ACTION: SimBus._action, p.REBOOT: SimBus._reboot, p.FACTORY_RESET: SimBus._factory_reset,
+    p.CLEAR: SimBus._clear, p.SYNC_READ: SimBus._sync_read, p.FAST_SYNC_READ: SimBus._fast_sync_read,
+    p.SYNC_WRITE: SimBus._sync_write, p.BULK_READ: SimBus._bulk_read, p.FAST_BULK_READ: SimBus._fast_bulk_read,
+    p.BULK_WRITE: SimBus._bulk_write,
+}

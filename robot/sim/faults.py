@@ -1,0 +1,103 @@
+"""Fault injection for the simulated bus: lost or corrupted replies, silent servos, hardware errors.
+
+A plan comes from a TOML file or a one-line spec (`midi-dancer sim --faults ...`):
+    drop=0.01,corrupt=0.005,seed=3,silent=2@5.0,overheat=3@10,overload=1@4.5,sag=4@2.0:6.0
+(probabilities per reply; `silent=ID@T`: servo ID stops answering at T s; `overheat` / `overload`:
+that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by VOLTS at T s.)
+"""
+
+from __future__ import annotations
+
+import random
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from planner.errors import MidiDancerError
+from robot.sim.bus import SimBus
+from robot.sim.servo import OVERHEATING, OVERLOAD
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class FaultError(MidiDancerError):
+    """A fault plan that cannot be used."""
+
+
+@dataclass
+class FaultPlan:
+    drop: float = 0.0
+    corrupt: float = 0.0
+    seed: int = 0
+    silent: dict[int, float] = field(default_factory=dict)
+    overheat: dict[int, float] = field(default_factory=dict)
+    overload: dict[int, float] = field(default_factory=dict)
+    sag: dict[int, tuple[float, float]] = field(default_factory=dict)
+    _done: set = field(default_factory=set, repr=False)
+
+    def is_silent(self, servo_id: int, now_s: float) -> bool:
+        return servo_id in self.silent and now_s >= self.silent[servo_id]
+
+    def apply_due(self, bus: SimBus, now_s: float) -> None:
+        """Trigger the timed hardware faults whose time has come (each once)."""
+        for kind, table, bit in (("overheat", self.overheat, OVERHEATING), ("overload", self.overload, OVERLOAD)):
+            for servo_id, at in table.items():
+                if now_s >= at and (kind, servo_id) not in self._done and servo_id in bus.servos:
+                    self._done.add((kind, servo_id))
+                    if kind == "overheat":
+                        bus.servos[servo_id].temperature = bus.servos[servo_id].get("temperature_limit") + 1.0
+                    bus.servos[servo_id].raise_hardware_error(bit)
+        for servo_id, (at, volts) in self.sag.items():
+            if now_s >= at and ("sag", servo_id) not in self._done and servo_id in bus.servos:
+                self._done.add(("sag", servo_id))
+                bus.servos[servo_id].voltage_sag_01v = round(volts * 10)
+
+    def disturb(self, data: bytes, rng: random.Random) -> bytes | None:
+        """A reply as it reaches the controller: lost (None), one byte flipped, or intact."""
+        if self.drop and rng.random() < self.drop:
+            return None
+        if self.corrupt and rng.random() < self.corrupt:
+            at = rng.randrange(len(data))
+            return data[:at] + bytes([data[at] ^ 0xFF]) + data[at + 1 :]
+        return data
+
+
+def parse_faults(spec: str | None) -> FaultPlan:
+    """A plan from a spec string or a TOML file path (None: no faults)."""
+    if not spec:
+        return FaultPlan()
+    path = Path(spec)
+    if path.suffix == ".toml" or path.is_file():
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise FaultError(f"{path}: cannot read the fault plan ({exc})") from None
+        items = [f"{k}={v}" for k, v in data.items() if not isinstance(v, list)]
+        items += [f"{k}={v}" for k, values in data.items() if isinstance(values, list) for v in values]
+        spec = ",".join(items)
+    plan = FaultPlan()
+    for part in filter(None, (s.strip() for s in spec.split(","))):
+        key, _, value = part.partition("=")
+        try:
+            if key in ("drop", "corrupt"):
+                probability = float(value)
+                if not 0 <= probability <= 1:
+                    raise ValueError("a probability must be in 0…1")
+                setattr(plan, key, probability)
+            elif key == "seed":
+                plan.seed = int(value)
+            elif key in ("silent", "overheat", "overload"):
+                servo_id, _, at = value.partition("@")
+                getattr(plan, key)[int(servo_id)] = float(at)
+            elif key == "sag":
+                servo_id, _, rest = value.partition("@")
+                at, _, volts = rest.partition(":")
+                plan.sag[int(servo_id)] = (float(at), float(volts))
+            else:
+                raise ValueError(f"unknown fault {key!r} (drop, corrupt, seed, silent, overheat, overload, sag)")
+        except ValueError as exc:
+            raise FaultError(f"fault {part!r}: {exc}") from None
+    return plan

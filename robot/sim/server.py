@@ -1,0 +1,239 @@
+"""A simulated Dynamixel chain behind a pseudo-terminal (or an in-process serial port), with wire timing,
+fault injection and recording.
+
+`SimulatedBus.receive(data, now_s)` is the core: bytes from the controller in, status packets out, each
+with the time its last byte would leave a real servo — the instruction's own wire time, then per reply
+the servo's Return Delay Time and the reply's wire time at the servo's baud rate (10 bits per byte).
+`serve_pty()` runs that on a pty in a thread (the SDK opens the slave path like /dev/ttyUSB0);
+`LoopbackSerial` is the same for platforms without ptys.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import select
+import termios
+import threading
+import time
+import tty
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from robot.dynamixel.models import MODELS
+from robot.sim import protocol as p
+from robot.sim.bus import SimBus
+from robot.sim.control_table import TABLES
+from robot.sim.faults import FaultPlan
+from robot.sim.record import Recorder
+from robot.sim.servo import STEP_S, SimServo
+
+BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
+INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}
+BITS_PER_BYTE = 10
+RETURN_DELAY_UNIT_S = 2e-6
+_TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
+
+
+@dataclass
+class SimulatedBus:
+    """Servos on one bus, as the controller sees them through the wire."""
+
+    bus: SimBus = field(default_factory=SimBus)
+    wire_time: bool = True
+    faults: FaultPlan = field(default_factory=FaultPlan)
+    recorder: Recorder | None = None
+
+    def __post_init__(self) -> None:
+        self.parser = p.PacketParser()
+        self._random = random.Random(self.faults.seed)
+        self.time_s = 0.0
+        self.client_baud: int | None = None  # the controller's baud rate, when the transport knows it
+        self.lock = threading.RLock()
+
+    @classmethod
+    def from_servos(cls, specs: list[tuple[int, str, float]], baud: int = 1_000_000, **kwargs) -> SimulatedBus:
+        """Servos from (ID, model name, initial position in ticks)."""
+        sim = cls(**kwargs)
+        for servo_id, model, position in specs:
+            sim.bus.add(SimServo(TABLES[model], MODELS[model], servo_id, position, INDEX_BY_BAUD[baud]))
+        return sim
+
+    # ---- time -------------------------------------------------------------------------------------
+    def advance(self, now_s: float) -> None:
+        """Run every servo in 1 ms steps up to now_s, applying due faults and recording positions."""
+        with self.lock:
+            while self.time_s + STEP_S <= now_s + 1e-12:
+                self.time_s += STEP_S
+                self.faults.apply_due(self.bus, self.time_s)
+                for servo in self.bus.servos.values():
+                    servo.advance(self.time_s)
+                if self.recorder is not None:
+                    self.recorder.sample(self.time_s, self.bus)
+
+    # ---- bytes in, replies out --------------------------------------------------------------------
+    def receive(self, data: bytes, now_s: float) -> list[tuple[float, bytes]]:
+        """Handle bytes from the controller; returns (ready time s, bytes) of every reply, in order."""
+        with self.lock:
+            out: list[tuple[float, bytes]] = []
+            for packet in self.parser.feed(data, now_s):
+                arrived = now_s + (self._wire(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
+                self.advance(arrived)
+                if self.recorder is not None:
+                    self.recorder.instruction(arrived, packet)
+                listening = self._listening()
+                self.bus.servos, hidden = listening, {k: v for k, v in self.bus.servos.items() if k not in listening}
+                try:
+                    replies = self.bus.handle(packet, arrived)
+                finally:
+                    self.bus.servos = {**self.bus.servos, **hidden}
+                ready = arrived
+                for reply in replies:
+                    data_out = self.faults.disturb(reply.data, self._random)
+                    if data_out is None:
+                        continue
+                    if self.wire_time and reply.servo is not None:
+                        ready += reply.servo.get("return_delay_time") * RETURN_DELAY_UNIT_S
+                        ready += self._wire(len(data_out), self._baud_of(reply.servo))
+                    out.append((ready, data_out))
+            return out
+
+    def _listening(self) -> dict[int, SimServo]:
+        """The servos that hear the controller: not silenced by a fault, and at the controller's baud rate."""
+        return {
+            sid: s for sid, s in self.bus.servos.items()
+            if not self.faults.is_silent(sid, self.time_s)
+            and (self.client_baud is None or BAUD_BY_INDEX.get(s.get("baud_rate")) == self.client_baud)
+        }
+
+    def _baud_of(self, servo: SimServo | None) -> int:
+        if servo is not None:
+            return BAUD_BY_INDEX.get(servo.get("baud_rate"), 57600)
+        return self.client_baud or next((BAUD_BY_INDEX[s.get("baud_rate")] for s in self.bus.servos.values()), 57600)
+
+    @staticmethod
+    def _wire(n_bytes: int, baud: int) -> float:
+        return n_bytes * BITS_PER_BYTE / baud
+
+
+def _sleep_until(deadline: float, clock: Callable[[], float]) -> None:
+    while True:
+        remaining = deadline - clock()
+        if remaining <= 0:
+            return
+        time.sleep(remaining - 0.0005 if remaining > 0.002 else 0)
+
+
+class PtyServer:
+    """Serve a SimulatedBus on a pseudo-terminal in a background thread."""
+
+    def __init__(self, sim: SimulatedBus, clock: Callable[[], float] = time.monotonic) -> None:
+        self.sim, self.clock = sim, clock
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self._stop = threading.Event()
+        self._start = clock()
+        self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
+
+    def start(self) -> PtyServer:
+        self._thread.start()
+        return self
+
+    def now(self) -> float:
+        return self.clock() - self._start
+
+    def _client_baud(self) -> int | None:
+        try:
+            return _TERMIOS_BAUDS.get(termios.tcgetattr(self.slave)[5])
+        except termios.error:
+            return None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self.master], [], [], 0.001)
+            now = self.now()
+            if not ready:
+                self.sim.advance(now)
+                continue
+            try:
+                data = os.read(self.master, 4096)
+            except OSError:
+                break
+            self.sim.client_baud = self._client_baud()
+            for ready_s, reply in self.sim.receive(data, now):
+                _sleep_until(self._start + ready_s, self.clock)
+                os.write(self.master, reply)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def __enter__(self) -> PtyServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+class LoopbackSerial:
+    """A pyserial-like port wired to a SimulatedBus in this process (for platforms without ptys).
+
+    Give it to the SDK with `attach(port_handler)`. Replies become readable at their wire-time instant.
+    """
+
+    def __init__(self, sim: SimulatedBus, baudrate: int = 1_000_000, clock: Callable[[], float] = time.monotonic):
+        self.sim, self.baudrate, self.clock = sim, baudrate, clock
+        self._start = clock()
+        self._pending: list[tuple[float, bytes]] = []
+        self.is_open = True
+        self.timeout = 0
+
+    def _now(self) -> float:
+        return self.clock() - self._start
+
+    def write(self, data: bytes) -> int:
+        self.sim.client_baud = self.baudrate
+        self._pending.extend(self.sim.receive(bytes(data), self._now()))
+        return len(data)
+
+    def read(self, size: int = 1) -> bytes:
+        now = self._now()
+        self.sim.advance(now)
+        out = bytearray()
+        while self._pending and self._pending[0][0] <= now and len(out) < size:
+            ready, chunk = self._pending[0]
+            take = chunk[: size - len(out)]
+            out += take
+            rest = chunk[len(take) :]
+            if rest:
+                self._pending[0] = (ready, rest)
+            else:
+                self._pending.pop(0)
+        return bytes(out)
+
+    @property
+    def in_waiting(self) -> int:
+        now = self._now()
+        return sum(len(c) for t, c in self._pending if t <= now)
+
+    def reset_input_buffer(self) -> None:
+        now = self._now()
+        self._pending = [(t, c) for t, c in self._pending if t > now]
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        self.is_open = False
+
+    def attach(self, port_handler) -> None:
+        """Make a dynamixel-sdk PortHandler use this port (instead of opening a device)."""
+        port_handler.ser = self
+        port_handler.is_open = True
+        port_handler.baudrate = self.baudrate
+        port_handler.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0

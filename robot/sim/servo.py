@@ -1,0 +1,312 @@
+"""One simulated X-series servo: its control table, access rules, profile generator and motor dynamics.
+
+Time advances in steps of `STEP_S` (1 ms) through `advance(now_s)`. Units inside: ticks and seconds.
+- Profile generator (e-manual "Profile Velocity / Acceleration"): Profile Velocity 0 = step; Profile
+  Acceleration 0 = rectangular; otherwise trapezoidal (triangular when the move is too short).
+  Velocity-based: PV in 0.229 rpm, PA in 214.577 rev/min² (so t1 = 64·PV/PA ms). Time-based (Drive
+  Mode bit 2): PV = total time t3 in ms, PA = acceleration time t1 in ms, clamped to t3/2; the peak
+  speed is Δ/(t3 − t1). A new goal mid-move starts the new profile from the current velocity. Its
+  output is Position/Velocity Trajectory.
+- The motor follows the trajectory with a first-order lag (`MOTOR_LAG_S`) and never faster than the
+  model's no-load speed.
+- Bus Watchdog, Hardware Error Status with Shutdown, the Alert flag, a temperature that rises with
+  effort, Realtime Tick, Moving and Moving Status.
+"""
+
+from __future__ import annotations
+
+import math
+
+from robot.dynamixel.models import TICKS_PER_REV, ServoModel
+from robot.sim import protocol as p
+from robot.sim.control_table import ModelTable
+
+STEP_S = 0.001
+MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
+RPM_UNIT = 0.229  # Velocity Limit / Profile Velocity / Present Velocity unit, rpm
+ACCEL_UNIT = 214.577  # Profile Acceleration unit, rev/min²
+WATCHDOG_UNIT_S = 0.020
+WATCHDOG_TRIPPED = 0xFF
+AMBIENT_C = 25.0
+HEAT_PER_EFFORT_C_S = 0.5  # °C/s at full effort (about +60 °C at equilibrium)
+COOLING_S = 120.0  # thermal time constant
+IN_POSITION_TICKS = 2
+FOLLOWING_ERROR_TICKS = 128
+
+VOLTAGE_ERROR, OVERHEATING, ENCODER_ERROR, ELECTRICAL_SHOCK, OVERLOAD = 0x01, 0x04, 0x08, 0x10, 0x20
+DRIVE_TIME_BASED = 0x04
+POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
+
+
+def ticks_per_s(velocity_units: float) -> float:
+    return velocity_units * RPM_UNIT * TICKS_PER_REV / 60.0
+
+
+def ticks_per_s2(accel_units: float) -> float:
+    return accel_units * ACCEL_UNIT * TICKS_PER_REV / 3600.0
+
+
+class SimServo:
+    """A servo with a control table in memory and physics behind it."""
+
+    def __init__(self, table: ModelTable, spec: ServoModel, servo_id: int, position_ticks: float = 2048.0,
+                 baud_index: int = 1) -> None:
+        self.table, self.spec = table, spec
+        self.memory = bytearray(table.size)
+        self._defaults()
+        self.set("id", servo_id)
+        self.set("baud_rate", baud_index)
+        self.motor = float(position_ticks)  # true shaft position, ticks
+        self.motor_velocity = 0.0  # ticks/s
+        self.traj = float(position_ticks)
+        self.traj_velocity = 0.0
+        self.goal = float(position_ticks)
+        self.move_speed = math.inf  # ticks/s of the current profile
+        self.move_accel = math.inf  # ticks/s²
+        self.profile_type = 0  # Moving Status bits 4–5
+        self.temperature = AMBIENT_C
+        self.voltage_sag_01v = 0
+        self.time_s = 0.0
+        self.last_packet_s = 0.0
+        self.registered: tuple[int, bytes] | None = None
+        self.hand_position: float | None = None  # torque off: someone moves the joint by hand
+        self._sync_present()
+
+    # ---- memory -------------------------------------------------------------------------------
+    def _defaults(self, keep_eeprom: bool = False, keep: tuple[str, ...] = ()) -> None:
+        saved = {name: self.get(name) for name in keep}
+        for item in self.table.items:
+            if keep_eeprom and item.eeprom:
+                continue
+            self._store(item.address, item.size, item.default, item.signed)
+        self._store(144, 2, self.table.nominal_voltage_01v)
+        for name, value in saved.items():
+            self.set(name, value)
+
+    def _store(self, address: int, size: int, value: int, signed: bool = False) -> None:
+        self.memory[address : address + size] = int(value).to_bytes(size, "little", signed=signed)
+
+    def get(self, name: str) -> int:
+        item = self.table.item(name)
+        return int.from_bytes(self.memory[item.address : item.address + item.size], "little", signed=item.signed)
+
+    def set(self, name: str, value: int) -> None:
+        item = self.table.item(name)
+        self._store(item.address, item.size, value, item.signed)
+
+    @property
+    def servo_id(self) -> int:
+        return self.get("id")
+
+    @property
+    def torque(self) -> bool:
+        return self.get("torque_enable") == 1
+
+    @property
+    def hardware_error(self) -> int:
+        return self.get("hardware_error_status")
+
+    def status_error(self, error: int = 0) -> int:
+        """The ERR byte of a reply: the error number, plus the Alert flag while a hardware error stands."""
+        return error | (p.ALERT if self.hardware_error else 0)
+
+    # ---- instructions ---------------------------------------------------------------------------
+    def read(self, address: int, length: int) -> tuple[int, bytes]:
+        if length < 1 or address < 0 or address + length > len(self.memory):
+            return p.ACCESS, b""
+        return 0, bytes(self.memory[address : address + length])
+
+    def check_write(self, address: int, data: bytes) -> int:
+        """The error a write would get (0 if it is allowed), without applying it."""
+        end = address + len(data)
+        if not data or address < 0 or end > len(self.memory):
+            return p.ACCESS
+        position = address
+        while position < end:
+            item = self.table.at(position)
+            if item is None:
+                covering = [i for i in self.table.items if i.address < position < i.address + i.size]
+                return p.DATA_LENGTH if covering else p.ACCESS
+            if position + item.size > end:
+                return p.DATA_LENGTH
+            if not item.writable or (item.eeprom and self.torque):
+                return p.ACCESS
+            value = int.from_bytes(data[position - address : position - address + item.size], "little",
+                                   signed=item.signed)
+            if not item.low <= value <= item.high:
+                return p.DATA_RANGE
+            if item.name == "operating_mode" and value not in self.table.operating_modes:
+                return p.DATA_RANGE
+            tripped = self.get("bus_watchdog") == WATCHDOG_TRIPPED
+            if item.name in ("goal_position", "goal_velocity", "goal_pwm") and tripped:
+                return p.DATA_RANGE
+            if item.name == "goal_position" and self.get("operating_mode") == POSITION_MODE and not (
+                self.get("min_position_limit") <= value <= self.get("max_position_limit")
+            ):
+                return p.DATA_LIMIT
+            if item.name == "torque_enable" and value == 1 and self.hardware_error & self.get("shutdown"):
+                return p.RESULT_FAIL
+            position += item.size
+        return 0
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write (all or nothing); returns the error number (0 = done)."""
+        error = self.check_write(address, data)
+        if error:
+            return error
+        before_torque = self.torque
+        self.memory[address : address + len(data)] = data
+        touched = {i.name for i in self.table.items if address <= i.address < address + len(data)}
+        if "torque_enable" in touched and self.torque and not before_torque:
+            self.goal = self.traj = self.motor  # torque on holds where the joint is
+            self.traj_velocity = 0.0
+            self.set("goal_position", round(self.motor))
+            self.last_packet_s = self.time_s
+        if "goal_position" in touched:
+            self._start_profile(self.get("goal_position"))
+        self._sync_present()
+        return 0
+
+    def reboot(self) -> None:
+        """RAM back to defaults (EEPROM kept), errors cleared, torque off; the shaft stays where it is."""
+        self._defaults(keep_eeprom=True)
+        self.goal = self.traj = self.motor
+        self.traj_velocity = 0.0
+        self.registered = None
+        self._sync_present()
+
+    def factory_reset(self, mode: int) -> int:
+        """0xFF: everything; 0x01: all but ID; 0x02: all but ID and baud rate."""
+        if mode not in (0x01, 0x02, 0xFF):
+            return p.DATA_RANGE
+        keep = {0xFF: (), 0x01: ("id",), 0x02: ("id", "baud_rate")}[mode]
+        self._defaults(keep=keep)
+        self.reboot()
+        return 0
+
+    def clear_multi_turn(self) -> int:
+        if self.motor_velocity != 0.0 or self.traj != self.goal:
+            return p.RESULT_FAIL
+        turns = math.floor(self.motor / TICKS_PER_REV)
+        for attr in ("motor", "traj", "goal"):
+            setattr(self, attr, getattr(self, attr) - turns * TICKS_PER_REV)
+        self._sync_present()
+        return 0
+
+    def heard(self) -> None:
+        """An instruction packet reached this servo (for the Bus Watchdog)."""
+        self.last_packet_s = self.time_s
+
+    # ---- profile generator -----------------------------------------------------------------------
+    def _start_profile(self, goal: float) -> None:
+        self.goal = float(goal)
+        pv, pa = self.get("profile_velocity"), self.get("profile_acceleration")
+        distance = abs(self.goal - self.traj)
+        if pv == 0:
+            self.move_speed, self.move_accel, self.profile_type = math.inf, math.inf, 0b00
+            return
+        if self.get("drive_mode") & DRIVE_TIME_BASED:
+            total_s, accel_s = pv / 1000.0, min(pa, pv / 2) / 1000.0
+            self.move_speed = distance / max(total_s - accel_s, 1e-6)
+            self.move_accel = self.move_speed / accel_s if accel_s > 0 else math.inf
+        else:
+            self.move_speed = ticks_per_s(pv)
+            self.move_accel = ticks_per_s2(pa) if pa > 0 else math.inf
+        if math.isinf(self.move_accel):
+            self.profile_type = 0b01
+        else:
+            self.profile_type = 0b11 if distance >= self.move_speed**2 / self.move_accel else 0b10
+
+    def _profile_step(self, dt: float) -> None:
+        """One step of the trajectory toward the goal: accelerate, cruise, brake — exact for a trapezoid
+        (velocity integrated by the trapezoid rule; braking solved for the distance left)."""
+        remaining = self.goal - self.traj
+        if math.isinf(self.move_speed):  # step: the trajectory jumps to the goal
+            self.traj, self.traj_velocity = self.goal, 0.0
+            return
+        if abs(remaining) < 1e-9 and abs(self.traj_velocity) < 1e-9:
+            self.traj, self.traj_velocity = self.goal, 0.0
+            return
+        direction = math.copysign(1.0, remaining)
+        distance, speed = abs(remaining), direction * self.traj_velocity  # speed along the move
+        if math.isinf(self.move_accel):  # rectangular: full speed at once, stop at the goal
+            step = min(self.move_speed, distance / dt)
+            self.traj += direction * step * dt
+            self.traj_velocity = direction * step if self.traj != self.goal else 0.0
+            return
+        accel = self.move_accel
+        # The fastest next speed from which braking at `accel` still stops exactly at the goal.
+        brake = accel * (-dt / 2 + math.sqrt(max(dt * dt / 4 - 2 * (speed * dt / 2 - distance) / accel, 0.0)))
+        following = max(min(self.move_speed, speed + accel * dt, brake), speed - accel * dt)
+        moved = (speed + following) / 2 * dt
+        if moved >= distance or (following <= 0 and distance < 0.5):
+            self.traj, self.traj_velocity = self.goal, 0.0
+        else:
+            self.traj += direction * moved
+            self.traj_velocity = direction * following
+
+    # ---- physics --------------------------------------------------------------------------------
+    def advance(self, now_s: float) -> None:
+        """Run the servo in 1 ms steps up to `now_s`."""
+        while self.time_s + STEP_S <= now_s + 1e-12:
+            self.time_s += STEP_S
+            self._step(STEP_S)
+        self._sync_present()
+
+    def _step(self, dt: float) -> None:
+        watchdog = self.get("bus_watchdog")
+        silent_s = self.time_s - self.last_packet_s
+        if self.torque and 0 < watchdog < WATCHDOG_TRIPPED and silent_s > watchdog * WATCHDOG_UNIT_S:
+            self.goal, self.traj_velocity = self.traj, 0.0  # stop where the profile is
+            self.set("profile_velocity", 0)
+            self.set("profile_acceleration", 0)
+            self.set("bus_watchdog", WATCHDOG_TRIPPED)
+        before = self.motor_velocity
+        if self.torque:
+            self._profile_step(dt)
+            error = self.traj - self.motor
+            limit = self.spec.no_load_ticks_per_s * self._voltage_factor()
+            velocity = max(-limit, min(limit, error / MOTOR_LAG_S))
+        else:
+            self.traj, self.traj_velocity, self.goal = self.motor, 0.0, self.motor
+            velocity = 0.0 if self.hand_position is None else (self.hand_position - self.motor) / dt
+        self.motor += velocity * dt
+        self.motor_velocity = velocity
+        effort = min(1.0, abs(velocity - before) / dt / 2e5 + abs(velocity) / 2e4) if self.torque else 0.0
+        self.temperature += (HEAT_PER_EFFORT_C_S * effort - (self.temperature - AMBIENT_C) / COOLING_S) * dt
+        if self.temperature >= self.get("temperature_limit"):
+            self.raise_hardware_error(OVERHEATING)
+        voltage = self.table.nominal_voltage_01v - self.voltage_sag_01v
+        if not self.get("min_voltage_limit") <= voltage <= self.get("max_voltage_limit"):
+            self.raise_hardware_error(VOLTAGE_ERROR)
+        self._load = effort
+
+    def _voltage_factor(self) -> float:
+        return max(0.0, (self.table.nominal_voltage_01v - self.voltage_sag_01v) / self.table.nominal_voltage_01v)
+
+    def raise_hardware_error(self, bit: int) -> None:
+        """Set a Hardware Error Status bit; one in the Shutdown mask cuts the torque until a reboot."""
+        self.set("hardware_error_status", self.hardware_error | bit)
+        if bit & self.get("shutdown"):
+            self.set("torque_enable", 0)
+
+    def _sync_present(self) -> None:
+        offset = self.get("homing_offset")
+        present = round(self.motor) + offset
+        self.set("present_position", present)
+        self.set("present_velocity", round(self.motor_velocity * 60.0 / TICKS_PER_REV / RPM_UNIT))
+        self.set("position_trajectory", round(self.traj) + offset)
+        self.set("velocity_trajectory", round(self.traj_velocity * 60.0 / TICKS_PER_REV / RPM_UNIT))
+        self.set("realtime_tick", int(self.time_s * 1000) % 32768)
+        self.set("present_temperature", max(0, min(255, round(self.temperature))))
+        self.set("present_input_voltage", self.table.nominal_voltage_01v - self.voltage_sag_01v)
+        sign = 1 if self.motor_velocity >= 0 else -1
+        load = max(-1000, min(1000, round(1000 * getattr(self, "_load", 0.0) * sign)))
+        self._store(126, 2, load, signed=True)
+        moving_threshold = ticks_per_s(self.get("moving_threshold"))
+        profiling = self.torque and (self.traj != self.goal or self.traj_velocity != 0.0)
+        self.set("moving", int(profiling or abs(self.motor_velocity) > moving_threshold))
+        status = (int(abs(self.goal - self.motor) <= IN_POSITION_TICKS) | (0x02 if profiling else 0)
+                  | (0x08 if abs(self.traj - self.motor) > FOLLOWING_ERROR_TICKS else 0) | (self.profile_type << 4))
+        self.set("moving_status", status)
+        self.set("registered_instruction", int(self.registered is not None))
