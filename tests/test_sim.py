@@ -118,7 +118,7 @@ def test_stuffed_values_both_ways(bus):
     # Indirect Data 1–3 are plain bytes: write FF FF FD with a properly stuffed instruction...
     raw = p.build_packet(1, p.WRITE, bytes([224, 0, 0xFF, 0xFF, 0xFD]))
     assert b"\xff\xff\xfd\xfd" in raw
-    replies = sim.receive(raw, 1.0)
+    replies = sim.receive(raw, sim.time_s)  # on the server's clock, so the wire is free again at once
     assert replies[0][1][8] == 0
     # ... and read them back through the SDK, which must unstuff the reply.
     data, result, error = ph.readTxRx(port, 1, 224, 3)
@@ -363,3 +363,30 @@ def test_temperature_rises_with_effort():
         sim.receive(p.build_packet(1, p.WRITE, bytes([GOAL, 0]) + goal.to_bytes(4, "little")), sim.time_s)
         sim.advance(sim.time_s + 0.5)
     assert servo.temperature > 26.0 and servo.get("present_temperature") >= 26
+
+
+def test_sim_command_serves_the_rig_to_the_sdk(tmp_path):
+    import subprocess
+
+    record = tmp_path / "session.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--rig", "arm-torso-4", "--duration", "3",
+                             "--record", str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        proc.stdout.readline()
+        path = proc.stdout.readline().split("port: ")[1].strip()
+        port = PortHandler(path)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        ph = PacketHandler(2.0)
+        assert [ph.ping(port, i)[0] for i in (1, 2, 3, 4)] == [1060] * 4
+        port.closePort()
+    finally:
+        out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0 and "recorded" in out
+    assert len(decode_instructions(load_recording(record))) >= 4
+
+
+def test_sim_command_bad_faults(capsys):
+    from robot.cli import main
+
+    assert main(["sim", "--faults", "melt=3"]) == 2
+    assert "unknown fault 'melt'" in capsys.readouterr().err

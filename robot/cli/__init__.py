@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
-from robot.cli import demo, motion, music, rig, segment
+from robot.cli import demo, motion, music, rig, segment, sim
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, music, segment, motion, rig)
+COMMAND_GROUPS = (demo, music, segment, motion, rig, sim)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,8 +2,9 @@
 fault injection and recording.
 
 `SimulatedBus.receive(data, now_s)` is the core: bytes from the controller in, status packets out, each
-with the time its last byte would leave a real servo — the instruction's own wire time, then per reply
-the servo's Return Delay Time and the reply's wire time at the servo's baud rate (10 bits per byte).
+with the time its last byte would leave a real servo — the instruction's own wire time (starting when
+the wire is free: one packet at a time), then per reply the servo's Return Delay Time and the reply's
+wire time at the servo's baud rate (10 bits per byte).
 `serve_pty()` runs that on a pty in a thread (the SDK opens the slave path like /dev/ttyUSB0);
 `LoopbackSerial` is the same for platforms without ptys.
 """
@@ -51,6 +52,7 @@ class SimulatedBus:
         self.time_s = 0.0
         self.client_baud: int | None = None  # the controller's baud rate, when the transport knows it
         self.lock = threading.RLock()
+        self._wire_free_s = 0.0  # the bus is one wire: nothing starts before what is on it has ended
 
     @classmethod
     def from_servos(cls, specs: list[tuple[int, str, float]], baud: int = 1_000_000, **kwargs) -> SimulatedBus:
@@ -78,7 +80,8 @@ class SimulatedBus:
         with self.lock:
             out: list[tuple[float, bytes]] = []
             for packet in self.parser.feed(data, now_s):
-                arrived = now_s + (self._wire(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
+                start = max(now_s, self._wire_free_s) if self.wire_time else now_s
+                arrived = start + (self._wire(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
                 self.advance(arrived)
                 if self.recorder is not None:
                     self.recorder.instruction(arrived, packet)
@@ -97,6 +100,7 @@ class SimulatedBus:
                         ready += reply.servo.get("return_delay_time") * RETURN_DELAY_UNIT_S
                         ready += self._wire(len(data_out), self._baud_of(reply.servo))
                     out.append((ready, data_out))
+                self._wire_free_s = ready
             return out
 
     def _listening(self) -> dict[int, SimServo]:

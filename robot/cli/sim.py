@@ -1,0 +1,45 @@
+"""`midi-dancer sim`: serve a rig's servos on a pseudo-terminal, as if it were /dev/ttyUSB0."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from robot.cli.rig import add_rig_option
+from robot.rig import load_rig
+from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("sim", help="simulated servos of a rig on a pseudo-terminal (prints its path)")
+    add_rig_option(parser)
+    parser.add_argument("--faults", metavar="SPEC|FILE.toml",
+                        help="faults to inject, e.g. drop=0.01,corrupt=0.005,silent=2@5.0,overload=1@4 "
+                             "(see docs/simulator.md)")
+    parser.add_argument("--record", metavar="FILE.npz", help="record every instruction and 1 kHz positions")
+    parser.add_argument("--no-wire-time", action="store_true", help="answer at once (no baud-rate timing)")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    parser.set_defaults(handler=run_sim)
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    rig = load_rig(args.rig)
+    recorder = Recorder() if args.record else None
+    sim = simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder, wire_time=not args.no_wire_time)
+    server = PtyServer(sim).start()
+    ids = ", ".join(f"{j.servo_id} {j.model.name}" for j in rig.joints)
+    print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}) at {rig.baud} baud")
+    print(f"port: {server.path}", flush=True)
+    print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
+    try:
+        end = None if args.duration is None else time.monotonic() + args.duration
+        while end is None or time.monotonic() < end:
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+        if recorder is not None:
+            print(f"recorded {len(recorder.instructions)} instructions to {recorder.save(args.record)}")
+    return 0
