@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/segment.py
 	$(BIN)/python bench/plan.py
 	$(BIN)/python bench/retarget.py
+	$(BIN)/python bench/simbus.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
