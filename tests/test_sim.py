@@ -390,3 +390,17 @@ def test_sim_command_bad_faults(capsys):
 
     assert main(["sim", "--faults", "melt=3"]) == 2
     assert "unknown fault 'melt'" in capsys.readouterr().err
+
+
+def test_fast_bulk_read_and_clear_by_raw_packets():
+    sim = SimulatedBus.from_servos(CHAIN, wire_time=False)
+    params = bytes([1]) + PRESENT.to_bytes(2, "little") + (4).to_bytes(2, "little") + bytes([3, 146, 0, 1, 0])
+    (_, reply), = sim.receive(p.build_packet(p.BROADCAST_ID, p.FAST_BULK_READ, params), 0.0)
+    assert reply[4] == p.BROADCAST_ID and reply[7] == p.STATUS
+    # ERR ID DATA CRC per servo; the last CRC is the packet's CRC.
+    assert reply[8:10] == bytes([0, 1]) and int.from_bytes(reply[10:14], "little") == 2048
+    assert reply[16:18] == bytes([0, 3]) and reply[18] == 25
+    assert p.crc16(reply[:-2]) == int.from_bytes(reply[-2:], "little")
+    assert p.crc16(reply[:14]) == int.from_bytes(reply[14:16], "little")
+    clear = p.build_packet(1, p.CLEAR, bytes([0x01, 0x44, 0x58, 0x4C, 0x22]))
+    assert sim.receive(clear, 0.1)[0][1][8] == 0

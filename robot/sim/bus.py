@@ -101,30 +101,37 @@ class SimBus:
                 replies.append(self._status(servo, error, reply_id=addressed_as, level=level))
         return replies
 
-    def _reg_write(self, packet: p.Packet) -> list[Reply | None]:
-        address, data = _word(packet.params, 0), packet.params[2:]
+    def _each(self, packet: p.Packet, apply) -> list[Reply | None]:
+        """Apply `apply(servo) -> error` to every addressed servo; status replies unless broadcast."""
         replies = []
         for servo in self._addressed(packet):
-            error = servo.check_write(address, data)
-            if not error:
-                servo.registered = (address, bytes(data))
-                servo.set("registered_instruction", 1)
+            error = apply(servo)
             if packet.servo_id != p.BROADCAST_ID:
                 replies.append(self._status(servo, error))
         return replies
 
+    def _reg_write(self, packet: p.Packet) -> list[Reply | None]:
+        address, data = _word(packet.params, 0), bytes(packet.params[2:])
+
+        def register(servo: SimServo) -> int:
+            error = servo.check_write(address, data)
+            if not error:
+                servo.registered = (address, data)
+                servo.set("registered_instruction", 1)
+            return error
+
+        return self._each(packet, register)
+
     def _action(self, packet: p.Packet) -> list[Reply | None]:
-        replies = []
-        for servo in self._addressed(packet):
+        def act(servo: SimServo) -> int:
             if servo.registered is None:
-                error = p.INSTRUCTION_ERROR
-            else:
-                error = servo.write(*servo.registered)
-                servo.registered = None
-                servo.set("registered_instruction", 0)
-            if packet.servo_id != p.BROADCAST_ID:
-                replies.append(self._status(servo, error))
-        return replies
+                return p.INSTRUCTION_ERROR
+            error = servo.write(*servo.registered)
+            servo.registered = None
+            servo.set("registered_instruction", 0)
+            return error
+
+        return self._each(packet, act)
 
     def _reboot(self, packet: p.Packet) -> list[Reply | None]:
         replies = []
@@ -146,33 +153,30 @@ class SimBus:
         return replies
 
     def _clear(self, packet: p.Packet) -> list[Reply | None]:
-        replies = []
-        for servo in self._addressed(packet):
-            ok = packet.params[:5] == bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
-            error = servo.clear_multi_turn() if ok else p.DATA_RANGE
-            if packet.servo_id != p.BROADCAST_ID:
-                replies.append(self._status(servo, error))
-        return replies
+        ok = packet.params[:5] == bytes([0x01, 0x44, 0x58, 0x4C, 0x22])
+        return self._each(packet, lambda servo: servo.clear_multi_turn() if ok else p.DATA_RANGE)
 
-    def _sync_read(self, packet: p.Packet) -> list[Reply | None]:
-        address, length = _word(packet.params, 0), _word(packet.params, 2)
-        replies = []
-        for servo_id in packet.params[4:]:
+    def _reads(self, packet: p.Packet, bulk: bool) -> list[tuple[SimServo, int, bytes, int]]:
+        """(servo, error, data, length) for each servo a sync or bulk read asks, in the packet's order."""
+        params, out = packet.params, []
+        if bulk:
+            requests = [(params[k], _word(params, k + 1), _word(params, k + 3)) for k in range(0, len(params) - 4, 5)]
+        else:
+            address, length = _word(params, 0), _word(params, 2)
+            requests = [(servo_id, address, length) for servo_id in params[4:]]
+        for servo_id, address, length in requests:
             servo = self.servos.get(servo_id)
             if servo is not None:
                 error, data = servo.read(address, length)
-                replies.append(self._status(servo, error, data, read=True))
-        return replies
+                out.append((servo, error, data, length))
+        return out
 
-    def _fast_sync_read(self, packet: p.Packet) -> list[Reply | None]:
-        address, length = _word(packet.params, 0), _word(packet.params, 2)
-        parts = []
-        for servo_id in packet.params[4:]:
-            servo = self.servos.get(servo_id)
-            if servo is None or servo.get("status_return_level") == 0:
-                continue
-            error, data = servo.read(address, length)
-            parts.append((servo, servo.status_error(error), data if not error else bytes(length)))
+    def _plain_read(self, packet: p.Packet, bulk: bool) -> list[Reply | None]:
+        return [self._status(s, error, data, read=True) for s, error, data, _ in self._reads(packet, bulk)]
+
+    def _fast_read(self, packet: p.Packet, bulk: bool) -> list[Reply | None]:
+        parts = [(s, s.status_error(error), data if not error else bytes(length))
+                 for s, error, data, length in self._reads(packet, bulk) if s.get("status_return_level") > 0]
         return [_fast_reply(parts)] if parts else []
 
     def _sync_write(self, packet: p.Packet) -> list[Reply | None]:
@@ -183,26 +187,6 @@ class SimBus:
             if servo is not None:
                 servo.write(address, block[start + 1 : start + 1 + length])
         return []
-
-    def _bulk_read(self, packet: p.Packet) -> list[Reply | None]:
-        replies = []
-        for start in range(0, len(packet.params) - 4, 5):
-            servo = self.servos.get(packet.params[start])
-            if servo is not None:
-                address, length = _word(packet.params, start + 1), _word(packet.params, start + 3)
-                error, data = servo.read(address, length)
-                replies.append(self._status(servo, error, data, read=True))
-        return replies
-
-    def _fast_bulk_read(self, packet: p.Packet) -> list[Reply | None]:
-        parts = []
-        for start in range(0, len(packet.params) - 4, 5):
-            servo = self.servos.get(packet.params[start])
-            if servo is not None:
-                address, length = _word(packet.params, start + 1), _word(packet.params, start + 3)
-                error, data = servo.read(address, length)
-                parts.append((servo, servo.status_error(error), data if not error else bytes(length)))
-        return [_fast_reply(parts)] if parts else []
 
     def _bulk_write(self, packet: p.Packet) -> list[Reply | None]:
         params, position = packet.params, 0
@@ -234,7 +218,10 @@ def _fast_reply(parts: list[tuple[SimServo, int, bytes]]) -> Reply:
 _HANDLERS = {
     p.PING: SimBus._ping, p.READ: SimBus._read, p.WRITE: SimBus._write, p.REG_WRITE: SimBus._reg_write,
     p.ACTION: SimBus._action, p.REBOOT: SimBus._reboot, p.FACTORY_RESET: SimBus._factory_reset,
-    p.CLEAR: SimBus._clear, p.SYNC_READ: SimBus._sync_read, p.FAST_SYNC_READ: SimBus._fast_sync_read,
-    p.SYNC_WRITE: SimBus._sync_write, p.BULK_READ: SimBus._bulk_read, p.FAST_BULK_READ: SimBus._fast_bulk_read,
+    p.CLEAR: SimBus._clear, p.SYNC_WRITE: SimBus._sync_write,
+    p.SYNC_READ: lambda bus, packet: bus._plain_read(packet, bulk=False),
+    p.FAST_SYNC_READ: lambda bus, packet: bus._fast_read(packet, bulk=False),
+    p.BULK_READ: lambda bus, packet: bus._plain_read(packet, bulk=True),
+    p.FAST_BULK_READ: lambda bus, packet: bus._fast_read(packet, bulk=True),
     p.BULK_WRITE: SimBus._bulk_write,
 }
