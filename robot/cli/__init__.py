@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
-from robot.cli import demo, motion, music, rig, segment, sim
+from robot.cli import demo, motion, music, perform, rig, segment, sim
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, music, segment, motion, rig, sim)
+COMMAND_GROUPS = (demo, music, segment, motion, rig, sim, perform)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,7 +36,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.handler(args) or EXIT_OK)
     except MidiDancerError as error:
         print(f"midi-dancer: error: {error}", file=sys.stderr)
-        return EXIT_USER_ERROR
+        return getattr(error, "exit_code", EXIT_USER_ERROR)
     except KeyboardInterrupt:
         print("midi-dancer: interrupted", file=sys.stderr)
         return 130

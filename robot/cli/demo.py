@@ -1,7 +1,7 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
 It grows as the product grows; today it shows the music model of the bundled song, its segments, and
-the motion plan (with a picture).
+the motion plan (with a picture) and a dry run on the simulated bus.
 """
 
 from __future__ import annotations
@@ -60,4 +60,12 @@ def run_demo(args: argparse.Namespace) -> int:
 
     picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
     print(f"Wrist paths and channels: {picture}")
-    return 0
+    print()
+    print("Dry run on the simulated bus (rig upper-body-8, no hardware):", flush=True)
+    from robot.cli import build_parser
+
+    report = args.output_dir / "perform-report.json"
+    perform_args = build_parser().parse_args(["perform", "--sim", "--quiet", "--report", str(report)])
+    status = perform_args.handler(perform_args)
+    print(f"Full report: {report}")
+    return status

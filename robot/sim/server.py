@@ -139,6 +139,7 @@ class PtyServer:
         self.path = os.ttyname(self.slave)
         self._stop = threading.Event()
         self._start = clock()
+        self.started_at = self._start  # the clock reading at simulated time 0
         self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
 
     def start(self) -> PtyServer:

@@ -212,7 +212,9 @@ class SimServo:
         else:
             self.move_speed = ticks_per_s(pv)
             self.move_accel = ticks_per_s2(pa) if pa > 0 else math.inf
-        if math.isinf(self.move_accel):
+        if self.move_speed <= 0 or self.move_accel <= 0:  # nothing to move (a time-based goal it is already at)
+            self.move_speed, self.move_accel, self.profile_type = math.inf, math.inf, 0b00
+        elif math.isinf(self.move_accel):
             self.profile_type = 0b01
         else:
             self.profile_type = 0b11 if distance >= self.move_speed**2 / self.move_accel else 0b10

@@ -1,0 +1,170 @@
+"""`midi-dancer perform` (the main job) and `midi-dancer ports`."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from planner.errors import MidiDancerError
+from planner.motion import plan_motion
+from planner.music import extract_melody, pick_tracks
+from planner.music.demo import demo_midi
+from robot.cli.common import add_song_command, song_from_args, style_from_args
+from robot.cli.rig import add_rig_option
+from robot.dynamixel.driver import DynamixelBus
+from robot.perform import PerformOptions, perform
+from robot.perform.analysis import beat_alignment, fidelity_deg, kinematic_beats, true_angles, wrist_speed
+from robot.perform.clock import DeadlineClock
+from robot.perform.music import MidiPlayer, midi_schedule, open_output, output_names
+from robot.retarget import retarget
+from robot.rig import load_rig
+from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = add_song_command(sub, "perform", "perform a song on the robot (or, with --sim, on the simulated bus)",
+                              run_perform, style=True, json=False)
+    add_rig_option(parser)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
+    where.add_argument("--sim", action="store_true", help="dry run: start the simulated bus and perform on it")
+    parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
+    parser.add_argument("--midi-out", metavar="NAME", help="MIDI output for the music (`midi-dancer ports`)")
+    parser.add_argument("--no-music", action="store_true", help="perform silently")
+    parser.add_argument("--audio-offset", type=float, default=0.0, metavar="MS", help="shift the music (ms)")
+    parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
+    parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
+    parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
+    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
+    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+
+    ports = sub.add_parser("ports", help="list MIDI output and input ports")
+    ports.set_defaults(handler=run_ports)
+
+
+def run_ports(args: argparse.Namespace) -> int:
+    import mido
+
+    try:
+        outputs, inputs = output_names(), list(mido.get_input_names())
+    except Exception as exc:  # rtmidi.SystemError without ALSA/JACK
+        raise MidiDancerError(f"no MIDI system available ({exc})") from None
+    print("outputs: " + (", ".join(outputs) or "none"))
+    print("inputs:  " + (", ".join(inputs) or "none"))
+    return 0
+
+
+def run_perform(args: argparse.Namespace) -> int:
+    if (args.faults or args.record) and not args.sim:
+        raise MidiDancerError("--faults and --record need --sim")
+    rig = load_rig(args.rig)
+    song = song_from_args(args)
+    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
+    plan = plan_motion(extract_melody(song, track, rhythm), style_from_args(args))
+    trajectory, retarget_report = retarget(plan, rig)
+    key_times = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    options = PerformOptions(streaming=args.stream or rig.streaming, latency_compensation=not args.no_latency,
+                             hold=args.hold, audio_offset_s=args.audio_offset / 1000.0)
+    music = None
+    if not args.no_music:
+        port = open_output(args.midi_out)
+        if port is not None:
+            import mido
+
+            midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
+            music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    server = recorder = None
+    if args.sim:
+        recorder = Recorder()  # the simulator's truth: for the report's fidelity and beats, and --record
+        server = PtyServer(simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder)).start()
+    bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
+    print(f"{song.source} → {rig.name} on {server.path + ' (simulated)' if server else bus.port.getPortName()}, "
+          f"{options.streaming} streaming at {rig.control_hz:g} Hz, {plan.duration_s:.1f} s", file=sys.stderr)
+    grid = song.grid
+    progress = None if args.quiet else _progress_printer(plan, grid)
+    try:
+        report = perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
+    finally:
+        if progress is not None:
+            print(file=sys.stderr)
+        with contextlib.suppress(Exception):
+            bus.close()
+        if server is not None:
+            server.stop()
+    result = {"source": song.source, "rig": rig.name, **report.as_dict(),
+              "retarget": {"limited_samples": retarget_report.limited_samples,
+                           "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
+    if server is not None and recorder is not None:
+        if args.record:
+            recorder.save(args.record)
+        result["simulated"] = _analyse(rig, trajectory, plan, recorder, report, server)
+    _print_report(result)
+    if args.report:
+        try:
+            Path(args.report).write_text(json.dumps(result, indent=2, default=float))
+        except OSError as exc:
+            raise MidiDancerError(f"{args.report}: cannot write ({exc.strerror or exc})") from None
+    return 0
+
+
+def _analyse(rig, trajectory, plan, recorder, report, server) -> dict:
+    """Fidelity and beat timing from the simulator's truth."""
+    data = {k: np.asarray(v) for k, v in (("t_s", recorder.times), ("ids", recorder.ids))}
+    rows = np.array(recorder.rows, dtype=object)
+    data["position_ticks"] = rows[:, :, 0].astype(np.float64)
+    start_sim = report.performance_start - server.started_at
+    t, angles, names = true_angles(rig, data, start_sim)
+    seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
+    out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity_deg(trajectory, t, angles, names).items()},
+           "bus_load": round(report.bytes_written * 10 / rig.baud / seconds, 4)}
+    if "right" in rig.arms:
+        inside = (t >= 0) & (t <= trajectory.times_s[-1])
+        motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
+        out["beats"] = {k: round(v, 4) for k, v in beat_alignment(plan.beat_times, motion).items()}
+    return out
+
+
+def _print_report(result: dict) -> None:
+    """A short summary on stdout (the whole report with --report FILE.json)."""
+    print(f"performed {result['source']} on {result['rig']}: {result['ended']}, {result['frames']} frames "
+          f"({result['streaming']}), overruns {result['overruns']}, jitter p50 {result['jitter_p50_ms']:.2f} ms "
+          f"p99 {result['jitter_p99_ms']:.2f} ms, comm errors {result['comm_errors']}, "
+          f"max temperature {max(result['max_temperature_c'].values(), default=0)} °C")
+    sim = result.get("simulated")
+    if sim:
+        worst = max(sim["fidelity_rms_deg"].items(), key=lambda kv: kv[1])
+        print(f"simulated truth: fidelity RMS worst {worst[1]:.2f}° ({worst[0]}), bus load {sim['bus_load']:.1%}")
+        if "beats" in sim:
+            b = sim["beats"]
+            print(f"beats: alignment score {b['bas_music']:.3f} (music beats) / {b['bas_motion']:.3f} (motion beats), "
+                  f"timing error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
+
+
+def _progress_printer(plan, grid):
+    segments = plan.keys.segment
+    state = {"last": -1.0}
+
+    def show(t: float, report) -> None:
+        if t - state["last"] < 0.5:
+            return
+        state["last"] = t
+        beat_index = int(np.searchsorted(grid.seconds, t, side="right")) - 1
+        bar = int(np.sum(grid.bar_seconds <= t))
+        key = int(np.searchsorted(plan.keys.times_s, t, side="right")) - 1
+        segment = int(segments[max(key, 0)]) + 1
+        health = "ok" if report.comm_errors == 0 else f"{report.comm_errors} comm errors"
+        print(f"\r{t:6.1f}/{plan.duration_s:.1f} s  bar {bar} beat {max(beat_index, 0) + 1}  "
+              f"segment {segment}/{len(plan.segmentation)}  bus {health}  ", end="", file=sys.stderr, flush=True)
+
+    return show

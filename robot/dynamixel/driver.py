@@ -1,0 +1,204 @@
+"""The bus driver on dynamixel-sdk: open, verify, configure, torque, sync write (limit-checked), sync read.
+
+Every user-facing failure is a `BusError` naming the port or the servo. Known SDK bugs
+(dynamixel-notes.md) are worked around: an outgoing packet whose params contain FF FF FD is sent with
+proper byte stuffing by this module (the SDK would send it unstuffed), and Fast Bulk Read is never used.
+"""
+
+from __future__ import annotations
+
+import errno
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
+
+from planner.errors import MidiDancerError
+from robot.dynamixel.models import BY_NUMBER, VELOCITY_UNIT_RPM
+from robot.rig import Joint, Rig
+from robot.sim import protocol as wire
+
+# Control table addresses (X-series, Protocol 2.0)
+RETURN_DELAY, DRIVE_MODE, OPERATING_MODE = 9, 10, 11
+VELOCITY_LIMIT, MAX_POSITION, MIN_POSITION = 44, 48, 52
+TORQUE_ENABLE, HARDWARE_ERROR, BUS_WATCHDOG = 64, 70, 98
+PROFILE_ACCELERATION, PROFILE_VELOCITY, GOAL_POSITION = 108, 112, 116
+PRESENT_POSITION, PRESENT_TEMPERATURE = 132, 146
+POSITION_MODE, TIME_BASED_PROFILE = 3, 0x04
+WATCHDOG_TRIPPED = 0xFF
+
+HARDWARE_ERRORS = {0x01: "input voltage error", 0x04: "overheating", 0x08: "motor encoder error",
+                   0x10: "electrical shock", 0x20: "overload"}
+
+
+class BusError(MidiDancerError):
+    """The bus or a servo failed in a way the user must know about."""
+
+
+class SafetyError(BusError):
+    """A value outside a joint's calibrated limits was about to be written (nothing was sent)."""
+
+
+def describe_hardware_error(bits: int) -> str:
+    return ", ".join(name for bit, name in HARDWARE_ERRORS.items() if bits & bit) or f"0x{bits:02X}"
+
+
+@dataclass
+class DynamixelBus:
+    """One open port with a rig's servos on it."""
+
+    port: PortHandler
+    packets: PacketHandler
+    rig: Rig
+    read_retries: int = 3
+    bytes_written: int = 0  # instruction bytes sent by sync writes (for the bus load)
+
+    # ---- opening --------------------------------------------------------------------------------
+    @classmethod
+    def open(cls, rig: Rig, port_name: str | None = None, port: PortHandler | None = None) -> DynamixelBus:
+        """Open the rig's port (or `port_name`, or an already prepared PortHandler) at the rig's baud rate."""
+        name = port_name or rig.port
+        if port is None:
+            port = PortHandler(name)
+            try:
+                opened = port.openPort() and port.setBaudRate(rig.baud)
+            except Exception as exc:  # pyserial raises SerialException (an OSError subclass, or wrapping one)
+                raise BusError(_explain_open_failure(name, exc)) from None
+            if not opened:
+                raise BusError(f"{name}: cannot open the port at {rig.baud} baud")
+        return cls(port, PacketHandler(2.0), rig)
+
+    def close(self) -> None:
+        self.port.closePort()
+
+    # ---- checks and configuration -------------------------------------------------------------------
+    def verify(self) -> None:
+        """Every joint's servo answers a ping with the model the rig names."""
+        for joint in self.rig.joints:
+            number, result, error = self.packets.ping(self.port, joint.servo_id)
+            if result != COMM_SUCCESS:
+                raise BusError(f"servo {joint.servo_id} ({joint.name}) does not answer on {self.port.getPortName()} "
+                               f"at {self.rig.baud} baud ({self.packets.getTxRxResult(result)})")
+            if number != joint.model.model_number:
+                found = BY_NUMBER[number].name if number in BY_NUMBER else f"model number {number}"
+                raise BusError(f"servo {joint.servo_id} ({joint.name}) is a {found}, the rig says {joint.model.name}")
+
+    def configure(self, profiled: bool) -> None:
+        """Torque off, then Return Delay Time 0, position mode, the profile kind, limits and speed limit."""
+        self.torque(False)
+        for joint in self.rig.joints:
+            low, high = joint.tick_limits()
+            velocity_limit = int(np.ceil(joint.max_velocity_dps / 6.0 / VELOCITY_UNIT_RPM))
+            for address, size, value in ((RETURN_DELAY, 1, 0), (OPERATING_MODE, 1, POSITION_MODE),
+                                         (DRIVE_MODE, 1, TIME_BASED_PROFILE if profiled else 0),
+                                         (MIN_POSITION, 4, low), (MAX_POSITION, 4, high),
+                                         (VELOCITY_LIMIT, 4, velocity_limit),
+                                         (PROFILE_ACCELERATION, 4, 0), (PROFILE_VELOCITY, 4, 0)):
+                self.write(joint, address, size, value)
+
+    def write(self, joint: Joint, address: int, size: int, value: int) -> None:
+        write = {1: self.packets.write1ByteTxRx, 2: self.packets.write2ByteTxRx, 4: self.packets.write4ByteTxRx}[size]
+        result, error = write(self.port, joint.servo_id, address, int(value))
+        if result != COMM_SUCCESS or error & 0x7F:
+            why = self.packets.getTxRxResult(result) if result != COMM_SUCCESS else self.packets.getRxPacketError(error)
+            raise BusError(f"servo {joint.servo_id} ({joint.name}): writing {value} at address {address} "
+                           f"failed ({why})")
+
+    def arm_watchdog(self, units_20ms: int) -> None:
+        """Bus Watchdog on every servo (0 disarms): it stops a servo that hears nothing for that long."""
+        self.sync_write_bytes(BUS_WATCHDOG, 1, [units_20ms] * len(self.rig.joints))
+
+    def torque(self, on: bool, joints: Sequence[Joint] | None = None) -> None:
+        joints = list(joints or self.rig.joints)
+        self.sync_write_bytes(TORQUE_ENABLE, 1, [int(on)] * len(joints), joints)
+
+    # ---- streaming ------------------------------------------------------------------------------------
+    def write_goals(self, ticks: Sequence[int], joints: Sequence[Joint] | None = None,
+                    profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:
+        """Sync-write Goal Position (and, with `profile`, Profile Acceleration and Velocity first), every
+        value checked against its joint's calibrated limits: a value outside them raises SafetyError and
+        nothing is sent."""
+        joints = list(joints or self.rig.joints)
+        for joint, tick in zip(joints, ticks, strict=True):
+            low, high = joint.tick_limits()
+            if not low <= int(tick) <= high:
+                raise SafetyError(f"servo {joint.servo_id} ({joint.name}): goal {int(tick)} is outside its limits "
+                                  f"{low}–{high}; nothing was written")
+        if profile is None:
+            self.sync_write_bytes(GOAL_POSITION, 4, ticks, joints)
+        else:
+            accel, velocity = profile
+            rows = [list(int(a).to_bytes(4, "little")) + list(int(v).to_bytes(4, "little"))
+                    + list(int(t).to_bytes(4, "little")) for a, v, t in zip(accel, velocity, ticks, strict=True)]
+            self._sync_write_rows(PROFILE_ACCELERATION, 12, rows, joints)
+
+    def sync_write_bytes(
+        self, address: int, size: int, values: Sequence[int], joints: Sequence[Joint] | None = None
+    ) -> None:
+        joints = list(joints or self.rig.joints)
+        rows = [list(int(v).to_bytes(size, "little", signed=int(v) < 0)) for v in values]
+        self._sync_write_rows(address, size, rows, joints)
+
+    def _sync_write_rows(self, address: int, size: int, rows: list[list[int]], joints: Sequence[Joint]) -> None:
+        params = b"".join(bytes([j.servo_id]) + bytes(r) for j, r in zip(joints, rows, strict=True))
+        self.bytes_written += 14 + len(params)
+        if b"\xff\xff\xfd" in params:  # the SDK would send this unstuffed (its known bug): send it ourselves
+            packet = wire.build_packet(wire.BROADCAST_ID, wire.SYNC_WRITE,
+                                       address.to_bytes(2, "little") + size.to_bytes(2, "little") + params)
+            self.port.clearPort()
+            if self.port.writePort(list(packet)) != len(packet):
+                raise BusError(f"{self.port.getPortName()}: sync write failed (port write)")
+            return
+        group = GroupSyncWrite(self.port, self.packets, address, size)
+        for joint, row in zip(joints, rows, strict=True):
+            group.addParam(joint.servo_id, row)
+        result = group.txPacket()
+        if result != COMM_SUCCESS:
+            raise BusError(f"{self.port.getPortName()}: sync write failed ({self.packets.getTxRxResult(result)})")
+
+    def read_items(self, address: int, size: int, joints: Sequence[Joint] | None = None,
+                   signed: bool = False) -> dict[int, int]:
+        """Sync-read one item from every joint's servo, retrying; raises BusError naming a silent servo.
+        `signed` for items that can be negative (positions, velocities)."""
+        joints = list(joints or self.rig.joints)
+        group = GroupSyncRead(self.port, self.packets, address, size)
+        for joint in joints:
+            group.addParam(joint.servo_id)
+        last = COMM_SUCCESS
+        for _ in range(self.read_retries):
+            last = group.txRxPacket()
+            if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, address, size) for j in joints):
+                values = {j.servo_id: group.getData(j.servo_id, address, size) for j in joints}
+                return {k: _signed(v, size) for k, v in values.items()} if signed else values
+        # The SDK's group read stops at the first failed reply: ping each servo to name the silent one.
+        silent = [j for j in joints if self.packets.ping(self.port, j.servo_id)[1] != COMM_SUCCESS] or joints
+        names = ", ".join(f"{j.servo_id} ({j.name})" for j in silent[:3])
+        raise BusError(f"servo {names} stopped answering ({self.packets.getTxRxResult(last)}, "
+                       f"{self.read_retries} tries)")
+
+    def present_ticks(self) -> np.ndarray:
+        values = self.read_items(PRESENT_POSITION, 4, signed=True)
+        return np.array([values[j.servo_id] for j in self.rig.joints])
+
+    def hardware_errors(self) -> dict[int, int]:
+        """Hardware Error Status of every servo that has one (ID → bits)."""
+        return {sid: bits for sid, bits in self.read_items(HARDWARE_ERROR, 1).items() if bits}
+
+
+def _signed(value: int, size: int) -> int:
+    bits = 8 * size
+    return value - (1 << bits) if value >= 1 << (bits - 1) else value
+
+
+def _explain_open_failure(name: str, exc: Exception) -> str:
+    code = getattr(exc, "errno", None) or getattr(getattr(exc, "__context__", None), "errno", None)
+    text = str(exc)
+    if code == errno.ENOENT or "No such file" in text or "could not open port" in text and "[Errno 2]" in text:
+        return f"{name}: no such port (is the adapter plugged in? `ls /dev/ttyUSB* /dev/ttyACM*`)"
+    if code == errno.EACCES or "Permission denied" in text:
+        return (f"{name}: permission denied (add yourself to the dialout group: `sudo usermod -aG dialout $USER`, "
+                "then log in again)")
+    if code == errno.EBUSY or "busy" in text.lower():
+        return f"{name}: the port is busy (another program has it open: close Dynamixel Wizard, or `fuser {name}`)"
+    return f"{name}: cannot open the port ({text})"

@@ -1,0 +1,66 @@
+"""What the audience sees, from the simulator's 1 kHz truth: fidelity to the plan and beat timing."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robot.kinematics import forward
+from robot.rig import ARM_ROLES, Rig
+from robot.trajectory import JointTrajectory
+
+SPEED_WINDOW_S = 0.25  # kinematic beats are looked for within this of each music beat
+
+
+def true_angles(rig: Rig, recording: dict, start_sim_s: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """(performance times s, joint angles (k, J) rad, joint names) of the recorded true shaft positions."""
+    ids = list(recording["ids"])
+    t = recording["t_s"] - start_sim_s
+    names, columns = [], []
+    for joint in rig.joints:
+        names.append(joint.name)
+        columns.append(joint.from_ticks(recording["position_ticks"][:, ids.index(joint.servo_id)]))
+    return t, np.stack(columns, axis=1), names
+
+
+def fidelity_deg(trajectory: JointTrajectory, t: np.ndarray, angles: np.ndarray, names: list[str]) -> dict[str, float]:
+    """RMS of true angle − planned angle per joint (degrees), over the song."""
+    inside = (t >= trajectory.times_s[0]) & (t <= trajectory.times_s[-1])
+    out = {}
+    for i, name in enumerate(names):
+        planned = np.interp(t[inside], trajectory.times_s, trajectory.column(name))
+        out[name] = float(np.degrees(np.sqrt(np.mean((angles[inside, i] - planned) ** 2))))
+    return out
+
+
+def wrist_speed(rig: Rig, t: np.ndarray, angles: np.ndarray, names: list[str], side: str = "right") -> np.ndarray:
+    arm = rig.arms[side]
+    cols = [names.index(next(j.name for j in rig.joints if j.role == f"{side}_{p}")) for p in ARM_ROLES]
+    path = forward(arm, angles[:, cols])
+    return np.r_[np.linalg.norm(np.diff(path, axis=0), axis=1) / np.diff(t), 0.0]
+
+
+def kinematic_beats(t: np.ndarray, speed: np.ndarray, min_gap_s: float = 0.1) -> np.ndarray:
+    """Times of local minima of a speed signal after a real approach (≥ 30 % below the preceding peak)."""
+    smooth = np.convolve(speed, np.ones(5) / 5, mode="same")
+    minima = np.flatnonzero((smooth[1:-1] < smooth[:-2]) & (smooth[1:-1] <= smooth[2:])) + 1
+    out: list[float] = []
+    for k in minima:
+        before = smooth[max(0, k - int(0.25 / max(t[1] - t[0], 1e-6))) : k]
+        if len(before) and smooth[k] < 0.7 * before.max() and (not out or t[k] - out[-1] >= min_gap_s):
+            out.append(float(t[k]))
+    return np.array(out)
+
+
+def beat_alignment(music_beats: np.ndarray, motion_beats: np.ndarray, sigma_s: float = 0.05) -> dict[str, float]:
+    """Beat Alignment Score both ways (σ = 50 ms) and the timing error of the nearest motion beat."""
+    if len(music_beats) == 0 or len(motion_beats) == 0:
+        return {"bas_music": 0.0, "bas_motion": 0.0, "error_median_ms": float("nan"), "error_p95_ms": float("nan")}
+    d = np.abs(music_beats[:, None] - motion_beats[None, :])
+    nearest_motion = d.min(axis=1)  # per music beat (Bailando form)
+    nearest_music = d.min(axis=0)  # per motion beat (AI Choreographer / FACT form)
+    return {
+        "bas_music": float(np.mean(np.exp(-(nearest_motion**2) / (2 * sigma_s**2)))),
+        "bas_motion": float(np.mean(np.exp(-(nearest_music**2) / (2 * sigma_s**2)))),
+        "error_median_ms": float(np.median(nearest_motion) * 1000),
+        "error_p95_ms": float(np.percentile(nearest_motion, 95) * 1000),
+    }

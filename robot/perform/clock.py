@@ -1,0 +1,38 @@
+"""Absolute deadlines on one monotonic clock: late frames are counted, never accumulated as drift."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+SPIN_S = 0.0015  # the last stretch before a deadline is spun, not slept (sleep overshoots ~0.1–1 ms)
+
+
+@dataclass
+class DeadlineClock:
+    """Deadlines `start + t` for any schedule time t (seconds); `lateness` records how late each one was."""
+
+    start: float
+    now: Callable[[], float] = time.monotonic
+    lateness: list[float] = field(default_factory=list)
+    overrun_s: float = 0.01  # later than this counts as an overrun
+
+    def wait_until(self, t: float) -> float:
+        """Sleep until schedule time t; returns how late we woke (s, ≥ 0) and records it."""
+        deadline = self.start + t
+        while True:
+            remaining = deadline - self.now()
+            if remaining <= 0:
+                break
+            time.sleep(remaining - SPIN_S if remaining > SPIN_S * 2 else 0)
+        late = self.now() - deadline
+        self.lateness.append(late)
+        return late
+
+    def elapsed(self) -> float:
+        return self.now() - self.start
+
+    @property
+    def overruns(self) -> int:
+        return sum(late > self.overrun_s for late in self.lateness)

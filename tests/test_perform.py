@@ -1,0 +1,218 @@
+"""Performing end to end over the pty, with faults, signals and MIDI output."""
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import mido
+import numpy as np
+import pytest
+
+from planner.motion import plan_motion
+from planner.music import melody_of, song_from_midi
+from robot.dynamixel.driver import GOAL_POSITION, TORQUE_ENABLE, BusError, DynamixelBus, SafetyError
+from robot.perform import PerformanceStopped, PerformOptions, perform
+from robot.perform.clock import DeadlineClock
+from robot.perform.music import MidiPlayer, midi_schedule
+from robot.retarget import retarget
+from robot.rig import load_rig
+from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+from robot.sim import protocol as p
+from tests.conftest import conductor, make_midi, note_track
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+
+RIG = load_rig("arm-torso-4")
+
+
+def short_midi(seconds: int = 3) -> mido.MidiFile:
+    beats = 2 * seconds  # 120 bpm
+    melody = note_track([(67 + (k % 5) * 2, k * 0.5, 0.5) for k in range(2 * beats)], name="Lead", program=73)
+    drums = note_track([(36 if k % 2 == 0 else 38, k, 0.1) for k in range(beats)], channel=9)
+    return make_midi(conductor(), melody, drums)
+
+
+def setup(midi=None, faults=None, rig=RIG):
+    plan = plan_motion(melody_of(song_from_midi(midi or short_midi(), "short.mid")))
+    trajectory, _ = retarget(plan, rig)
+    recorder = Recorder()
+    server = PtyServer(simulated_rig(rig, faults=parse_faults(faults), recorder=recorder)).start()
+    bus = DynamixelBus.open(rig, port_name=server.path)
+    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    return plan, trajectory, recorder, server, bus, keys
+
+
+def written_goals(recorder) -> dict[int, list[int]]:
+    """Every Goal Position the controller sent, by servo ID (decoded from the simulator's log)."""
+    goals: dict[int, list[int]] = {}
+    parser = p.PacketParser()
+    for raw in recorder.instructions:
+        for packet in parser.feed(bytes.fromhex(raw[1]), 0.0):
+            params = packet.params
+            if packet.instruction == p.SYNC_WRITE:
+                address, size = params[0] | params[1] << 8, params[2] | params[3] << 8
+                if address <= GOAL_POSITION < address + size:
+                    at = GOAL_POSITION - address
+                    for k in range(4, len(params), size + 1):
+                        goals.setdefault(params[k], []).append(int.from_bytes(params[k + 1 + at : k + 5 + at], "little"))
+    return goals
+
+
+def check_never_outside_limits(recorder, rig) -> None:
+    goals = written_goals(recorder)
+    assert goals
+    for joint in rig.joints:
+        low, high = joint.tick_limits()
+        values = goals.get(joint.servo_id, [])
+        assert values and min(values) >= low and max(values) <= high, joint.name
+
+
+@pytest.mark.parametrize("streaming", ["dense", "profiled"])
+def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
+    plan, trajectory, recorder, server, bus, keys = setup()
+    try:
+        report = perform(bus, trajectory, keys, PerformOptions(streaming=streaming))
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of song" and report.comm_errors == 0
+    check_never_outside_limits(recorder, RIG)
+    t = np.array(recorder.times) - (report.performance_start - server.started_at)
+    ids = recorder.ids
+    truth = np.array([[row[ids.index(j.servo_id)][0] for j in RIG.joints] for row in recorder.rows])
+    planned = trajectory.to_ticks(RIG)
+    inside = (t >= 0.2) & (t <= trajectory.times_s[-1])
+    for k, joint in enumerate(RIG.joints):
+        expected = np.interp(t[inside], trajectory.times_s, planned[:, k])
+        rms_deg = np.sqrt(np.mean((truth[inside, k] - expected) ** 2)) * 360 / 4096
+        assert rms_deg < (8.0 if streaming == "profiled" else 3.0), (joint.name, rms_deg)
+    # Torque off at the end, everywhere.
+    assert not any(torque for *_, torque in recorder.rows[-1])
+
+
+def test_a_servo_that_stops_answering_stops_everything():
+    plan, trajectory, recorder, server, bus, keys = setup(faults="silent=2@2.5")
+    try:
+        with pytest.raises(PerformanceStopped, match=r"servo 2 \(r_shoulder_roll\) stopped answering") as caught:
+            perform(bus, trajectory, keys)
+        assert caught.value.exit_code == 3
+        time.sleep(0.05)
+    finally:
+        bus.close()
+        server.stop()
+    states = dict(zip(recorder.ids, recorder.rows[-1], strict=True))
+    assert all(not states[sid][3] for sid in (1, 3, 4))  # the others: torque off
+    check_never_outside_limits(recorder, RIG)
+
+
+def test_overheating_stops_with_one_clear_line():
+    plan, trajectory, recorder, server, bus, keys = setup(faults="overheat=3@2.5")
+    try:
+        with pytest.raises(PerformanceStopped, match=r"servo 3 \(r_elbow\): hardware error: overheating"):
+            perform(bus, trajectory, keys)
+    finally:
+        bus.close()
+        server.stop()
+
+
+def test_two_percent_corrupted_replies_are_retried_and_the_song_finishes():
+    plan, trajectory, recorder, server, bus, keys = setup(faults="corrupt=0.02,seed=4")
+    try:
+        report = perform(bus, trajectory, keys)
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of song"
+    check_never_outside_limits(recorder, RIG)
+
+
+def test_a_value_outside_the_limits_is_never_sent():
+    plan, trajectory, recorder, server, bus, keys = setup()
+    try:
+        joint = RIG.joints[0]
+        low, high = joint.tick_limits()
+        before = len(recorder.instructions)
+        with pytest.raises(SafetyError, match="outside its limits"):
+            bus.write_goals([high + 1] + [j.tick_limits()[0] for j in RIG.joints[1:]])
+        assert len(recorder.instructions) == before
+    finally:
+        bus.close()
+        server.stop()
+
+
+def test_a_rig_that_does_not_match_the_bus_is_refused():
+    plan, trajectory, recorder, server, bus, keys = setup()
+    try:
+        other = load_rig("upper-body-8")  # IDs 5–8 are not on this bus
+        with pytest.raises(BusError, match="servo 5 .* does not answer"):
+            DynamixelBus(bus.port, bus.packets, other).verify()
+    finally:
+        bus.close()
+        server.stop()
+
+
+def test_missing_port_is_one_clear_line():
+    with pytest.raises(BusError, match="/dev/does-not-exist: no such port"):
+        DynamixelBus.open(RIG, port_name="/dev/does-not-exist")
+
+
+def test_sigterm_ramps_to_rest_and_turns_torque_off(tmp_path):
+    song = tmp_path / "long.mid"
+    short_midi(30).save(song)
+    record, report = tmp_path / "rec.npz", tmp_path / "report.json"
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
+                             "--no-music", "--quiet", "--record", str(record), "--report", str(report)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    data = json.loads(report.read_text())
+    assert data["ended"].startswith("stopped")
+    from robot.sim import load_recording
+
+    rec = load_recording(record)
+    assert not rec["torque"][-1].any()
+    rest = [j.to_ticks(np.radians([j.rest_deg]))[0] for j in RIG.joints]
+    assert np.allclose(rec["position_ticks"][-1], rest, atol=3)
+
+
+class FakeOutput:
+    def __init__(self):
+        self.sent = []
+
+    def send(self, message):
+        self.sent.append((time.monotonic(), message))
+
+    def reset(self):
+        pass
+
+
+def test_midi_output_follows_the_schedule_on_the_performance_clock():
+    midi = short_midi(2)
+    schedule = midi_schedule(midi)
+    port = FakeOutput()
+    start = time.monotonic() + 0.05
+    player = MidiPlayer(port, schedule, DeadlineClock(start), offset_s=0.1).start()
+    player._thread.join(timeout=10)
+    assert [m for _, m in port.sent] == [m for _, m in schedule]
+    # Never early: each message leaves at or after its time on the shared clock.
+    assert all(actual >= scheduled - 1e-4 for scheduled, actual in player.sent)
+    assert len({m.type for _, m in port.sent} & {"note_on", "note_off"}) == 2
+
+
+def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
+    from robot.cli import main
+
+    song = tmp_path / "s.mid"
+    short_midi(2).save(song)
+    assert main(["perform", str(song), "--rig", "arm-torso-4", "--sim", "--no-music", "--quiet"]) == 0
+    assert "simulated truth: fidelity" in capsys.readouterr().out
+    assert main(["perform", str(song), "--rig", "arm-torso-4", "--sim", "--no-music", "--quiet",
+                 "--faults", "overload=1@1.0"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err == "midi-dancer: error: servo 1 (r_shoulder_pitch): hardware error: overload"
+    assert main(["perform", str(song), "--record", "x.npz"]) == 2
