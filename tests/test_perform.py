@@ -4,7 +4,6 @@ import json
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import mido
@@ -13,7 +12,7 @@ import pytest
 
 from planner.motion import plan_motion
 from planner.music import melody_of, song_from_midi
-from robot.dynamixel.driver import GOAL_POSITION, TORQUE_ENABLE, BusError, DynamixelBus, SafetyError
+from robot.dynamixel.driver import GOAL_POSITION, BusError, DynamixelBus, SafetyError
 from robot.perform import PerformanceStopped, PerformOptions, perform
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, midi_schedule
@@ -216,3 +215,25 @@ def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err == "midi-dancer: error: servo 1 (r_shoulder_pitch): hardware error: overload"
     assert main(["perform", str(song), "--record", "x.npz"]) == 2
+
+
+def test_ports_command_lists_or_explains(capsys):
+    from robot.cli import main
+
+    code = main(["ports"])
+    captured = capsys.readouterr()
+    if code == 0:
+        assert "outputs:" in captured.out
+    else:
+        assert code == 2 and "no MIDI system available" in captured.err
+
+
+def test_no_midi_system_warns_once_and_performs_silently():
+    from robot.perform.music import open_output
+
+    warnings = []
+    port = open_output(None, warn=warnings.append)
+    if port is None:
+        assert len(warnings) == 1 and "performing without music" in warnings[0]
+    else:
+        port.close()

@@ -20,7 +20,7 @@ from robot.cli.common import add_song_command, song_from_args, style_from_args
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
 from robot.perform import PerformOptions, perform
-from robot.perform.analysis import beat_alignment, fidelity_deg, kinematic_beats, true_angles, wrist_speed
+from robot.perform.analysis import analyse_recording
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, midi_schedule, open_output, output_names
 from robot.retarget import retarget
@@ -108,7 +108,7 @@ def run_perform(args: argparse.Namespace) -> int:
     if server is not None and recorder is not None:
         if args.record:
             recorder.save(args.record)
-        result["simulated"] = _analyse(rig, trajectory, plan, recorder, report, server)
+        result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)
     _print_report(result)
     if args.report:
         try:
@@ -116,23 +116,6 @@ def run_perform(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise MidiDancerError(f"{args.report}: cannot write ({exc.strerror or exc})") from None
     return 0
-
-
-def _analyse(rig, trajectory, plan, recorder, report, server) -> dict:
-    """Fidelity and beat timing from the simulator's truth."""
-    data = {k: np.asarray(v) for k, v in (("t_s", recorder.times), ("ids", recorder.ids))}
-    rows = np.array(recorder.rows, dtype=object)
-    data["position_ticks"] = rows[:, :, 0].astype(np.float64)
-    start_sim = report.performance_start - server.started_at
-    t, angles, names = true_angles(rig, data, start_sim)
-    seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
-    out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity_deg(trajectory, t, angles, names).items()},
-           "bus_load": round(report.bytes_written * 10 / rig.baud / seconds, 4)}
-    if "right" in rig.arms:
-        inside = (t >= 0) & (t <= trajectory.times_s[-1])
-        motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
-        out["beats"] = {k: round(v, 4) for k, v in beat_alignment(plan.beat_times, motion).items()}
-    return out
 
 
 def _print_report(result: dict) -> None:

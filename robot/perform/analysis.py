@@ -64,3 +64,21 @@ def beat_alignment(music_beats: np.ndarray, motion_beats: np.ndarray, sigma_s: f
         "error_median_ms": float(np.median(nearest_motion) * 1000),
         "error_p95_ms": float(np.percentile(nearest_motion, 95) * 1000),
     }
+
+
+def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.ndarray, recorder, report,
+                      sim_started_at: float) -> dict:
+    """Fidelity, bus load and beat alignment of a performance, from the simulator's recorder."""
+    rows = np.array(recorder.rows, dtype=object)
+    data = {"t_s": np.array(recorder.times), "ids": np.array(recorder.ids),
+            "position_ticks": rows[:, :, 0].astype(np.float64)}
+    t, angles, names = true_angles(rig, data, report.performance_start - sim_started_at)
+    seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
+    fidelity = fidelity_deg(trajectory, t, angles, names)
+    out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity.items()},
+           "bus_load": round(report.bytes_written * 10 / rig.baud / seconds, 4)}
+    if "right" in rig.arms:
+        inside = (t >= 0) & (t <= trajectory.times_s[-1])
+        motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
+        out["beats"] = {k: round(v, 4) for k, v in beat_alignment(beat_times_s, motion).items()}
+    return out

@@ -35,4 +35,4 @@ class DeadlineClock:
 
     @property
     def overruns(self) -> int:
-        return sum(late > self.overrun_s for late in self.lateness)
+        return int(sum(late > self.overrun_s for late in self.lateness))
