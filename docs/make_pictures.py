@@ -43,5 +43,29 @@ def retarget_picture() -> None:
     plot_retarget(plan, rig, trajectory, IMAGES / "retarget.png")
 
 
+def character_picture() -> None:
+    """Frames of the preview GIF side by side (docs/images/character.png)."""
+    import tempfile
+
+    from PIL import Image
+
+    from planner.character import animate
+    from robot.plots import preview_animation
+
+    plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
+    with tempfile.TemporaryDirectory() as folder:
+        gif = preview_animation(animate(plan), plan.beat_times, Path(folder) / "air.gif", seconds=9)
+        movie = Image.open(gif)
+        shots = []
+        for k in (3, 45, 75, 105, 128):
+            movie.seek(min(k, movie.n_frames - 1))
+            shots.append(movie.convert("RGB").crop((60, 60, 440, 560)))
+        strip = Image.new("RGB", (380 * len(shots), 500), "white")
+        for i, shot in enumerate(shots):
+            strip.paste(shot, (380 * i, 0))
+        strip.save(IMAGES / "character.png")
+
+
 if __name__ == "__main__":
     retarget_picture()
+    character_picture()

@@ -158,3 +158,59 @@ def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: 
     fig.savefig(out, dpi=90)
     plt.close(fig)
     return out
+
+
+def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps: float = 15.0,
+                      seconds: float | None = None) -> Path:
+    """A 3-D stick figure performing (GIF, or MP4 when the name ends in .mp4 and ffmpeg is present),
+    with a red dot on each beat."""
+    plt = _pyplot()
+    from matplotlib import animation as mpl_animation
+
+    from planner.character import world_positions
+
+    positions = world_positions(animation)
+    step = max(1, round(animation.fps / fps))
+    frames = np.arange(0, animation.frames, step)
+    if seconds is not None:
+        frames = frames[animation.times_s[frames] <= seconds]
+    bones = [(j.parent, j.name) for j in animation.skeleton if j.parent is not None]
+    fig = plt.figure(figsize=(5, 6))
+    ax = fig.add_subplot(projection="3d")
+    lines = [ax.plot([], [], [], color="tab:blue", lw=3)[0] for _ in bones]
+    head, = ax.plot([], [], [], "o", color="tab:blue", ms=14)
+    beat_dot = ax.text2D(0.05, 0.92, "", transform=ax.transAxes, color="crimson", fontsize=20)
+    caption = ax.text2D(0.05, 0.02, "", transform=ax.transAxes, fontsize=9)
+    ax.set_xlim(-700, 700)
+    ax.set_ylim(-500, 900)  # plot y = the character's z (forward)
+    ax.set_zlim(0, 1800)
+    ax.set_box_aspect((1400, 1400, 1800))
+    ax.view_init(elev=12, azim=-60)
+    ax.set_xticks([]), ax.set_yticks([]), ax.set_zticks([])
+
+    def draw(k: int):
+        for line, (a, b) in zip(lines, bones, strict=True):
+            pa, pb = positions[a][k], positions[b][k]
+            line.set_data([pa[0], pb[0]], [pa[2], pb[2]])
+            line.set_3d_properties([pa[1], pb[1]])
+        top = positions["skullbase"][k] + (positions["skullbase"][k] - positions["vl5"][k]) * 0.25
+        head.set_data([top[0]], [top[2]])
+        head.set_3d_properties([top[1]])
+        t = animation.times_s[k]
+        on_beat = np.any((t >= beat_times_s) & (t < beat_times_s + 0.15))
+        beat_dot.set_text("●" if on_beat else "")
+        caption.set_text(f"{t:5.1f} s")
+        return [*lines, head, beat_dot, caption]
+
+    movie = mpl_animation.FuncAnimation(fig, draw, frames=frames, interval=1000 / fps, blit=False)
+    out = Path(path)
+    try:
+        if out.suffix == ".mp4":
+            movie.save(out, writer=mpl_animation.FFMpegWriter(fps=fps))
+        else:
+            movie.save(out, writer=mpl_animation.PillowWriter(fps=fps))
+    except (OSError, FileNotFoundError, RuntimeError) as exc:
+        raise MidiDancerError(f"{out}: cannot write the preview ({exc})") from exc
+    finally:
+        plt.close(fig)
+    return out

@@ -94,6 +94,20 @@ def test_both_default_rigs_retarget_every_song(path):
         assert report.worst_speed_ratio <= 1 + 1e-9 and report.samples == len(trajectory.times_s)
 
 
+@needs_songs
+def test_a_real_song_animates_to_a_readable_bvh():
+    from planner.character import animate, to_bvh
+    from planner.motion import plan_motion
+    from tests.test_character import bvh_world_positions, parse_bvh
+
+    path = SONGS[-1]
+    plan = plan_motion(melody_of(load_song(path)))
+    joints, values, _ = parse_bvh(to_bvh(animate(plan, fps=30)))
+    assert len(values) == int(np.ceil(plan.duration_s * 30))
+    positions, _ = bvh_world_positions(joints, values)
+    assert np.all(np.isfinite(positions["r_wrist"]))
+
+
 @pytest.mark.skipif(not truth_songs(), reason="no real songs with a written-down melody truth here")
 def test_automatic_melody_choice_accuracy():
     results = [judge_choice(path) for path in truth_songs()]

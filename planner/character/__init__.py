@@ -1,0 +1,11 @@
+"""Character animation (paper §10): H-Anim LOA1 upper body, analytic arm IK, BVH export.
+
+    anim = animate(plan, fps=60)      # joint rotations per frame
+    text = to_bvh(anim)               # the BVH file's text
+"""
+
+from planner.character.animation import Animation, animate, world_positions
+from planner.character.bvh import to_bvh
+from planner.character.skeleton import loa1_skeleton
+
+__all__ = ["Animation", "animate", "loa1_skeleton", "to_bvh", "world_positions"]

@@ -1,0 +1,64 @@
+"""BVH export of an Animation: the full LOA1 hierarchy, ZXY Euler channels in degrees, centimetres.
+
+Channel convention (as Blender, MotionBuilder and the CMU files read it): for `Zrotation Xrotation
+Yrotation` a joint's local rotation is Rz · Rx · Ry; the root also has its position.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.character.animation import Animation
+
+MM_PER_UNIT = 10.0  # BVH lengths in centimetres
+
+
+def euler_zxy_deg(rotations: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations → (k, 3) degrees (z, x, y) with R = Rz(z) · Rx(x) · Ry(y)."""
+    x = np.arcsin(np.clip(rotations[:, 2, 1], -1.0, 1.0))
+    z = np.arctan2(-rotations[:, 0, 1], rotations[:, 1, 1])
+    y = np.arctan2(-rotations[:, 2, 0], rotations[:, 2, 2])
+    return np.degrees(np.stack([z, x, y], axis=1))
+
+
+def to_bvh(animation: Animation) -> str:
+    """The animation as the text of a BVH file."""
+    children: dict[str | None, list] = {}
+    for joint in animation.skeleton:
+        children.setdefault(joint.parent, []).append(joint)
+    lines = ["HIERARCHY"]
+    order: list[str] = []
+
+    def emit(joint, depth: int) -> None:
+        pad = "  " * depth
+        offset = " ".join(f"{v / MM_PER_UNIT:.4f}" for v in joint.offset_mm)
+        lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}  OFFSET {offset}")
+        if joint.parent is None:
+            lines.append(f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation")
+        else:
+            lines.append(f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation")
+        order.append(joint.name)
+        kids = children.get(joint.name, [])
+        for child in kids:
+            emit(child, depth + 1)
+        if not kids:
+            end = joint.end_site_mm or (0.0, 0.0, 0.0)
+            lines.append(f"{pad}  End Site")
+            lines.append(f"{pad}  {{")
+            lines.append(f"{pad}    OFFSET {' '.join(f'{v / MM_PER_UNIT:.4f}' for v in end)}")
+            lines.append(f"{pad}  }}")
+        lines.append(f"{pad}}}")
+
+    for root in children[None]:
+        emit(root, 0)
+    columns = []
+    root = children[None][0]
+    columns.append(np.broadcast_to(np.array(root.offset_mm) / MM_PER_UNIT, (animation.frames, 3)))
+    for name in order:
+        columns.append(euler_zxy_deg(animation.rotations[name]))
+    motion = np.concatenate(columns, axis=1)
+    lines += ["MOTION", f"Frames: {animation.frames}", f"Frame Time: {1.0 / animation.fps:.6f}"]
+    lines += [" ".join(f"{v:.4f}" for v in row) for row in motion]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,43 @@
+"""`midi-dancer animate`: the performance as an H-Anim LOA1 character — BVH file and/or preview."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from planner.character import animate, to_bvh
+from planner.errors import MidiDancerError
+from robot.cli.common import add_song_command
+from robot.cli.motion import plan_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = add_song_command(sub, "animate", "the performance as a character: BVH (Blender, MotionBuilder…) "
+                              "and a preview", run_animate, style=True, json=False)
+    parser.add_argument("-o", "--output", metavar="OUT.bvh", help="write the BVH file")
+    parser.add_argument("--fps", type=float, default=60.0, help="BVH frame rate (default 60)")
+    parser.add_argument("--preview", metavar="OUT.gif|OUT.mp4", help="write a stick-figure preview")
+    parser.add_argument("--seconds", type=float, metavar="S", help="preview only the first S seconds")
+
+
+def run_animate(args: argparse.Namespace) -> int:
+    if not args.output and not args.preview:
+        raise MidiDancerError("animate: give -o OUT.bvh and/or --preview OUT.gif")
+    if not 1 <= args.fps <= 240:
+        raise MidiDancerError(f"--fps: {args.fps:g} is outside 1…240")
+    source, plan = plan_from_args(args)
+    animation = animate(plan, fps=args.fps)
+    if args.output:
+        out = Path(args.output)
+        try:
+            out.write_text(to_bvh(animation))
+        except OSError as exc:
+            raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from None
+        print(f"wrote {out}: {animation.frames} frames at {args.fps:g} fps "
+              f"(wrist targets out of reach: {sum(animation.out_of_reach.values())})")
+    if args.preview:
+        from robot.plots import preview_animation
+
+        out = preview_animation(animation, plan.beat_times, args.preview, seconds=args.seconds)
+        print(f"wrote {out}")
+    return 0
