@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
-from robot.cli import character, demo, motion, music, perform, rig, segment, sim
+from robot.cli import bringup, character, demo, motion, music, perform, rig, segment, sim
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, music, segment, motion, character, rig, sim, perform)
+COMMAND_GROUPS = (demo, music, segment, motion, character, rig, sim, perform, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -64,7 +64,7 @@ class DynamixelBus:
             try:
                 opened = port.openPort() and port.setBaudRate(rig.baud)
             except Exception as exc:  # pyserial raises SerialException (an OSError subclass, or wrapping one)
-                raise BusError(_explain_open_failure(name, exc)) from None
+                raise BusError(explain_open_failure(name, exc)) from None
             if not opened:
                 raise BusError(f"{name}: cannot open the port at {rig.baud} baud")
         return cls(port, PacketHandler(2.0), rig)
@@ -191,7 +191,7 @@ def _signed(value: int, size: int) -> int:
     return value - (1 << bits) if value >= 1 << (bits - 1) else value
 
 
-def _explain_open_failure(name: str, exc: Exception) -> str:
+def explain_open_failure(name: str, exc: Exception) -> str:
     code = getattr(exc, "errno", None) or getattr(getattr(exc, "__context__", None), "errno", None)
     text = str(exc)
     if code == errno.ENOENT or "No such file" in text or "could not open port" in text and "[Errno 2]" in text:

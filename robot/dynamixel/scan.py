@@ -1,0 +1,77 @@
+"""Finding servos on a bus: every baud rate asked in turn, a broadcast ping, then each servo's state."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+from robot.dynamixel.driver import (
+    HARDWARE_ERROR,
+    PRESENT_POSITION,
+    PRESENT_TEMPERATURE,
+    BusError,
+    explain_open_failure,
+    describe_hardware_error,
+)
+from robot.dynamixel.models import BY_NUMBER
+
+PRESENT_VOLTAGE = 144
+ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
+
+
+@dataclass(frozen=True)
+class FoundServo:
+    servo_id: int
+    model: str
+    firmware: int
+    baud: int
+    position_ticks: int | None
+    voltage_v: float | None
+    temperature_c: int | None
+    errors: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def scan(port_name: str, bauds: tuple[int, ...] = ALL_BAUDS) -> list[FoundServo]:
+    """Every servo that answers on the port at any of the baud rates (sorted by baud, then ID)."""
+    port, packets = PortHandler(port_name), PacketHandler(2.0)
+    try:
+        if not port.openPort():
+            raise BusError(f"{port_name}: cannot open the port")
+    except BusError:
+        raise
+    except Exception as exc:
+        raise BusError(explain_open_failure(port_name, exc)) from None
+    found: list[FoundServo] = []
+    try:
+        for baud in bauds:
+            if not port.setBaudRate(baud):
+                raise BusError(f"{port_name}: cannot set {baud} baud")
+            answers, result = packets.broadcastPing(port)
+            if result != COMM_SUCCESS:
+                continue
+            for servo_id in sorted(answers):
+                model_number, firmware = answers[servo_id]
+                found.append(_state(port, packets, servo_id, model_number, firmware, baud))
+    finally:
+        port.closePort()
+    return found
+
+
+def _state(port, packets, servo_id: int, model_number: int, firmware: int, baud: int) -> FoundServo:
+    def read(address: int, size: int):
+        reader = {1: packets.read1ByteTxRx, 2: packets.read2ByteTxRx, 4: packets.read4ByteTxRx}[size]
+        value, result, _ = reader(port, servo_id, address)
+        return value if result == COMM_SUCCESS else None
+
+    position = read(PRESENT_POSITION, 4)
+    if position is not None and position >= 2**31:
+        position -= 2**32
+    voltage = read(PRESENT_VOLTAGE, 2)
+    errors = read(HARDWARE_ERROR, 1)
+    model = BY_NUMBER[model_number].name if model_number in BY_NUMBER else f"model {model_number}"
+    return FoundServo(servo_id, model, firmware, baud, position, None if voltage is None else voltage / 10,
+                      read(PRESENT_TEMPERATURE, 1), describe_hardware_error(errors) if errors else "")
