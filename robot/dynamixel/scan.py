@@ -11,8 +11,8 @@ from robot.dynamixel.driver import (
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
     BusError,
-    explain_open_failure,
     describe_hardware_error,
+    explain_open_failure,
 )
 from robot.dynamixel.models import BY_NUMBER
 
