@@ -41,3 +41,26 @@ def test_scan_command(mixed_bus, capsys):
     assert main(["scan", "--port", mixed_bus.path, "--baud", "12345"]) == 2
     assert main(["scan", "--port", "/dev/does-not-exist"]) == 2
     assert "no such port" in capsys.readouterr().err
+
+
+def test_check_reports_each_problem_and_a_verdict(capsys):
+    assert main(["check", "--sim", "--rig", "arm-torso-4"]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: READY (with warnings)" in out and "latency_ms is 0" in out
+
+
+def test_check_finds_a_wrong_model_a_missing_servo_and_an_error():
+    from robot.dynamixel.check import check_rig
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.rig import load_rig
+
+    rig = load_rig("arm-torso-4")
+    sim = SimulatedBus.from_servos([(1, "XL430-W250", 2048.0), (2, "XM430-W350", 2048.0), (3, "XL430-W250", 2300.0)],
+                                   faults=parse_faults("overheat=3@0.0"))
+    with PtyServer(sim) as server:
+        bus = DynamixelBus.open(rig, port_name=server.path)
+        findings = {f.subject.split()[1]: f for f in check_rig(bus) if f.level == "fail"}
+        bus.close()
+    assert "XM430-W350, the rig says XL430-W250" in findings["2"].text
+    assert "overheating" in findings["3"].text
+    assert "does not answer" in findings["4"].text

@@ -1,4 +1,4 @@
-"""Rig bring-up commands: `midi-dancer scan` (more arrive with calibration)."""
+"""Rig bring-up commands: `midi-dancer scan` and `midi-dancer check` (calibration comes next)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,11 @@ from robot.dynamixel.scan import ALL_BAUDS, scan
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    register_scan(sub)
+    register_check(sub)
+
+
+def register_scan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("scan", help="find every servo on a port: ID, model, firmware, baud, state")
     parser.add_argument("--port", required=True, metavar="DEV", help="serial port, e.g. /dev/ttyUSB0")
     parser.add_argument("--baud", default="57600,1000000", metavar="B1,B2|all",
@@ -43,3 +48,40 @@ def run_scan(args: argparse.Namespace) -> int:
             for s in found]
     print(format_table(("ID", "model", "firmware", "baud", "position", "volts", "°C", "errors"), rows))
     return 0
+
+
+def register_check(sub: argparse._SubParsersAction) -> None:
+    from robot.cli.rig import add_rig_option
+
+    parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
+    add_rig_option(parser)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
+    where.add_argument("--sim", action="store_true", help="check against the simulated bus")
+    parser.set_defaults(handler=run_check)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from robot.dynamixel.check import check_rig
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.rig import load_rig
+    from robot.sim import PtyServer, simulated_rig
+
+    rig = load_rig(args.rig)
+    server = PtyServer(simulated_rig(rig)).start() if args.sim else None
+    try:
+        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
+        try:
+            findings = check_rig(bus)
+        finally:
+            bus.close()
+    finally:
+        if server is not None:
+            server.stop()
+    for f in findings:
+        print(f"{f.level.upper():8s} {f.subject}: {f.text}")
+    fails = sum(f.level == "fail" for f in findings)
+    warnings = sum(f.level == "warning" for f in findings)
+    verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
+    print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
+    return 1 if fails else 0
