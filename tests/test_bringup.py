@@ -64,3 +64,27 @@ def test_check_finds_a_wrong_model_a_missing_servo_and_an_error():
     assert "XM430-W350, the rig says XL430-W250" in findings["2"].text
     assert "overheating" in findings["3"].text
     assert "does not answer" in findings["4"].text
+
+
+def test_latency_measurement_recovers_the_simulated_dead_time(tmp_path):
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+    from robot.rig import CALIBRATION_DIR, load_rig
+    from robot.sim import simulated_rig
+
+    rig = load_rig("arm-torso-4")
+    sim = simulated_rig(rig)
+    for servo in sim.bus.servos.values():
+        servo.dead_time_s = 0.010
+    with PtyServer(sim) as server:
+        bus = DynamixelBus.open(rig, port_name=server.path)
+        results = measure_latency(bus, steps=3)
+        bus.close()
+    latency = rig_latency_ms(results)
+    assert 8.0 <= latency <= 14.0, results  # 10 ms dead time, plus the first tick of motion
+    assert all(not s.torque for s in sim.bus.servos.values())  # left with torque off
+    copy = tmp_path / "mine.toml"
+    copy.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text())
+    write_latency(copy, latency)
+    assert load_rig(copy).latency_ms == pytest.approx(round(latency, 1))
+    assert "# filled in by `midi-dancer calibrate --latency`" in copy.read_text()  # comments kept

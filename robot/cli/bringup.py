@@ -12,6 +12,7 @@ from robot.dynamixel.scan import ALL_BAUDS, scan
 def register(sub: argparse._SubParsersAction) -> None:
     register_scan(sub)
     register_check(sub)
+    register_calibrate(sub)
 
 
 def register_scan(sub: argparse._SubParsersAction) -> None:
@@ -85,3 +86,42 @@ def run_check(args: argparse.Namespace) -> int:
     verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
     print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
     return 1 if fails else 0
+
+
+def register_calibrate(sub: argparse._SubParsersAction) -> None:
+    from robot.cli.rig import add_rig_option
+
+    parser = sub.add_parser("calibrate", help="measure the rig: --latency (hand-guided calibration is coming)")
+    add_rig_option(parser)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
+    where.add_argument("--sim", action="store_true", help="against the simulated bus")
+    parser.add_argument("--latency", action="store_true", help="measure write-to-motion latency, store it")
+    parser.set_defaults(handler=run_calibrate)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+    from robot.rig import load_rig, resolve_rig_path
+    from robot.sim import PtyServer, simulated_rig
+
+    if not args.latency:
+        raise MidiDancerError("calibrate: only --latency is available so far (hand-guided calibration is coming)")
+    rig = load_rig(args.rig)
+    server = PtyServer(simulated_rig(rig)).start() if args.sim else None
+    try:
+        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
+        try:
+            results = measure_latency(bus)
+        finally:
+            bus.close()
+    finally:
+        if server is not None:
+            server.stop()
+    for name, values in results.items():
+        print(f"{name:20s} " + " ".join(f"{v:5.1f}" for v in values) + " ms")
+    latency = rig_latency_ms(results)
+    written = write_latency(resolve_rig_path(args.rig), latency)
+    print(f"latency {latency:.1f} ms (median) written to {written}")
+    return 0

@@ -7,7 +7,8 @@ Time advances in steps of `STEP_S` (1 ms) through `advance(now_s)`. Units inside
   Mode bit 2): PV = total time t3 in ms, PA = acceleration time t1 in ms, clamped to t3/2; the peak
   speed is Δ/(t3 − t1). A new goal mid-move starts the new profile from the current velocity. Its
   output is Position/Velocity Trajectory.
-- The motor follows the trajectory with a first-order lag (`MOTOR_LAG_S`) and never faster than the
+- A goal takes effect `dead_time_s` after it is written (firmware processing, `DEAD_TIME_S`); the
+  motor follows the trajectory with a first-order lag (`MOTOR_LAG_S`) and never faster than the
   model's no-load speed.
 - Bus Watchdog, Hardware Error Status with Shutdown, the Alert flag, a temperature that rises with
   effort, Realtime Tick, Moving and Moving Status.
@@ -23,6 +24,7 @@ from robot.sim.control_table import ModelTable
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
+DEAD_TIME_S = 0.002  # from a Goal Position write to the start of the move (firmware processing)
 RPM_UNIT = 0.229  # Velocity Limit / Profile Velocity / Present Velocity unit, rpm
 ACCEL_UNIT = 214.577  # Profile Acceleration unit, rev/min²
 WATCHDOG_UNIT_S = 0.020
@@ -70,6 +72,8 @@ class SimServo:
         self.last_packet_s = 0.0
         self.registered: tuple[int, bytes] | None = None
         self.hand_position: float | None = None  # torque off: someone moves the joint by hand
+        self.dead_time_s = DEAD_TIME_S
+        self._pending_goal: tuple[float, float] | None = None  # (start time s, goal ticks)
         self._sync_present()
 
     # ---- memory -------------------------------------------------------------------------------
@@ -163,7 +167,10 @@ class SimServo:
             self.set("goal_position", round(self.motor))
             self.last_packet_s = self.time_s
         if "goal_position" in touched:
-            self._start_profile(self.get("goal_position"))
+            if self.dead_time_s > 0:
+                self._pending_goal = (self.time_s + self.dead_time_s, float(self.get("goal_position")))
+            else:
+                self._start_profile(self.get("goal_position"))
         self._sync_present()
         return 0
 
@@ -173,6 +180,7 @@ class SimServo:
         self.goal = self.traj = self.motor
         self.traj_velocity = 0.0
         self.registered = None
+        self._pending_goal = None
         self._sync_present()
 
     def factory_reset(self, mode: int) -> int:
@@ -260,10 +268,14 @@ class SimServo:
         silent_s = self.time_s - self.last_packet_s
         if self.torque and 0 < watchdog < WATCHDOG_TRIPPED and silent_s > watchdog * WATCHDOG_UNIT_S:
             self.goal, self.traj_velocity = self.traj, 0.0  # stop where the profile is
+            self._pending_goal = None
             self.set("profile_velocity", 0)
             self.set("profile_acceleration", 0)
             self.set("bus_watchdog", WATCHDOG_TRIPPED)
         before = self.motor_velocity
+        if self._pending_goal is not None and self.time_s >= self._pending_goal[0] - 1e-9:
+            self._start_profile(self._pending_goal[1])
+            self._pending_goal = None
         if self.torque:
             self._profile_step(dt)
             error = self.traj - self.motor
