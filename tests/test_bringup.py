@@ -88,3 +88,80 @@ def test_latency_measurement_recovers_the_simulated_dead_time(tmp_path):
     write_latency(copy, latency)
     assert load_rig(copy).latency_ms == pytest.approx(round(latency, 1))
     assert "# filled in by `midi-dancer calibrate --latency`" in copy.read_text()  # comments kept
+
+
+@pytest.fixture
+def new_servo_bus():
+    """Servo 5 already set up at 1 Mbaud; a new servo (ID 1, 57600 baud) just plugged in."""
+    sim = SimulatedBus.from_servos([(5, "XL430-W250", 2048.0), (1, "XL430-W250", 1024.0)], baud=1_000_000)
+    sim.bus.servos[1].set("baud_rate", 1)
+    server = PtyServer(sim).start()
+    yield sim, server
+    server.stop()
+
+
+def test_setup_changes_id_and_baud_after_confirmations(new_servo_bus, monkeypatch, capsys):
+    import io
+
+    sim, server = new_servo_bus
+    monkeypatch.setattr("sys.stdin", io.StringIO("y\ny\n"))
+    assert main(["setup", "--port", server.path, "--id", "6", "--baud", "1000000"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("[y/N]") == 2 and "servo 6 (XL430-W250) answers at 1000000 baud" in out
+    assert 6 in sim.bus.servos and sim.bus.servos[6].get("baud_rate") == 3
+
+
+def test_setup_refuses_a_duplicate_id(new_servo_bus, capsys):
+    sim, server = new_servo_bus
+    assert main(["setup", "--port", server.path, "--id", "5", "--baud", "1000000", "--yes"]) == 2
+    assert "ID 5 is already used by another servo" in capsys.readouterr().err
+    assert sorted(sim.bus.servos) == [1, 5]
+
+
+def test_setup_answering_no_changes_nothing(new_servo_bus, monkeypatch, capsys):
+    import io
+
+    sim, server = new_servo_bus
+    monkeypatch.setattr("sys.stdin", io.StringIO("n\n"))
+    assert main(["setup", "--port", server.path, "--id", "9"]) == 0
+    assert "nothing changed" in capsys.readouterr().out and sorted(sim.bus.servos) == [1, 5]
+
+
+def test_hand_guided_calibration_recovers_offsets_and_directions(tmp_path):
+    from robot.dynamixel.calibrate import calibrate_joint, write_calibration
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.rig import CALIBRATION_DIR, load_rig
+
+    rig_file = tmp_path / "mine.toml"
+    rig_file.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text())
+    rig = load_rig(rig_file)
+    # The real robot: each servo's zero and direction differ from the file's guesses.
+    truth = {1: (1900, -1, -30.0, 120.0), 2: (2200, 1, -60.0, 90.0), 3: (2000, -1, 0.0, 125.0), 4: (2100, 1, -40.0, 40.0)}
+    sim = SimulatedBus.from_servos([(j.servo_id, j.model.name, float(truth[j.servo_id][0])) for j in rig.joints])
+    with PtyServer(sim) as server:
+        bus = DynamixelBus.open(rig, port_name=server.path)
+
+        def scripted_user(joint):
+            zero, direction, low, high = truth[joint.servo_id]
+            poses = iter([0.0, 10.0, low, high])
+
+            def prompt(text, reading):
+                angle = next(poses)  # the user moves the joint by hand to the asked pose
+                servo = sim.bus.servos[joint.servo_id]
+                servo.hand_position = zero + direction * angle * 4096 / 360
+                sim.advance(sim.time_s + 0.05)
+                time.sleep(0.02)
+
+            return prompt
+
+        import time
+
+        for joint in rig.joints:
+            write_calibration(rig_file, calibrate_joint(bus, joint, scripted_user(joint)))
+        bus.close()
+    calibrated = load_rig(rig_file)
+    for joint in calibrated.joints:
+        zero, direction, low, high = truth[joint.servo_id]
+        assert abs(joint.zero_tick - zero) <= 1 and joint.direction == direction, joint.name
+        assert joint.min_deg == pytest.approx(low, abs=0.5) and joint.max_deg == pytest.approx(high, abs=0.5)
+    assert "# Rig file reference: docs/rig-file.md" in rig_file.read_text()  # the comments are kept

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 from planner.errors import MidiDancerError
 from robot.cli.output import format_table, print_json
@@ -13,6 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     register_scan(sub)
     register_check(sub)
     register_calibrate(sub)
+    register_setup(sub)
 
 
 def register_scan(sub: argparse._SubParsersAction) -> None:
@@ -91,37 +93,105 @@ def run_check(args: argparse.Namespace) -> int:
 def register_calibrate(sub: argparse._SubParsersAction) -> None:
     from robot.cli.rig import add_rig_option
 
-    parser = sub.add_parser("calibrate", help="measure the rig: --latency (hand-guided calibration is coming)")
+    parser = sub.add_parser("calibrate", help="hand-guided zero, direction and limits; or --latency")
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
     where.add_argument("--sim", action="store_true", help="against the simulated bus")
     parser.add_argument("--latency", action="store_true", help="measure write-to-motion latency, store it")
+    parser.add_argument("--joint", metavar="NAME", help="calibrate only this joint (default: all, in turn)")
     parser.set_defaults(handler=run_calibrate)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
     from robot.dynamixel.driver import DynamixelBus
-    from robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
     from robot.rig import load_rig, resolve_rig_path
     from robot.sim import PtyServer, simulated_rig
 
-    if not args.latency:
-        raise MidiDancerError("calibrate: only --latency is available so far (hand-guided calibration is coming)")
     rig = load_rig(args.rig)
+    path = resolve_rig_path(args.rig)
     server = PtyServer(simulated_rig(rig)).start() if args.sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
         try:
-            results = measure_latency(bus)
+            if args.latency:
+                _calibrate_latency(bus, path)
+            else:
+                _calibrate_by_hand(bus, rig, path, args.joint)
         finally:
             bus.close()
     finally:
         if server is not None:
             server.stop()
+    return 0
+
+
+def _calibrate_latency(bus, path) -> None:
+    from robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+
+    results = measure_latency(bus)
     for name, values in results.items():
         print(f"{name:20s} " + " ".join(f"{v:5.1f}" for v in values) + " ms")
     latency = rig_latency_ms(results)
-    written = write_latency(resolve_rig_path(args.rig), latency)
-    print(f"latency {latency:.1f} ms (median) written to {written}")
+    print(f"latency {latency:.1f} ms (median) written to {write_latency(path, latency)}")
+
+
+def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:
+    import sys
+    import threading
+
+    from robot.dynamixel.calibrate import calibrate_joint, write_calibration
+    from robot.rig import CALIBRATION_DIR
+
+    if path.resolve().parent == CALIBRATION_DIR.resolve():
+        raise MidiDancerError(f"{path} is a default rig: copy it to your own file and calibrate that")
+    joints = [j for j in rig.joints if only is None or j.name == only]
+    if not joints:
+        raise MidiDancerError(f"no joint named {only!r} in {path}")
+
+    def prompt(text: str, reading) -> None:
+        print(text)
+        done = threading.Event()
+
+        def show() -> None:
+            while not done.wait(0.2):
+                with contextlib.suppress(Exception):  # a missed reading only skips one update
+                    print(f"\r  now at tick {reading():5d} ", end="", file=sys.stderr, flush=True)
+
+        if sys.stdin.isatty():
+            threading.Thread(target=show, daemon=True).start()
+        sys.stdin.readline()
+        done.set()
+
+    for joint in joints:
+        result = calibrate_joint(bus, joint, prompt)
+        write_calibration(path, result)
+        print(f"{joint.name}: zero_tick {result.zero_tick}, direction {result.direction:+d}, "
+              f"limits {result.min_deg:g}…{result.max_deg:g}° written to {path}")
+
+
+def register_setup(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("setup", help="give one servo its ID and baud rate (asks before each EEPROM write)")
+    parser.add_argument("--port", required=True, metavar="DEV", help="serial port")
+    parser.add_argument("--id", type=int, required=True, help="the ID to give it")
+    parser.add_argument("--baud", type=int, help="the baud rate to give it (default: keep)")
+    parser.add_argument("--from-id", type=int, default=1, help="its ID now (default 1, a new servo)")
+    parser.add_argument("--from-baud", type=int, default=57600, help="its baud rate now (default 57600)")
+    parser.add_argument("--yes", action="store_true", help="do not ask before writing")
+    parser.set_defaults(handler=run_setup)
+
+
+def run_setup(args: argparse.Namespace) -> int:
+    import sys
+
+    from robot.dynamixel.setup import setup_servo
+
+    def confirm(question: str) -> bool:
+        if args.yes:
+            return True
+        print(question, end="", flush=True)
+        answer = sys.stdin.readline().strip().lower()
+        return answer in ("y", "yes")
+
+    print(setup_servo(args.port, args.id, args.baud, args.from_id, args.from_baud, confirm))
     return 0

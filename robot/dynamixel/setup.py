@@ -1,0 +1,77 @@
+"""Giving a new servo its ID and baud rate, one servo at a time, with a confirmation before each
+EEPROM write. A new X-series servo answers as ID 1 at 57600 baud."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+
+from robot.dynamixel.driver import TORQUE_ENABLE, BusError, explain_open_failure
+from robot.dynamixel.models import BY_NUMBER
+
+ID_ADDRESS, BAUD_ADDRESS = 7, 8
+BAUD_INDEX = {9600: 0, 57600: 1, 115200: 2, 1_000_000: 3, 2_000_000: 4, 3_000_000: 5, 4_000_000: 6}
+
+
+def setup_servo(port_name: str, new_id: int, new_baud: int | None = None, from_id: int = 1, from_baud: int = 57600,
+                confirm: Callable[[str], bool] = lambda question: True, say: Callable[[str], None] = print) -> str:
+    """Change one servo's ID (and baud rate); returns a summary line. Refuses to give an ID that another
+    servo already has (at the old or the new baud rate)."""
+    if not 0 <= new_id <= 252:
+        raise BusError(f"ID {new_id} is outside 0–252")
+    if new_baud is not None and new_baud not in BAUD_INDEX:
+        raise BusError(f"baud {new_baud} is not one of {', '.join(map(str, BAUD_INDEX))}")
+    port, packets = PortHandler(port_name), PacketHandler(2.0)
+    try:
+        if not port.openPort():
+            raise BusError(f"{port_name}: cannot open the port")
+    except BusError:
+        raise
+    except Exception as exc:
+        raise BusError(explain_open_failure(port_name, exc)) from None
+    try:
+        return _setup(port, packets, new_id, new_baud or from_baud, from_id, from_baud, confirm, say)
+    finally:
+        port.closePort()
+
+
+def _ids_at(port, packets, baud: int) -> dict[int, int]:
+    port.setBaudRate(baud)
+    found, result = packets.broadcastPing(port)
+    return {sid: model for sid, (model, _) in found.items()} if result == COMM_SUCCESS else {}
+
+
+def _setup(port, packets, new_id, new_baud, from_id, from_baud, confirm, say) -> str:
+    here = _ids_at(port, packets, from_baud)
+    if from_id not in here:
+        raise BusError(f"no servo answers as ID {from_id} at {from_baud} baud (new servos are ID 1 at 57600)")
+    model = BY_NUMBER.get(here[from_id])
+    name = model.name if model else f"model {here[from_id]}"
+    taken = {sid for sid in here if sid != from_id}
+    if new_baud != from_baud:
+        taken |= set(_ids_at(port, packets, new_baud))
+    port.setBaudRate(from_baud)
+    if new_id != from_id and new_id in taken:
+        raise BusError(f"ID {new_id} is already used by another servo on this bus: two servos must never share an ID")
+    packets.write1ByteTxRx(port, from_id, TORQUE_ENABLE, 0)  # EEPROM is writable only with torque off
+    current_id = from_id
+    if new_id != from_id:
+        if not confirm(f"Change servo {from_id} ({name}) ID {from_id} → {new_id}? [y/N] "):
+            return "nothing changed"
+        result, error = packets.write1ByteTxRx(port, from_id, ID_ADDRESS, new_id)
+        if result != COMM_SUCCESS or error:
+            raise BusError(f"servo {from_id}: writing the ID failed ({packets.getTxRxResult(result)})")
+        current_id = new_id
+        say(f"servo {from_id} is now ID {new_id}")
+    if new_baud != from_baud:
+        if not confirm(f"Change servo {current_id} ({name}) baud {from_baud} → {new_baud}? [y/N] "):
+            return f"servo {current_id} ({name}) at {from_baud} baud (baud not changed)"
+        result, _ = packets.write1ByteTxRx(port, current_id, BAUD_ADDRESS, BAUD_INDEX[new_baud])
+        if result != COMM_SUCCESS:
+            raise BusError(f"servo {current_id}: writing the baud rate failed ({packets.getTxRxResult(result)})")
+        port.setBaudRate(new_baud)
+    number, result, _ = packets.ping(port, current_id)
+    if result != COMM_SUCCESS:
+        raise BusError(f"servo {current_id} does not answer at {new_baud} baud after the change")
+    return f"servo {current_id} ({name}) answers at {new_baud} baud"
