@@ -53,34 +53,46 @@ def run_scan(args: argparse.Namespace) -> int:
     return 0
 
 
-def register_check(sub: argparse._SubParsersAction) -> None:
+def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
     from robot.cli.rig import add_rig_option
 
-    parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
-    where.add_argument("--sim", action="store_true", help="check against the simulated bus")
-    parser.set_defaults(handler=run_check)
+    where.add_argument("--sim", action="store_true", help="use the simulated bus instead")
 
 
-def run_check(args: argparse.Namespace) -> int:
-    from robot.dynamixel.check import check_rig
+@contextlib.contextmanager
+def rig_bus(rig, args: argparse.Namespace):
+    """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
     from robot.dynamixel.driver import DynamixelBus
-    from robot.rig import load_rig
     from robot.sim import PtyServer, simulated_rig
 
-    rig = load_rig(args.rig)
     server = PtyServer(simulated_rig(rig)).start() if args.sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
         try:
-            findings = check_rig(bus)
+            yield bus
         finally:
             bus.close()
     finally:
         if server is not None:
             server.stop()
+
+
+def register_check(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
+    _add_rig_bus_options(parser)
+    parser.set_defaults(handler=run_check)
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from robot.dynamixel.check import check_rig
+    from robot.rig import load_rig
+
+    rig = load_rig(args.rig)
+    with rig_bus(rig, args) as bus:
+        findings = check_rig(bus)
     for f in findings:
         print(f"{f.level.upper():8s} {f.subject}: {f.text}")
     fails = sum(f.level == "fail" for f in findings)
@@ -91,38 +103,23 @@ def run_check(args: argparse.Namespace) -> int:
 
 
 def register_calibrate(sub: argparse._SubParsersAction) -> None:
-    from robot.cli.rig import add_rig_option
-
     parser = sub.add_parser("calibrate", help="hand-guided zero, direction and limits; or --latency")
-    add_rig_option(parser)
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
-    where.add_argument("--sim", action="store_true", help="against the simulated bus")
+    _add_rig_bus_options(parser)
     parser.add_argument("--latency", action="store_true", help="measure write-to-motion latency, store it")
     parser.add_argument("--joint", metavar="NAME", help="calibrate only this joint (default: all, in turn)")
     parser.set_defaults(handler=run_calibrate)
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from robot.dynamixel.driver import DynamixelBus
     from robot.rig import load_rig, resolve_rig_path
-    from robot.sim import PtyServer, simulated_rig
 
     rig = load_rig(args.rig)
     path = resolve_rig_path(args.rig)
-    server = PtyServer(simulated_rig(rig)).start() if args.sim else None
-    try:
-        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
-        try:
-            if args.latency:
-                _calibrate_latency(bus, path)
-            else:
-                _calibrate_by_hand(bus, rig, path, args.joint)
-        finally:
-            bus.close()
-    finally:
-        if server is not None:
-            server.stop()
+    with rig_bus(rig, args) as bus:
+        if args.latency:
+            _calibrate_latency(bus, path)
+        else:
+            _calibrate_by_hand(bus, rig, path, args.joint)
     return 0
 
 

@@ -58,15 +58,8 @@ class DynamixelBus:
     @classmethod
     def open(cls, rig: Rig, port_name: str | None = None, port: PortHandler | None = None) -> DynamixelBus:
         """Open the rig's port (or `port_name`, or an already prepared PortHandler) at the rig's baud rate."""
-        name = port_name or rig.port
         if port is None:
-            port = PortHandler(name)
-            try:
-                opened = port.openPort() and port.setBaudRate(rig.baud)
-            except Exception as exc:  # pyserial raises SerialException (an OSError subclass, or wrapping one)
-                raise BusError(explain_open_failure(name, exc)) from None
-            if not opened:
-                raise BusError(f"{name}: cannot open the port at {rig.baud} baud")
+            port = open_port(port_name or rig.port, rig.baud)
         return cls(port, PacketHandler(2.0), rig)
 
     def close(self) -> None:
@@ -184,6 +177,18 @@ class DynamixelBus:
     def hardware_errors(self) -> dict[int, int]:
         """Hardware Error Status of every servo that has one (ID → bits)."""
         return {sid: bits for sid, bits in self.read_items(HARDWARE_ERROR, 1).items() if bits}
+
+
+def open_port(name: str, baud: int | None = None) -> PortHandler:
+    """An open PortHandler (at `baud` when given); a failure is one BusError line saying how to fix it."""
+    port = PortHandler(name)
+    try:
+        opened = port.openPort() and (baud is None or port.setBaudRate(baud))
+    except Exception as exc:  # pyserial raises SerialException (an OSError subclass, or wrapping one)
+        raise BusError(explain_open_failure(name, exc)) from None
+    if not opened:
+        raise BusError(f"{name}: cannot open the port" + (f" at {baud} baud" if baud else ""))
+    return port
 
 
 def _signed(value: int, size: int) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler
 
 from robot.dynamixel.driver import (
     HARDWARE_ERROR,
@@ -12,7 +12,7 @@ from robot.dynamixel.driver import (
     PRESENT_TEMPERATURE,
     BusError,
     describe_hardware_error,
-    explain_open_failure,
+    open_port,
 )
 from robot.dynamixel.models import BY_NUMBER
 
@@ -37,14 +37,7 @@ class FoundServo:
 
 def scan(port_name: str, bauds: tuple[int, ...] = ALL_BAUDS) -> list[FoundServo]:
     """Every servo that answers on the port at any of the baud rates (sorted by baud, then ID)."""
-    port, packets = PortHandler(port_name), PacketHandler(2.0)
-    try:
-        if not port.openPort():
-            raise BusError(f"{port_name}: cannot open the port")
-    except BusError:
-        raise
-    except Exception as exc:
-        raise BusError(explain_open_failure(port_name, exc)) from None
+    port, packets = open_port(port_name), PacketHandler(2.0)
     found: list[FoundServo] = []
     try:
         for baud in bauds:

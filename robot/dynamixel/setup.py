@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from dynamixel_sdk import COMM_SUCCESS, PacketHandler, PortHandler
+from dynamixel_sdk import COMM_SUCCESS, PacketHandler
 
-from robot.dynamixel.driver import TORQUE_ENABLE, BusError, explain_open_failure
+from robot.dynamixel.driver import TORQUE_ENABLE, BusError, open_port
 from robot.dynamixel.models import BY_NUMBER
 
 ID_ADDRESS, BAUD_ADDRESS = 7, 8
@@ -22,14 +22,7 @@ def setup_servo(port_name: str, new_id: int, new_baud: int | None = None, from_i
         raise BusError(f"ID {new_id} is outside 0–252")
     if new_baud is not None and new_baud not in BAUD_INDEX:
         raise BusError(f"baud {new_baud} is not one of {', '.join(map(str, BAUD_INDEX))}")
-    port, packets = PortHandler(port_name), PacketHandler(2.0)
-    try:
-        if not port.openPort():
-            raise BusError(f"{port_name}: cannot open the port")
-    except BusError:
-        raise
-    except Exception as exc:
-        raise BusError(explain_open_failure(port_name, exc)) from None
+    port, packets = open_port(port_name), PacketHandler(2.0)
     try:
         return _setup(port, packets, new_id, new_baud or from_baud, from_id, from_baud, confirm, say)
     finally:
