@@ -237,3 +237,40 @@ def test_no_midi_system_warns_once_and_performs_silently():
         assert len(warnings) == 1 and "performing without music" in warnings[0]
     else:
         port.close()
+
+
+@pytest.fixture
+def jack_server():
+    import shutil
+
+    if shutil.which("jackd") is None:
+        pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
+    proc = subprocess.Popen(["jackd", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(1.5)
+    if proc.poll() is not None:
+        pytest.skip("jackd did not start here")
+    yield
+    proc.terminate()
+    proc.wait(timeout=5)
+
+
+def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
+    import os
+
+    backend = mido.Backend("mido.backends.rtmidi/UNIX_JACK")
+    received = []
+    listener = backend.open_input("dancer-test-in", virtual=True, callback=lambda m: received.append(m))
+    song = tmp_path / "s.mid"
+    midi = short_midi(2)
+    midi.save(song)
+    target = next(n for n in backend.get_output_names() if "dancer-test-in" in n)
+    env = {**os.environ, "MIDO_BACKEND": "mido.backends.rtmidi/UNIX_JACK"}
+    run = subprocess.run([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
+                          "--quiet", "--midi-out", target], capture_output=True, text=True, env=env, timeout=120)
+    time.sleep(0.3)
+    listener.close()
+    assert run.returncode == 0, run.stderr
+    notes = [m for m in received if m.type in ("note_on", "note_off")]
+    expected = [m for _, m in midi_schedule(midi) if m.type in ("note_on", "note_off")]
+    assert [(m.type, m.note) for m in notes] == [(m.type, m.note) for m in expected]
