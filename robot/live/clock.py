@@ -1,0 +1,72 @@
+"""Tempo and beat phase from MIDI clock (24 clocks per quarter note), fitted, not from single intervals.
+
+Single clock intervals jitter (1 ms of jitter is ±8 BPM at 120 BPM), so the tracker fits a line,
+time = t0 + period · clock_index, by least squares over the last `window` clocks. Start (0xFA) makes
+the next clock beat 1; Continue (0xFB) resumes counting; Stop (0xFC) pauses; Song Position Pointer
+(0xF2, in 16th notes) sets the count. `beat_at(t)` predicts the beat (in quarter notes) at any time,
+so accents can be scheduled on beats that have not happened yet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+CLOCKS_PER_QUARTER = 24
+
+
+@dataclass
+class ClockTracker:
+    window: int = 48
+    running: bool = False
+    _count: int = 0  # clocks since beat 1 (the position of the next clock)
+    _times: list[float] = field(default_factory=list)
+    _indexes: list[int] = field(default_factory=list)
+
+    def feed(self, message_type: str, now_s: float, song_position_16ths: int | None = None) -> None:
+        if message_type == "start":
+            self.running, self._count = True, 0
+            self._times.clear()
+            self._indexes.clear()
+        elif message_type == "continue":
+            self.running = True
+        elif message_type == "stop":
+            self.running = False
+        elif message_type == "songpos" and song_position_16ths is not None:
+            self._count = song_position_16ths * CLOCKS_PER_QUARTER // 4
+            self._times.clear()
+            self._indexes.clear()
+        elif message_type == "clock" and self.running:
+            self._times.append(now_s)
+            self._indexes.append(self._count)
+            self._count += 1
+            del self._times[: -self.window]
+            del self._indexes[: -self.window]
+
+    def _fit(self) -> tuple[float, float] | None:
+        if len(self._times) < 3:
+            return None
+        period, t0 = np.polyfit(np.array(self._indexes, dtype=float), np.array(self._times), 1)
+        return float(period), float(t0)
+
+    @property
+    def bpm(self) -> float | None:
+        fit = self._fit()
+        return None if fit is None or fit[0] <= 0 else 60.0 / (fit[0] * CLOCKS_PER_QUARTER)
+
+    def beat_at(self, t_s: float) -> float | None:
+        """The beat (quarter notes since beat 1, fractional) at time t, from the fitted clock."""
+        fit = self._fit()
+        if fit is None:
+            return None
+        period, t0 = fit
+        return (t_s - t0) / period / CLOCKS_PER_QUARTER
+
+    def time_of_beat(self, beat: float) -> float | None:
+        """When a (future) beat will happen."""
+        fit = self._fit()
+        if fit is None:
+            return None
+        period, t0 = fit
+        return t0 + beat * CLOCKS_PER_QUARTER * period

@@ -1,0 +1,78 @@
+"""Live input pieces: note tracking and MIDI clock tempo, driven by scripted messages and a fake clock."""
+
+import mido
+import numpy as np
+import pytest
+
+from robot.live.clock import CLOCKS_PER_QUARTER, ClockTracker
+from robot.live.notes import NoteTracker, Split
+
+
+def on(note, channel=0, velocity=90):
+    return mido.Message("note_on", note=note, channel=channel, velocity=velocity)
+
+
+def off(note, channel=0):
+    return mido.Message("note_off", note=note, channel=channel)
+
+
+def test_split_by_key_and_drums():
+    tracker = NoteTracker(Split(split_key=60))
+    roles = [tracker.feed(m, t).role for t, m in enumerate([on(72), on(48), on(36, channel=9)])]
+    assert roles == ["melody", "rhythm", "rhythm"]
+    by_channel = NoteTracker(Split(melody_channels=(1,)))
+    assert by_channel.feed(on(40, channel=1), 0.0).role == "melody"
+
+
+def test_note_off_velocity_zero_sustain_and_all_notes_off():
+    tracker = NoteTracker()
+    tracker.feed(on(72), 0.0)
+    tracker.feed(on(72, velocity=0), 0.5)  # velocity 0 = note off
+    assert tracker.notes[0].end_s == 0.5
+    tracker.feed(mido.Message("control_change", control=64, value=127), 1.0)
+    tracker.feed(on(74), 1.0)
+    tracker.feed(off(74), 1.2)
+    assert tracker.notes[1].end_s is None  # held by the pedal
+    tracker.feed(mido.Message("control_change", control=64, value=0), 1.8)
+    assert tracker.notes[1].end_s == 1.8
+    tracker.feed(on(76), 2.0)
+    tracker.feed(on(77), 2.0)
+    tracker.feed(mido.Message("control_change", control=123, value=0), 2.5)
+    assert not tracker.sounding()
+
+
+def test_stuck_notes_end_and_restrikes_close_the_old_note():
+    tracker = NoteTracker(stuck_s=4.0)
+    tracker.feed(on(60), 0.0)
+    tracker.feed(on(60), 1.0)  # struck again without a note-off
+    assert tracker.notes[0].end_s == 1.0
+    tracker.expire(10.0)
+    assert tracker.notes[1].end_s == pytest.approx(5.0)
+
+
+def test_clock_tempo_is_fitted_through_jitter():
+    rng = np.random.default_rng(2)
+    clock = ClockTracker()
+    clock.feed("start", 0.0)
+    period = 60.0 / 120 / CLOCKS_PER_QUARTER
+    for k in range(96):
+        clock.feed("clock", 1.0 + k * period + rng.normal(0, 0.001))  # 1 ms jitter
+    assert clock.bpm == pytest.approx(120, abs=1.0)  # single intervals would swing ±8 BPM
+    # Beat 1 was the first clock (t = 1.0); the fitted grid predicts beat 8 at 1.0 + 8 · 0.5 s.
+    assert clock.time_of_beat(8) == pytest.approx(5.0, abs=0.005)
+    assert clock.beat_at(3.0) == pytest.approx(4.0, abs=0.02)
+
+
+def test_stop_continue_and_song_position():
+    clock = ClockTracker()
+    clock.feed("start", 0.0)
+    for k in range(24):
+        clock.feed("clock", k * 0.02)
+    clock.feed("stop", 0.5)
+    clock.feed("clock", 0.6)  # ignored while stopped
+    assert clock._count == 24
+    clock.feed("songpos", 1.0, song_position_16ths=16)  # bar 2 in 4/4: quarter 4
+    clock.feed("continue", 1.0)
+    for k in range(5):
+        clock.feed("clock", 1.0 + k * 0.02)
+    assert clock.beat_at(1.0) == pytest.approx(4.0, abs=0.01)
