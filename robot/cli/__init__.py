@@ -14,7 +14,7 @@ from planner.errors import MidiDancerError
 from robot.cli import bringup, character, demo, motion, music, perform, rig, segment, sim
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, music, segment, motion, character, rig, sim, perform, bringup)
+COMMAND_GROUPS = (demo, perform, music, segment, motion, character, rig, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:
