@@ -8,8 +8,10 @@ stop dead, are reshaped before this, by `stop_warp`). Each step keeps key times 
    about a smooth baseline joining its ends, by the largest factor that keeps its speed and
    acceleration within `SPEED_MARGIN` of the limits. Times do not move; the stretch just gets smaller.
 2. **Exact pass.** A limiter follows the result sample by sample within speed and acceleration (from
-   rest at the start), then the position clamp. After it every sample is within all limits (the clamp
-   can only shorten a move).
+   rest at the start), then the position clamp. Where it had to lag the scaled stretch (a stop it
+   could not make in time: it lagged in the stretch's last `STOP_WINDOW_S`), that stretch is scaled
+   down further and both steps run again. After it every sample is within all limits (the clamp can
+   only shorten a move).
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ import numpy as np
 
 SPEED_MARGIN = 0.9  # step 1 keeps speed and acceleration below this fraction of the limits
 ACCEL_WINDOW_S = 0.1  # step 1 judges acceleration over this window
+LAG_TOLERANCE_RAD = 0.01  # where the exact pass lags the scaled stretch by more (≈ 0.6°) ...
+LAG_SHRINK = 0.7  # ... that stretch is scaled down by this much more, and the passes run again
+MAX_LAG_ROUNDS = 5
+STOP_WINDOW_S = 0.2  # the lag that matters is in the last part of a stretch, the stop on its beat
 
 
 @dataclass(frozen=True)
@@ -41,22 +47,39 @@ def make_feasible(
     where they are, and each stretch between two anchors is made smaller as far as it must be.
     Returns the trajectory and the number of stretches that were scaled down.
     """
-    x = _clamp(q, limits)
-    bounds = np.unique(np.r_[0, np.asarray(anchors if anchors is not None else [], dtype=np.int64), x.shape[1] - 1])
-    bounds = bounds[(bounds >= 0) & (bounds < x.shape[1])]
-    scaled = 0
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        if b - a >= 2:
-            x[:, a : b + 1], n = _shrink_stretch(x[:, a : b + 1], limits, dt)
-            scaled += n
-    return _clamp(_limit(x, limits, dt), limits), scaled
+    target = _clamp(q, limits)
+    anchor_samples = np.asarray(anchors if anchors is not None else [], dtype=np.int64)
+    bounds = np.unique(np.r_[0, anchor_samples, target.shape[1] - 1])
+    bounds = bounds[(bounds >= 0) & (bounds < target.shape[1])]
+    stretches = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a >= 2]
+    extra = np.ones((target.shape[0], len(stretches)))  # further shrinking where the exact pass lagged
+    for _ in range(MAX_LAG_ROUNDS):
+        x, scaled = target.copy(), 0
+        for n, (a, b) in enumerate(stretches):
+            x[:, a : b + 1], count = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n])
+            scaled += count
+        result = _clamp(_limit(x, limits, dt), limits)
+        lagged = False
+        stop_samples = max(2, round(STOP_WINDOW_S / dt))
+        for n, (a, b) in enumerate(stretches):
+            c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
+            lag = np.abs(result[:, c : b + 1] - x[:, c : b + 1]).max(axis=1)
+            worse = lag > LAG_TOLERANCE_RAD
+            if worse.any():
+                extra[worse, n] *= LAG_SHRINK
+                lagged = True
+        if not lagged:
+            break
+    return result, scaled
 
 
 def _clamp(x: np.ndarray, limits: Limits) -> np.ndarray:
     return np.clip(x, limits.low[:, None], limits.high[:, None])
 
 
-def _shrink_stretch(x: np.ndarray, limits: Limits, dt: float) -> tuple[np.ndarray, int]:
+def _shrink_stretch(
+    x: np.ndarray, limits: Limits, dt: float, extra: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
     """Scale one stretch (J, m) between two anchors about a smooth baseline through its end points.
 
     The baseline b(t) moves from the first to the last sample with a smoothstep (at rest at both ends);
@@ -75,6 +98,8 @@ def _shrink_stretch(x: np.ndarray, limits: Limits, dt: float) -> tuple[np.ndarra
         s_v = np.where(np.abs(v_dev) > 1e-12, v_room / np.abs(v_dev), np.inf)
         s_a = np.where(np.abs(a_dev) > 1e-12, a_room / np.abs(a_dev), np.inf)
     scale = np.clip(np.minimum(s_v.min(axis=1), s_a.min(axis=1)), 0.0, 1.0)
+    if extra is not None:
+        scale = scale * extra
     return base + scale[:, None] * dev, int(np.sum(scale < 1.0))
 
 
