@@ -94,7 +94,7 @@ def _shrink_stretch(
     a_dev, a_base = _windowed_acceleration(v_dev, dt), _windowed_acceleration(v_base, dt)
     v_room = SPEED_MARGIN * limits.speed[:, None] - np.abs(v_base)
     a_room = SPEED_MARGIN * limits.acceleration[:, None] - np.abs(a_base)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny deviations: huge, fine ratios
         s_v = np.where(np.abs(v_dev) > 1e-12, v_room / np.abs(v_dev), np.inf)
         s_a = np.where(np.abs(a_dev) > 1e-12, a_room / np.abs(a_dev), np.inf)
     scale = np.clip(np.minimum(s_v.min(axis=1), s_a.min(axis=1)), 0.0, 1.0)
