@@ -23,6 +23,7 @@ class Reply:
 @dataclass
 class SimBus:
     servos: dict[int, SimServo] = field(default_factory=dict)
+    deaf: set[int] = field(default_factory=set)  # IDs that do not hear the controller (fault, other baud)
 
     def add(self, servo: SimServo) -> None:
         if servo.servo_id in self.servos:
@@ -40,22 +41,25 @@ class SimBus:
         self.advance(now_s)
         target = packet.servo_id
         if not packet.crc_ok:
-            servo = self.servos.get(target)
+            servo = self._get(target)
             return [self._status(servo, p.CRC_ERROR, read=False)] if servo and target != p.BROADCAST_ID else []
         for servo in self._addressed(packet):
             servo.heard()
         handler = _HANDLERS.get(packet.instruction)
         if handler is None:
-            servo = self.servos.get(target)
+            servo = self._get(target)
             return [self._status(servo, p.INSTRUCTION_ERROR, read=False)] if servo else []
         replies = handler(self, packet)
         self._rekey()
         return [r for r in replies if r is not None]
 
+    def _get(self, servo_id: int) -> SimServo | None:
+        return None if servo_id in self.deaf else self.servos.get(servo_id)
+
     def _addressed(self, packet: p.Packet) -> list[SimServo]:
         if packet.servo_id == p.BROADCAST_ID:
-            return list(self.servos.values())
-        servo = self.servos.get(packet.servo_id)
+            return [s for sid, s in self.servos.items() if sid not in self.deaf]
+        servo = self._get(packet.servo_id)
         return [servo] if servo else []
 
     @staticmethod
@@ -79,7 +83,7 @@ class SimBus:
         return [answer(s) for s in sorted(self._addressed(packet), key=lambda s: s.servo_id)]
 
     def _read(self, packet: p.Packet) -> list[Reply | None]:
-        servo = self.servos.get(packet.servo_id)
+        servo = self._get(packet.servo_id)
         if servo is None or len(packet.params) != 4:
             return [self._status(servo, p.DATA_LENGTH, read=True)] if servo else []
         address, length = _word(packet.params, 0), _word(packet.params, 2)
@@ -165,7 +169,7 @@ class SimBus:
             address, length = _word(params, 0), _word(params, 2)
             requests = [(servo_id, address, length) for servo_id in params[4:]]
         for servo_id, address, length in requests:
-            servo = self.servos.get(servo_id)
+            servo = self._get(servo_id)
             if servo is not None:
                 error, data = servo.read(address, length)
                 out.append((servo, error, data, length))
@@ -183,7 +187,7 @@ class SimBus:
         address, length = _word(packet.params, 0), _word(packet.params, 2)
         block = packet.params[4:]
         for start in range(0, len(block) - length, length + 1):
-            servo = self.servos.get(block[start])
+            servo = self._get(block[start])
             if servo is not None:
                 servo.write(address, block[start + 1 : start + 1 + length])
         return []
@@ -191,7 +195,7 @@ class SimBus:
     def _bulk_write(self, packet: p.Packet) -> list[Reply | None]:
         params, position = packet.params, 0
         while position + 5 <= len(params):
-            servo = self.servos.get(params[position])
+            servo = self._get(params[position])
             address, length = _word(params, position + 1), _word(params, position + 3)
             data = params[position + 5 : position + 5 + length]
             if servo is not None:

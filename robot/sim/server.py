@@ -85,12 +85,8 @@ class SimulatedBus:
                 self.advance(arrived)
                 if self.recorder is not None:
                     self.recorder.instruction(arrived, packet)
-                listening = self._listening()
-                self.bus.servos, hidden = listening, {k: v for k, v in self.bus.servos.items() if k not in listening}
-                try:
-                    replies = self.bus.handle(packet, arrived)
-                finally:
-                    self.bus.servos = {**self.bus.servos, **hidden}
+                self.bus.deaf = self._deaf()
+                replies = self.bus.handle(packet, arrived)
                 ready = arrived
                 for reply in replies:
                     data_out = self.faults.disturb(reply.data, self._random)
@@ -103,12 +99,12 @@ class SimulatedBus:
                 self._wire_free_s = ready
             return out
 
-    def _listening(self) -> dict[int, SimServo]:
-        """The servos that hear the controller: not silenced by a fault, and at the controller's baud rate."""
+    def _deaf(self) -> set[int]:
+        """The servos that do not hear the controller: silenced by a fault, or at another baud rate."""
         return {
-            sid: s for sid, s in self.bus.servos.items()
-            if not self.faults.is_silent(sid, self.time_s)
-            and (self.client_baud is None or BAUD_BY_INDEX.get(s.get("baud_rate")) == self.client_baud)
+            sid for sid, s in self.bus.servos.items()
+            if self.faults.is_silent(sid, self.time_s)
+            or (self.client_baud is not None and BAUD_BY_INDEX.get(s.get("baud_rate")) != self.client_baud)
         }
 
     def _baud_of(self, servo: SimServo | None) -> int:
