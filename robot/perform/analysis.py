@@ -69,10 +69,7 @@ def beat_alignment(music_beats: np.ndarray, motion_beats: np.ndarray, sigma_s: f
 def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.ndarray, recorder, report,
                       sim_started_at: float) -> dict:
     """Fidelity, bus load and beat alignment of a performance, from the simulator's recorder."""
-    rows = np.array(recorder.rows, dtype=object)
-    data = {"t_s": np.array(recorder.times), "ids": np.array(recorder.ids),
-            "position_ticks": rows[:, :, 0].astype(np.float64)}
-    t, angles, names = true_angles(rig, data, report.performance_start - sim_started_at)
+    t, angles, names = true_angles(rig, recorder.arrays(), report.performance_start - sim_started_at)
     seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
     fidelity = fidelity_deg(trajectory, t, angles, names)
     out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity.items()},

@@ -39,20 +39,24 @@ class Recorder:
     def instruction(self, now_s: float, packet: p.Packet) -> None:
         self.instructions.append((now_s, packet.raw.hex(), packet.name))
 
-    def save(self, path: str | Path) -> Path:
-        rows = np.array(self.rows, dtype=object).reshape(len(self.rows), len(self.ids), 4) if self.rows else None
-        out = Path(path)
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The recording as the arrays `save` writes and `load_recording` returns."""
         arrays = {
             "t_s": np.array(self.times), "ids": np.array(self.ids, dtype=np.int64),
             "instr_t_s": np.array([i[0] for i in self.instructions]),
             "instr_raw": np.array([i[1] for i in self.instructions], dtype=str),
             "instr_name": np.array([i[2] for i in self.instructions], dtype=str),
         }
-        if rows is not None:
+        if self.rows:
+            rows = np.array(self.rows, dtype=object).reshape(len(self.rows), len(self.ids), 4)
             for k, name in enumerate(("position_ticks", "trajectory_ticks", "goal_ticks")):
                 arrays[name] = rows[:, :, k].astype(np.float64)
             arrays["torque"] = rows[:, :, 3].astype(bool)
-        np.savez_compressed(out, **arrays)
+        return arrays
+
+    def save(self, path: str | Path) -> Path:
+        out = Path(path)
+        np.savez_compressed(out, **self.arrays())
         return out
 
 
