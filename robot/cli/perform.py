@@ -81,21 +81,27 @@ def run_perform(args: argparse.Namespace) -> int:
 
             midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     server = recorder = None
     if args.sim:
         recorder = Recorder()  # the simulator's truth: for the report's fidelity and beats, and --record
         server = PtyServer(simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder)).start()
-    bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
+    try:
+        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
+    except BaseException:
+        if server is not None:
+            server.stop()
+        raise
     print(f"{song.source} → {rig.name} on {server.path + ' (simulated)' if server else bus.port.getPortName()}, "
           f"{options.streaming} streaming at {rig.control_hz:g} Hz, {plan.duration_s:.1f} s", file=sys.stderr)
     grid = song.grid
     progress = None if args.quiet else _progress_printer(plan, grid)
+    stop = threading.Event()  # Ctrl-C / SIGTERM: the performer ramps to rest and stops
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         report = perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if progress is not None:
             print(file=sys.stderr)
         with contextlib.suppress(Exception):
