@@ -40,9 +40,9 @@ LATENCY_MS = 15.0
 
 
 def songs(count: int) -> list[tuple[str, object]]:
-    found = sorted(((load_song(p).duration_s, p) for p in available_songs()), key=lambda x: x[0])
-    chosen = [(p.name, load_song(p)) for _, p in found[:count]]
-    return chosen or [("demo", song_from_midi(demo_midi(), "demo"))]
+    """The `count` shortest real songs (each file loaded once), or the demo song."""
+    loaded = sorted(((p.name, load_song(p)) for p in available_songs()), key=lambda item: item[1].duration_s)
+    return loaded[:count] or [("demo", song_from_midi(demo_midi(), "demo"))]
 
 
 def run(song, rig, options: PerformOptions) -> dict:
@@ -69,7 +69,8 @@ def main() -> None:
     args = parser.parse_args()
     base = load_rig("upper-body-8")
     rows = []
-    for name, song in songs(1 if args.quick else 5):
+    chosen = songs(1 if args.quick else 5)
+    for name, song in chosen:
         for streaming in ("dense", "profiled"):
             for compensate in (False, True):
                 rig = dataclasses.replace(base, latency_ms=LATENCY_MS)
@@ -84,7 +85,7 @@ def main() -> None:
                 k: round(statistics.median(r[k] for r in sel), 4)
                 for k in ("bas_music", "bas_motion", "error_median_ms", "error_p95_ms", "fidelity_rms_deg_mean",
                           "bus_load")}
-    short = songs(1)[0][1]
+    short = chosen[0][1]
     rates = {}
     for hz in ((100, 400) if args.quick else (100, 200, 400, 800)):
         rig = dataclasses.replace(base, control_hz=float(hz))

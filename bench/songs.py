@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
@@ -18,7 +19,9 @@ from planner.music import Melody, load_song, melody_of, song_from_midi  # noqa: 
 from planner.music.demo import demo_midi  # noqa: E402
 
 
+@functools.cache
 def _source_melodies() -> list[Melody]:
+    """Every real song's melody, loaded once per run."""
     melodies = [melody_of(load_song(p)) for p in available_songs()]
     return melodies or [melody_of(song_from_midi(demo_midi(), "demo"))]
 
