@@ -28,14 +28,6 @@ def bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
     return (u**3) * points[:, 0] + 3 * u * u * s * points[:, 1] + 3 * u * s * s * points[:, 2] + s**3 * points[:, 3]
 
 
-def bezier_derivative(points: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """d/ds of cubic Béziers: (k, 4, D), (k,) → (k, D)."""
-    s = s[:, None]
-    u = 1.0 - s
-    return 3 * (u * u * (points[:, 1] - points[:, 0]) + 2 * u * s * (points[:, 2] - points[:, 1])
-                + s * s * (points[:, 3] - points[:, 2]))
-
-
 @dataclass(frozen=True)
 class Curves:
     """k timed cubic Bézier curves in D dimensions (see module docstring)."""
@@ -52,10 +44,6 @@ class Curves:
         steps = np.linalg.norm(np.diff(samples, axis=1), axis=2)
         arc = np.concatenate([np.zeros((k, 1)), np.cumsum(steps, axis=1)], axis=1)
         object.__setattr__(self, "_arc", arc)
-
-    @property
-    def dims(self) -> int:
-        return self.points.shape[2]
 
     @property
     def lengths(self) -> np.ndarray:

@@ -26,10 +26,6 @@ class ServoModel:
     tick_max: int = TICKS_PER_REV - 1
 
     @property
-    def degrees_per_tick(self) -> float:
-        return 360.0 / TICKS_PER_REV
-
-    @property
     def no_load_dps(self) -> float:
         """No-load speed in degrees per second: the hard physical limit of the output shaft."""
         return self.no_load_rpm * 6.0

@@ -6,7 +6,6 @@ import contextlib
 import sys
 import threading
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mido
 
@@ -79,7 +78,3 @@ class MidiPlayer:
             self._thread.join(timeout=1.0)
         with contextlib.suppress(Exception):  # a closed or fake port may not support it
             self.port.reset()  # all notes off
-
-
-def load_midi(path: str | Path | None, fallback: mido.MidiFile) -> mido.MidiFile:
-    return mido.MidiFile(path) if path is not None else fallback

@@ -22,7 +22,6 @@ import numpy as np
 from planner.errors import MidiDancerError
 from robot.dynamixel.driver import (
     BUS_WATCHDOG,
-    HARDWARE_ERROR,
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
     TORQUE_ENABLE,
@@ -214,7 +213,7 @@ def _telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineCloc
             report.health_checks += 1
             item = report.health_checks % 3
             if item == 0:
-                errors = {sid: bits for sid, bits in bus.read_items(HARDWARE_ERROR, 1).items() if bits}
+                errors = bus.hardware_errors()
                 if errors:
                     sid, bits = next(iter(errors.items()))
                     raise PerformanceStopped(f"servo {sid} ({_name(bus, sid)}): hardware error: "
