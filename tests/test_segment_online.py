@@ -14,7 +14,7 @@ def test_note_by_note_commits_are_final_and_tile_the_melody(seed):
     online = OnlineSegmenter()
     history = []
     for n in range(1, len(melody) + 1):
-        online.update(prefix(melody, n))
+        online.update(melody.entries(0, n))
         history.append(list(online.committed))
     online.finish(melody)
     for earlier, later in zip(history, history[1:], strict=False):
@@ -26,11 +26,3 @@ def test_note_by_note_commits_are_final_and_tile_the_melody(seed):
     offline = segment_melody(melody).mean_score
     assert scorer.mean_score(bounds) <= offline * 1.25 + 0.02  # close to the offline optimum
     assert scorer.mean_score(bounds) >= offline - 1e-9  # and, being a segmentation, never below it
-
-
-def prefix(melody, n):
-    import dataclasses
-
-    arrays = {f.name: getattr(melody, f.name)[:n] for f in dataclasses.fields(melody)
-              if isinstance(getattr(melody, f.name), np.ndarray)}
-    return dataclasses.replace(melody, **arrays)

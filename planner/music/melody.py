@@ -86,6 +86,14 @@ class Melody:
     def __len__(self) -> int:
         return len(self.pitch)
 
+    def entries(self, start: int, stop: int | None = None) -> Melody:
+        """The entries [start, stop) as a Melody of their own (same track, rhythm source and options)."""
+        import dataclasses
+
+        arrays = {f.name: getattr(self, f.name)[start:stop] for f in dataclasses.fields(self)
+                  if isinstance(getattr(self, f.name), np.ndarray)}
+        return dataclasses.replace(self, **arrays)
+
     @property
     def note_count(self) -> int:
         return int(np.count_nonzero(~self.is_rest))

@@ -31,7 +31,7 @@ class OnlineSegmenter:
     def update(self, melody: Melody) -> list[tuple[int, int]]:
         """Segment the melody so far; returns the segments committed by this update."""
         start = self.committed_until
-        tail = _tail(melody, start)
+        tail = melody.entries(start)
         if len(tail) < 2 * self.limits.min_notes:
             return []
         scorer = SegmentScorer(tail, self.objective)
@@ -47,7 +47,7 @@ class OnlineSegmenter:
         start = self.committed_until
         if start >= len(melody):
             return []
-        tail = _tail(melody, start)
+        tail = melody.entries(start)
         if len(tail) < 2 * self.limits.min_notes:
             new = [(start, len(melody))]
         else:
@@ -56,14 +56,3 @@ class OnlineSegmenter:
             new = [(start + a, start + b) for a, b in optimal_bounds(scorer, self.limits)[0]]
         self.committed.extend(new)
         return new
-
-
-def _tail(melody: Melody, start: int) -> Melody:
-    """The entries from `start` on, as a Melody of their own."""
-    import dataclasses
-
-    import numpy as np
-
-    arrays = {f.name: getattr(melody, f.name)[start:] for f in dataclasses.fields(melody)
-              if isinstance(getattr(melody, f.name), np.ndarray)}
-    return dataclasses.replace(melody, **arrays)
