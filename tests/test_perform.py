@@ -88,8 +88,9 @@ def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
         expected = np.interp(t[inside], trajectory.times_s, planned[:, k])
         rms_deg = np.sqrt(np.mean((truth[inside, k] - expected) ** 2)) * 360 / 4096
         assert rms_deg < (8.0 if streaming == "profiled" else 3.0), (joint.name, rms_deg)
-    # Torque off at the end, everywhere.
-    assert not any(torque for *_, torque in recorder.rows[-1])
+    # Torque off at the end, everywhere (the servos' final state: the 1 kHz record can end in the same
+    # millisecond step as the torque-off instruction, before it was handled).
+    assert not any(servo.torque for servo in server.sim.bus.servos.values())
 
 
 def test_a_servo_that_stops_answering_stops_everything():
@@ -102,8 +103,8 @@ def test_a_servo_that_stops_answering_stops_everything():
     finally:
         bus.close()
         server.stop()
-    states = dict(zip(recorder.ids, recorder.rows[-1], strict=True))
-    assert all(not states[sid][3] for sid in (1, 3, 4))  # the others: torque off
+    servos = server.sim.bus.servos
+    assert all(not servos[sid].torque for sid in (1, 3, 4))  # the others: torque off
     check_never_outside_limits(recorder, RIG)
 
 

@@ -147,7 +147,7 @@ def _into_box(keys: np.ndarray, points: np.ndarray, box: tuple[tuple[float, floa
     scale = np.ones(len(keys))
     for axis, (low, high) in enumerate(box):
         h = handle[:, axis]
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             limit = np.where(h > 0, (high - keys[:, axis]) / h, np.where(h < 0, (low - keys[:, axis]) / h, np.inf))
         scale = np.minimum(scale, np.clip(limit, 0.0, 1.0))
     return keys + handle * scale[:, None]
