@@ -14,6 +14,7 @@ Decisions (each a field of `MelodyOptions`):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -79,7 +80,7 @@ class Melody:
     onset_beat: np.ndarray
     sound_beats: np.ndarray
     sound_s: np.ndarray
-    track: Track
+    track: Track | None  # None for a live melody
     rhythm: RhythmSource
     options: MelodyOptions = field(default_factory=MelodyOptions)
 
@@ -142,21 +143,39 @@ def extract_melody(
     song: Song, track: Track, rhythm: RhythmSource, options: MelodyOptions | None = None
 ) -> Melody:
     """Build the melody configuration of `track`, with isBeat from `rhythm`."""
-    opt = options or MelodyOptions()
     if track.note_count == 0:
         raise SongError(song.source, f"melody {track.label()} has no notes")
     notes = track.notes
+
+    def seconds_at(beats: np.ndarray) -> np.ndarray:
+        return song.tempo.seconds(song.meter.ticks(beats))
+
+    return melody_from_notes(notes.pitch, notes.velocity, notes.start_beat, notes.end_beat, seconds_at, rhythm,
+                             options, track)
+
+
+def melody_from_notes(
+    pitch: np.ndarray,
+    velocity: np.ndarray,
+    start_beat: np.ndarray,
+    end_beat: np.ndarray,
+    seconds_at: Callable[[np.ndarray], np.ndarray],
+    rhythm: RhythmSource,
+    options: MelodyOptions | None = None,
+    track: Track | None = None,
+) -> Melody:
+    """The melody configuration of notes given in beats (sorted by onset, then pitch highest first, at least
+    one); `seconds_at` maps beats to seconds (a song's tempo map, or a live beat clock)."""
+    opt = options or MelodyOptions()
     # Skyline: group onsets within chord_beats of each other, keep the highest pitch of each group.
-    group = np.concatenate([[0], np.cumsum(np.diff(notes.start_beat) > opt.chord_beats)])
+    group = np.concatenate([[0], np.cumsum(np.diff(start_beat) > opt.chord_beats)])
     first = np.flatnonzero(np.concatenate([[True], group[1:] != group[:-1]]))
     group_end = np.append(first[1:], len(group))
-    top = np.array([s + int(np.argmax(notes.pitch[s:e])) for s, e in zip(first, group_end, strict=True)])
-    onset_tick = notes.start_tick[first].astype(np.float64)
-    end_tick = notes.end_tick[top].astype(np.float64)
-    pitch, velocity = notes.pitch[top], notes.velocity[top]
+    top = np.array([s + int(np.argmax(pitch[s:e])) for s, e in zip(first, group_end, strict=True)])
+    pitch, velocity = np.asarray(pitch)[top], np.asarray(velocity)[top]
 
-    onset_b = song.meter.beats(onset_tick)
-    end_b = song.meter.beats(end_tick)
+    onset_b = np.asarray(start_beat, dtype=np.float64)[first]
+    end_b = np.asarray(end_beat, dtype=np.float64)[top]
     next_onset_b = np.append(onset_b[1:], np.inf)
     sound_b = np.maximum(np.minimum(end_b, next_onset_b) - onset_b, 0.0)
     ioi_b = next_onset_b - onset_b
@@ -184,14 +203,14 @@ def extract_melody(
     onset_beat = interleave(onset_b, rest_onset_b)
     rhythm_b = interleave(note_rhythm, next_onset_b - rest_onset_b)
     sound_beats = interleave(sound_b, next_onset_b - rest_onset_b)
-    onset_ticks = song.meter.ticks(onset_beat)
-    onset_s = song.tempo.seconds(onset_ticks)
-    sound_s = song.tempo.seconds(song.meter.ticks(onset_beat + sound_beats)) - onset_s
+    onset_s = seconds_at(onset_beat)
+    sound_s = seconds_at(onset_beat + sound_beats) - onset_s
     pitch_all = interleave(pitch, np.full(n, REST_PITCH))
     intensity = interleave(velocity * INTENSITY_MAX / 127.0, np.zeros(n))
     staccato_all = interleave(staccato, np.zeros(n, dtype=bool))
 
-    is_beat = _coincides(song, onset_ticks, onset_s, rhythm.onsets_s, opt) & ~is_rest
+    tolerance_s = np.minimum(seconds_at(onset_beat + opt.beat_tolerance_beats) - onset_s, opt.beat_tolerance_s)
+    is_beat = _coincides(onset_s, tolerance_s, rhythm.onsets_s) & ~is_rest
     return Melody(
         pitch=pitch_all.astype(np.int64),
         rhythm_beats=rhythm_b,
@@ -209,17 +228,12 @@ def extract_melody(
     )
 
 
-def _coincides(
-    song: Song, onset_ticks: np.ndarray, onset_s: np.ndarray, rhythm_s: np.ndarray, opt: MelodyOptions
-) -> np.ndarray:
-    """True where a rhythm onset lies within the beat tolerance of each melody onset."""
+def _coincides(onset_s: np.ndarray, tolerance_s: np.ndarray, rhythm_s: np.ndarray) -> np.ndarray:
+    """True where a rhythm onset lies within the tolerance (s) of each melody onset."""
     if len(rhythm_s) == 0:
         return np.zeros(len(onset_s), dtype=bool)
-    beat_ticks = song.meter.beat_ticks_at(onset_ticks)
-    tol_s = song.tempo.seconds(onset_ticks + opt.beat_tolerance_beats * beat_ticks) - onset_s
-    tol_s = np.minimum(tol_s, opt.beat_tolerance_s)
     rhythm_s = np.sort(rhythm_s)
     right = np.clip(np.searchsorted(rhythm_s, onset_s), 0, len(rhythm_s) - 1)
     left = np.clip(right - 1, 0, len(rhythm_s) - 1)
     nearest = np.minimum(np.abs(rhythm_s[right] - onset_s), np.abs(rhythm_s[left] - onset_s))
-    return nearest <= tol_s + 1e-9
+    return nearest <= tolerance_s + 1e-9
