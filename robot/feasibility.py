@@ -39,13 +39,16 @@ class Limits:
 
 
 def make_feasible(
-    q: np.ndarray, limits: Limits, dt: float, anchors: np.ndarray | None = None
+    q: np.ndarray, limits: Limits, dt: float, anchors: np.ndarray | None = None,
+    initial_step: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """A trajectory within every limit, near q (J, k), with its timing.
 
     `anchors` are sample indices where the motion is at rest on a key (the beat stops): they stay exactly
     where they are, and each stretch between two anchors is made smaller as far as it must be.
-    Returns the trajectory and the number of stretches that were scaled down.
+    The motion starts at q[:, 0] at rest, or moving by `initial_step` (rad per sample) when it continues
+    a motion already under way (live streaming). Returns the trajectory and the number of stretches that
+    were scaled down.
     """
     target = _clamp(q, limits)
     anchor_samples = np.asarray(anchors if anchors is not None else [], dtype=np.int64)
@@ -58,7 +61,7 @@ def make_feasible(
         for n, (a, b) in enumerate(stretches):
             x[:, a : b + 1], count = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n])
             scaled += count
-        result = _clamp(_limit(x, limits, dt), limits)
+        result = _clamp(limit_path(x, limits, dt, initial_step), limits)
         lagged = False
         stop_samples = max(2, round(STOP_WINDOW_S / dt))
         for n, (a, b) in enumerate(stretches):
@@ -111,22 +114,29 @@ def _windowed_acceleration(v: np.ndarray, dt: float) -> np.ndarray:
     return (padded[:, 2 * n :] - padded[:, : -2 * n]) / (2 * n * dt)
 
 
-def _limit(q: np.ndarray, limits: Limits, dt: float) -> np.ndarray:
-    """Follow q sample by sample as closely as speed and acceleration allow, starting from rest, never
-    moving so fast toward a position limit that it could not brake before it."""
-    v, a = limits.speed * dt, limits.acceleration * dt * dt
+def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None) -> np.ndarray:
+    """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] at rest
+    (or moving by `initial_step` rad per sample), never so fast toward a position limit that it could not
+    brake before it."""
     out = np.empty_like(q)
     out[:, 0] = q[:, 0]
-    step = np.zeros(q.shape[0])
+    step = np.zeros(q.shape[0]) if initial_step is None else np.asarray(initial_step, dtype=np.float64)
     for k in range(1, q.shape[1]):
-        # A step s still lets the joint brake (s − a, s − 2a, …, at most s²/2a more) before a limit d
-        # away while s + s²/2a ≤ d.
-        room_up = a * (np.sqrt(1 + 2 * np.maximum(limits.high - out[:, k - 1], 0.0) / a) - 1)
-        room_down = a * (np.sqrt(1 + 2 * np.maximum(out[:, k - 1] - limits.low, 0.0) / a) - 1)
-        wanted = np.clip(q[:, k] - out[:, k - 1], -room_down, room_up)
-        step = np.clip(np.clip(wanted, step - a, step + a), -v, v)
+        step = limited_step(out[:, k - 1], step, q[:, k], limits, dt)
         out[:, k] = out[:, k - 1] + step
     return out
+
+
+def limited_step(position: np.ndarray, step: np.ndarray, target: np.ndarray, limits: Limits, dt: float) -> np.ndarray:
+    """The next step (rad per sample) from `position`, moving by `step`, toward `target`, within the speed
+    and acceleration limits and leaving room to brake before a position limit."""
+    v, a = limits.speed * dt, limits.acceleration * dt * dt
+    # A step s still lets the joint brake (s − a, s − 2a, …, at most s²/2a more) before a limit d
+    # away while s + s²/2a ≤ d.
+    room_up = a * (np.sqrt(1 + 2 * np.maximum(limits.high - position, 0.0) / a) - 1)
+    room_down = a * (np.sqrt(1 + 2 * np.maximum(position - limits.low, 0.0) / a) - 1)
+    wanted = np.clip(target - position, -room_down, room_up)
+    return np.clip(np.clip(wanted, step - a, step + a), -v, v)
 
 
 def stop_warp(times: np.ndarray, beats: np.ndarray, braking_s: np.ndarray) -> np.ndarray:

@@ -78,18 +78,26 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     segmentation = segmentation or segment_with_style(melody, style)
     keys = plan_right_hand(melody, segmentation, style)
     duration = float(melody.onset_s[-1] + melody.sound_s[-1])
-    right = _right_curves(keys, style, duration)
-    left_easings = EasingSet([Easing(EASE_IN_OUT), Easing(style.ease_to_beat)])
+    right = right_hand_curves(keys, style, duration)
+    sway = sway_curves(*sway_keys(melody, style.sway_min_beats))
+    return MotionPlan(right, left_hand_curves(melody, style), sway, keys, segmentation, style, duration)
+
+
+def left_hand_curves(melody: Melody, style: Style) -> Curves:
+    """The left wrist's path (mm) for a melody."""
     assert (SMOOTH, HIT) == (0, 1)
-    left = keyframe_curves(*left_hand_keys(melody, style), left_easings)
-    body_easings = EasingSet([Easing(EASE_IN_OUT), Easing(EASE_OUT)])
+    return keyframe_curves(*left_hand_keys(melody, style), EasingSet([Easing(EASE_IN_OUT), Easing(style.ease_to_beat)]))
+
+
+def sway_curves(times: np.ndarray, angles: np.ndarray, kinds: np.ndarray) -> Curves:
+    """The unit sway angle's path from its keys (times s, angles in [−1, 1], kinds RETURN / SWING)."""
     assert (RETURN, SWING) == (0, 1)
-    times, angles, kinds = sway_keys(melody, style.sway_min_beats)
-    sway = keyframe_curves(times, angles[:, None], kinds, body_easings)
-    return MotionPlan(right, left, sway, keys, segmentation, style, duration)
+    easings = EasingSet([Easing(EASE_IN_OUT), Easing(EASE_OUT)])
+    return keyframe_curves(times, np.asarray(angles)[:, None], kinds, easings)
 
 
-def _right_curves(keys: RightHandKeys, style: Style, duration: float) -> Curves:
+def right_hand_curves(keys: RightHandKeys, style: Style, duration: float) -> Curves:
+    """The right wrist's path (mm) through its keys, with the speed function of each curve."""
     easings = [None] * 4
     easings[UNIFORM] = Easing(LINEAR)
     easings[TO_BEAT] = Easing(style.ease_to_beat)

@@ -51,30 +51,41 @@ class RightHandKeys:
         return np.select([end & start, end, start], [BEAT_TO_BEAT, TO_BEAT, AFTER_BEAT], UNIFORM)
 
 
-def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style) -> RightHandKeys:
-    """Keys and control points of the right wrist for a whole melody."""
+def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
+                    open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None) -> RightHandKeys:
+    """Keys and control points of the right wrist for a melody.
+
+    For a live window of a longer melody: `first_segment` is the global index of the first segment (it
+    sets the sweep directions), a last segment still open sweeps as if it lasted at least
+    `open_end_beats`, and `fixed` keeps the positions of keys already drawn (entry index → xyz mm).
+    """
     n = len(melody)
     seg_of = np.zeros(n, dtype=np.int64)
     for k, s in enumerate(segmentation):
         seg_of[s.first : s.stop] = k
+    seg_of += first_segment
     direction = np.where(seg_of % 2 == 0, 1.0, -1.0)
     positions = np.empty((n, 3))
-    positions[:, 0] = _sweep_x(melody, segmentation, style)
+    positions[:, 0] = _sweep_x(melody, segmentation, style, first_segment, open_end_beats)
     positions[:, 1], y_factor = _heights(melody, segmentation, style)
     positions[:, 2] = style.plane_z
+    for i, position in (fixed or {}).items():
+        positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
     incoming, outgoing = _control_points(melody, positions, is_beat, direction, style)
     return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
 
 
-def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style) -> np.ndarray:
+def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
+             open_end_beats: float = 0.0) -> np.ndarray:
     """x of every key: linear in beats across each segment, alternating direction."""
     x = np.empty(len(melody))
     left_end = style.sweep_centre[0] - style.x_available / 2
     for k, s in enumerate(segmentation):
-        span = max(s.end_beat - s.start_beat, 1e-9)
+        span = max(s.end_beat - s.start_beat, open_end_beats if k == len(segmentation) - 1 else 0.0, 1e-9)
         fraction = (melody.onset_beat[s.first : s.stop] - s.start_beat) / span
-        x[s.first : s.stop] = left_end + style.x_available * (fraction if k % 2 == 0 else 1.0 - fraction)
+        forward = (k + first_segment) % 2 == 0
+        x[s.first : s.stop] = left_end + style.x_available * (fraction if forward else 1.0 - fraction)
     return x
 
 

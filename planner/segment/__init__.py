@@ -75,6 +75,12 @@ def segment_melody(
     return _segmentation(melody, scorer, bounds, method, passes)
 
 
+def segmentation_from_bounds(melody: Melody, bounds: list[tuple[int, int]], objective: Objective | None = None,
+                             method: str = "online") -> Segmentation:
+    """A Segmentation of the melody from given [first, stop) entry ranges (covering it in order)."""
+    return _segmentation(melody, SegmentScorer(melody, objective), bounds, method, 1)
+
+
 def _segmentation(
     melody: Melody, scorer: SegmentScorer, bounds: list[tuple[int, int]], method: str, passes: int
 ) -> Segmentation:
