@@ -135,8 +135,8 @@ def limited_step(position: np.ndarray, step: np.ndarray, target: np.ndarray, lim
     # away while s + s²/2a ≤ d.
     room_up = a * (np.sqrt(1 + 2 * np.maximum(limits.high - position, 0.0) / a) - 1)
     room_down = a * (np.sqrt(1 + 2 * np.maximum(position - limits.low, 0.0) / a) - 1)
-    wanted = np.clip(target - position, -room_down, room_up)
-    return np.clip(np.clip(wanted, step - a, step + a), -v, v)
+    wanted = np.minimum(np.maximum(target - position, -room_down), room_up)
+    return np.minimum(np.maximum(np.minimum(np.maximum(wanted, step - a), step + a), -v), v)
 
 
 def stop_warp(times: np.ndarray, beats: np.ndarray, braking_s: np.ndarray) -> np.ndarray:

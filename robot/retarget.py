@@ -24,7 +24,7 @@ from planner.motion import MotionPlan
 from planner.style import Style
 from robot.feasibility import Limits, make_feasible, stop_warp
 from robot.kinematics import forward, inverse
-from robot.rig import ARM_ROLES, Arm, Rig
+from robot.rig import ARM_ROLES, Arm, Joint, Rig
 from robot.trajectory import JointTrajectory
 
 REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of the arm's reach
@@ -105,17 +105,30 @@ def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetRepor
     wanted, scales, unreachable = _joint_targets(plan, rig, stop_warp(times, beats, braking))
     joints = [j for j in rig.joints if j.role in wanted]
     q = np.array([wanted[j.role] for j in joints])
-    limits = Limits(
-        low=np.array([j.limits_rad[0] for j in joints]), high=np.array([j.limits_rad[1] for j in joints]),
-        speed=np.radians([j.max_velocity_dps for j in joints]),
-        acceleration=np.radians([j.max_acceleration_dps2 for j in joints]),
-    )
+    limits = joint_limits(joints)
     anchors = np.unique(np.clip(np.rint(beats / dt).astype(np.int64), 0, len(times) - 1))
     feasible, iterations = make_feasible(q, limits, dt, anchors)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T.copy(), rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
     return trajectory, report
+
+
+def joint_limits(joints: list[Joint]) -> Limits:
+    """The calibrated position, speed and acceleration limits of joints, in radians."""
+    return Limits(
+        low=np.array([j.limits_rad[0] for j in joints]), high=np.array([j.limits_rad[1] for j in joints]),
+        speed=np.radians([j.max_velocity_dps for j in joints]),
+        acceleration=np.radians([j.max_acceleration_dps2 for j in joints]),
+    )
+
+
+def plan_angles(plan: MotionPlan, rig: Rig, times: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Joint angles (rad) by role for the plan at `times` (s), braking into each beat stop, and the
+    times of those beat stops."""
+    beats, braking = _braking_times(plan, rig)
+    wanted, _, _ = _joint_targets(plan, rig, stop_warp(times, beats, braking))
+    return wanted, beats
 
 
 def _joint_targets(plan: MotionPlan, rig: Rig, plan_times: np.ndarray) -> tuple[dict[str, np.ndarray], dict, dict]:

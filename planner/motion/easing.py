@@ -7,6 +7,8 @@ y1/x1 at the start, (1 − y2)/(1 − x2) at the end. Evaluated from a dense mon
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 LINEAR = (1.0 / 3.0, 1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0)  # uniform speed
@@ -51,3 +53,9 @@ class EasingSet:
             if np.any(at):
                 out[at] = easing.progress(tau[at])
         return out
+
+
+@lru_cache(maxsize=64)
+def easing(points: tuple[float, float, float, float]) -> Easing:
+    """The Easing of these control points, built once (its table is read-only)."""
+    return Easing(points)

@@ -8,7 +8,7 @@ import numpy as np
 
 from planner.motion.body import RETURN, SWING, sway_keys
 from planner.motion.curves import Curves
-from planner.motion.easing import LINEAR, Easing, EasingSet
+from planner.motion.easing import LINEAR, EasingSet, easing
 from planner.motion.keyframes import keyframe_curves
 from planner.motion.left_hand import HIT, SMOOTH, left_hand_keys
 from planner.motion.right_hand import AFTER_BEAT, BEAT_TO_BEAT, TO_BEAT, UNIFORM, RightHandKeys, plan_right_hand
@@ -86,23 +86,23 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
 def left_hand_curves(melody: Melody, style: Style) -> Curves:
     """The left wrist's path (mm) for a melody."""
     assert (SMOOTH, HIT) == (0, 1)
-    return keyframe_curves(*left_hand_keys(melody, style), EasingSet([Easing(EASE_IN_OUT), Easing(style.ease_to_beat)]))
+    return keyframe_curves(*left_hand_keys(melody, style), EasingSet([easing(EASE_IN_OUT), easing(style.ease_to_beat)]))
 
 
 def sway_curves(times: np.ndarray, angles: np.ndarray, kinds: np.ndarray) -> Curves:
     """The unit sway angle's path from its keys (times s, angles in [−1, 1], kinds RETURN / SWING)."""
     assert (RETURN, SWING) == (0, 1)
-    easings = EasingSet([Easing(EASE_IN_OUT), Easing(EASE_OUT)])
+    easings = EasingSet([easing(EASE_IN_OUT), easing(EASE_OUT)])
     return keyframe_curves(times, np.asarray(angles)[:, None], kinds, easings)
 
 
 def right_hand_curves(keys: RightHandKeys, style: Style, duration: float) -> Curves:
     """The right wrist's path (mm) through its keys, with the speed function of each curve."""
     easings = [None] * 4
-    easings[UNIFORM] = Easing(LINEAR)
-    easings[TO_BEAT] = Easing(style.ease_to_beat)
-    easings[BEAT_TO_BEAT] = Easing(style.ease_beat_to_beat)
-    easings[AFTER_BEAT] = Easing(style.ease_after_beat)
+    easings[UNIFORM] = easing(LINEAR)
+    easings[TO_BEAT] = easing(style.ease_to_beat)
+    easings[BEAT_TO_BEAT] = easing(style.ease_beat_to_beat)
+    easings[AFTER_BEAT] = easing(style.ease_after_beat)
     if len(keys.times_s) == 1:  # one note: hold the key for its length
         points = np.repeat(keys.positions[:1, None, :], 4, axis=1)
         return Curves(points, keys.times_s[:1], np.array([max(duration, keys.times_s[0] + 1e-3)]),

@@ -23,6 +23,7 @@ class OnlineSegmenter:
     limits: SegmentLimits = field(default_factory=SegmentLimits)
     lookahead_segments: int = 1
     committed: list[tuple[int, int]] = field(default_factory=list)  # [(first, stop)] in entries
+    pending: list[tuple[int, int]] = field(default_factory=list)  # the tail's current, uncommitted segments
 
     @property
     def committed_until(self) -> int:
@@ -33,14 +34,25 @@ class OnlineSegmenter:
         start = self.committed_until
         tail = melody.entries(start)
         if len(tail) < 2 * self.limits.min_notes:
+            self.pending = [(start, len(melody))] if len(tail) else []
             return []
         scorer = SegmentScorer(tail, self.objective)
         # The density term compares with the whole melody so far, as offline.
         scorer.global_density = SegmentScorer(melody, self.objective).global_density
         bounds, _ = optimal_bounds(scorer, self.limits)
-        new = [(start + a, start + b) for a, b in bounds[: max(0, len(bounds) - self.lookahead_segments)]]
+        keep = max(0, len(bounds) - self.lookahead_segments)
+        new = [(start + a, start + b) for a, b in bounds[:keep]]
+        self.pending = [(start + a, start + b) for a, b in bounds[keep:]]
         self.committed.extend(new)
         return new
+
+    def rebase(self, entries: int) -> int:
+        """Forget the committed segments that end at or before entry `entries` and count entries from
+        there (a live window moved on); returns how many segments were dropped."""
+        dropped = [s for s in self.committed if s[1] <= entries]
+        self.committed = [(a - entries, b - entries) for a, b in self.committed[len(dropped):]]
+        self.pending = [(a - entries, b - entries) for a, b in self.pending]
+        return len(dropped)
 
     def finish(self, melody: Melody) -> list[tuple[int, int]]:
         """The melody has ended: commit everything left."""

@@ -44,20 +44,21 @@ class ClockTracker:
             del self._times[: -self.window]
             del self._indexes[: -self.window]
 
-    def _fit(self) -> tuple[float, float] | None:
+    def fit(self) -> tuple[float, float] | None:
+        """(seconds per clock, time of clock 0 = beat 0) fitted over the last clocks, or None."""
         if len(self._times) < 3:
             return None
         period, t0 = np.polyfit(np.array(self._indexes, dtype=float), np.array(self._times), 1)
-        return float(period), float(t0)
+        return (float(period), float(t0)) if period > 0 else None
 
     @property
     def bpm(self) -> float | None:
-        fit = self._fit()
+        fit = self.fit()
         return None if fit is None or fit[0] <= 0 else 60.0 / (fit[0] * CLOCKS_PER_QUARTER)
 
     def beat_at(self, t_s: float) -> float | None:
         """The beat (quarter notes since beat 1, fractional) at time t, from the fitted clock."""
-        fit = self._fit()
+        fit = self.fit()
         if fit is None:
             return None
         period, t0 = fit
@@ -65,7 +66,7 @@ class ClockTracker:
 
     def time_of_beat(self, beat: float) -> float | None:
         """When a (future) beat will happen."""
-        fit = self._fit()
+        fit = self.fit()
         if fit is None:
             return None
         period, t0 = fit

@@ -1,0 +1,108 @@
+"""The live beat grid: where the beats are and will be, from MIDI clock, a given tempo, or the onsets.
+
+Every source gives a `BeatMap` snapshot, a straight line between seconds (the session clock) and beats
+(quarter notes since beat 1, fractional), which the planner uses for the melody's beats and to schedule
+accents, sway and nods on beats that have not happened yet. `LiveBeats` picks the best source there is:
+a running, fitted MIDI clock; else `OnsetTempo` (`--bpm` for the tempo, or the median inter-onset
+interval folded into 80–160 BPM; the phase from the notes that fall near a predicted beat).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot.live.clock import CLOCKS_PER_QUARTER, ClockTracker
+
+DEFAULT_BPM = 120.0
+FOLD_BPM = (80.0, 160.0)  # an estimated tempo is doubled or halved into this range
+MIN_IOI_S = 0.08  # onsets closer than this are one onset (a chord, a flam)
+PHASE_GAIN = 0.3  # an onset near a predicted beat pulls the phase this much of the way toward it
+PHASE_WINDOW_BEATS = 0.25  # only onsets this near a predicted beat correct the phase
+
+
+@dataclass(frozen=True)
+class BeatMap:
+    """beat(t) = (t − origin_s) / period_s: seconds ↔ beats, vectorised."""
+
+    origin_s: float  # the time of beat 0
+    period_s: float  # seconds per beat (quarter note)
+    source: str  # "clock", "bpm" or "onsets"
+
+    @property
+    def bpm(self) -> float:
+        return 60.0 / self.period_s
+
+    def beat_at(self, t_s: np.ndarray | float) -> np.ndarray:
+        return (np.asarray(t_s, dtype=np.float64) - self.origin_s) / self.period_s
+
+    def seconds_at(self, beats: np.ndarray | float) -> np.ndarray:
+        return self.origin_s + np.asarray(beats, dtype=np.float64) * self.period_s
+
+    def beats_between(self, start_s: float, end_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(beat numbers, times s) of the whole beats in [start_s, end_s]."""
+        first, last = int(np.ceil(self.beat_at(start_s) - 1e-9)), int(np.floor(self.beat_at(end_s) + 1e-9))
+        numbers = np.arange(first, last + 1)
+        return numbers, self.seconds_at(numbers)
+
+
+@dataclass
+class OnsetTempo:
+    """Tempo from `bpm` (fixed) or estimated from onsets; phase from onsets that fall near a beat."""
+
+    bpm: float | None = None
+    history: int = 24
+    _onsets: deque = field(default_factory=lambda: deque(maxlen=25))
+    _origin: float | None = None
+
+    def onset(self, t_s: float) -> None:
+        if self._onsets and t_s - self._onsets[-1] < MIN_IOI_S:
+            return
+        self._onsets.append(t_s)
+        period = self.period_s
+        if self._origin is None:
+            self._origin = t_s  # the first onset is a beat
+            return
+        error = (t_s - self._origin) / period
+        error -= round(error)
+        if abs(error) <= PHASE_WINDOW_BEATS:
+            self._origin += PHASE_GAIN * error * period
+
+    @property
+    def period_s(self) -> float:
+        if self.bpm:
+            return 60.0 / self.bpm
+        intervals = np.diff(np.array(self._onsets))
+        intervals = intervals[intervals >= MIN_IOI_S]
+        if len(intervals) < 3:
+            return 60.0 / DEFAULT_BPM
+        period = float(np.median(intervals))
+        low, high = 60.0 / FOLD_BPM[1], 60.0 / FOLD_BPM[0]
+        while period < low:
+            period *= 2
+        while period > high:
+            period /= 2
+        return period
+
+    def beat_map(self) -> BeatMap | None:
+        if self._origin is None:
+            return None
+        return BeatMap(self._origin, self.period_s, "bpm" if self.bpm else "onsets")
+
+
+@dataclass
+class LiveBeats:
+    """MIDI clock when it runs, else the tempo from `--bpm` or the onsets."""
+
+    clock: ClockTracker = field(default_factory=ClockTracker)
+    onsets: OnsetTempo = field(default_factory=OnsetTempo)
+
+    def beat_map(self) -> BeatMap | None:
+        if self.clock.running:
+            fit = self.clock.fit()
+            if fit is not None:
+                period, t0 = fit
+                return BeatMap(t0, period * CLOCKS_PER_QUARTER, "clock")
+        return self.onsets.beat_map()

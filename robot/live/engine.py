@@ -1,0 +1,172 @@
+"""The live engine: MIDI messages in, one safe goal per control period out. No I/O, no clock of its own.
+
+    engine = LiveEngine(rig, style, LiveOptions(delay_s=0.5))
+    engine.start(present_angles_rad)
+    engine.feed(message, t_s)        # every message, timestamped on arrival (session seconds)
+    ticks = engine.frame(t_s)        # once per control period, for the time the servos should be there
+
+Time: a note arriving at t is drawn at t + lag — `lag_s` is the delay (`--delay`: the music is delayed
+as much, so the audience sees and hears together) or, with no delay, the reaction time (`--lookahead 0`:
+the wrist starts toward each new key at once and reaches it `reaction_s` after the note). Sway and nods
+sit on the predicted beats as heard.
+
+Each replan (a new melody note, else every `replan_s`) plans the current window (LivePlanner), turns it
+into joint angles at the control rate up to `horizon_s` ahead (the offline retargeting: workspace scale,
+IK, braking into beat stops), blends it in over `blend_s` from the motion already under way, and makes
+it feasible from the present commanded state (robot.feasibility, with the beat stops as anchors). Every
+frame then passes one more limiter step from the last commanded state, so nothing — a replan, a flood of
+notes, the input vanishing — can make a joint jump or leave its limits. Silence for `idle_s` (or no
+melody yet) returns the robot to its rest pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mido
+import numpy as np
+
+from planner.style import Style
+from robot.feasibility import limited_step, make_feasible
+from robot.live.beats import LiveBeats, OnsetTempo
+from robot.live.notes import NoteTracker, Split
+from robot.live.planner import LivePlanner
+from robot.retarget import joint_limits, plan_angles
+from robot.rig import TICKS_PER_REV, Rig
+
+CLOCK_MESSAGES = ("clock", "start", "stop", "continue", "songpos")
+REST_BLEND_S = 1.5  # going back to rest (silence) blends in this slowly
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    delay_s: float = 0.0  # > 0: the --delay mode (music and motion both delayed by this)
+    reaction_s: float = 0.15  # react mode (--lookahead 0): each key is reached this long after its note
+    bpm: float | None = None  # the tempo when no MIDI clock runs (None: estimated from the onsets)
+    idle_s: float = 4.0
+    replan_s: float = 0.1
+    horizon_s: float = 1.5
+    max_blend_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.delay_s < 0 or not 0 < self.reaction_s <= 2.0:
+            raise ValueError("delay must be >= 0 ms and reaction 1–2000 ms")
+
+    @property
+    def lag_s(self) -> float:
+        """How long after a note arrives its motion is drawn."""
+        return self.delay_s if self.delay_s > 0 else self.reaction_s
+
+    @property
+    def blend_s(self) -> float:
+        return min(self.lag_s, self.max_blend_s)
+
+
+@dataclass
+class LiveStats:
+    notes: int = 0
+    melody_notes: int = 0
+    replans: int = 0
+    reflect_s: list[float] = field(default_factory=list)  # note-on arrival → the first frame reflecting it
+
+
+class LiveEngine:
+    def __init__(self, rig: Rig, style: Style | None = None, options: LiveOptions = LiveOptions(),
+                 split: Split | None = None) -> None:
+        self.rig, self.options = rig, options
+        self.style = style or Style()
+        self.dt = 1.0 / rig.control_hz
+        self.joints = list(rig.joints)
+        self.limits = joint_limits(self.joints)
+        self.rest = np.radians([j.rest_deg for j in self.joints])
+        self._zero = np.array([j.zero_tick for j in self.joints], dtype=np.float64)
+        self._ticks_per_rad = np.array([j.direction for j in self.joints]) * TICKS_PER_REV / (2 * np.pi)
+        self._tick_limits = np.array([j.tick_limits() for j in self.joints]).T
+        body_shift = options.delay_s - options.lag_s  # beats heard at +delay, drawn at +lag
+        self.planner = LivePlanner(self.style, NoteTracker(split or Split()),
+                                   LiveBeats(onsets=OnsetTempo(options.bpm)), body_shift)
+        self.stats = LiveStats()
+        self.position = self.rest.copy()
+        self.step = np.zeros(len(self.joints))
+        self._buffer = self.rest[:, None].copy()
+        self._buffer_t0 = 0.0
+        self._last_replan = -np.inf
+        self._waiting: list[float] = []  # arrivals of melody notes not yet in a plan
+        self._idle = True
+
+    def start(self, angles_rad: np.ndarray, now_s: float = 0.0) -> None:
+        """Begin from the present pose (rad per joint), at rest."""
+        self.position = np.clip(np.asarray(angles_rad, dtype=np.float64), self.limits.low, self.limits.high)
+        self.step = np.zeros(len(self.joints))
+        self._buffer, self._buffer_t0 = self.position[:, None].copy(), now_s
+
+    # ---- input ------------------------------------------------------------------------------------------
+    def feed(self, message: mido.Message, t_s: float) -> None:
+        """One incoming message, timestamped on arrival (session seconds)."""
+        if message.type in CLOCK_MESSAGES:
+            self.planner.beats.clock.feed(message.type, t_s, getattr(message, "pos", None))
+            return
+        note = self.planner.notes.feed(message, t_s)
+        if note is None:
+            return
+        self.stats.notes += 1
+        self.planner.beats.onsets.onset(t_s)
+        if note.role == "melody":
+            self.stats.melody_notes += 1
+            self._waiting.append(t_s)
+
+    def all_notes_off(self, t_s: float) -> None:
+        """The input is gone: end every sounding note (the robot then goes back to rest when idle)."""
+        self.planner.notes.all_off(t_s)
+
+    # ---- output -----------------------------------------------------------------------------------------
+    def frame(self, t_s: float) -> np.ndarray:
+        """The goal (ticks per rig joint) for session time t_s; call once per control period."""
+        if self._waiting or t_s - self._last_replan >= self.options.replan_s:
+            self._replan(t_s)
+        k = int(round((t_s - self._buffer_t0) / self.dt))
+        target = self._buffer[:, min(max(k, 0), self._buffer.shape[1] - 1)]
+        self.step = limited_step(self.position, self.step, target, self.limits, self.dt)
+        self.position = np.clip(self.position + self.step, self.limits.low, self.limits.high)
+        ticks = np.rint(self._zero + self._ticks_per_rad * self.position).astype(np.int64)
+        return np.clip(ticks, self._tick_limits[0], self._tick_limits[1])
+
+    @property
+    def idle(self) -> bool:
+        return self._idle
+
+    def _replan(self, t_s: float) -> None:
+        lag, dt = self.options.lag_s, self.dt
+        drawn = t_s - lag
+        plan = self.planner.plan(t_s, drawn)
+        last = self.planner.last_onset_s()
+        sounding = any(n.role == "melody" for n in self.planner.notes.sounding())
+        self._idle = plan is None or (not sounding and last is not None and t_s - last > self.options.idle_s)
+        # Samples from the last frame (t − dt, the present commanded state) to the horizon.
+        if self._idle:
+            count, blend = int(round(REST_BLEND_S / dt)) + 2, REST_BLEND_S
+        else:
+            end = max(plan.duration_s, float(plan.sway.t1[-1]), float(plan.left.t1[-1])) + lag + 0.5
+            count = int(np.clip(np.ceil((end - t_s) / dt), 2, self.options.horizon_s / dt)) + 1
+            blend = self.options.blend_s
+        times = t_s - dt + dt * np.arange(count)
+        new = np.repeat(self.rest[:, None], count, axis=1)
+        anchors = np.zeros(0, dtype=np.int64)
+        if not self._idle:
+            wanted, beats = plan_angles(plan, self.rig, times - lag)
+            for i, joint in enumerate(self.joints):
+                if joint.role in wanted:
+                    new[i] = wanted[joint.role]
+            anchors = np.rint((beats + lag - times[0]) / dt).astype(np.int64)
+            anchors = anchors[(anchors > 1) & (anchors < count - 1)]
+        old_index = np.clip(np.rint((times - self._buffer_t0) / dt).astype(np.int64), 0, self._buffer.shape[1] - 1)
+        u = np.clip((times - t_s) / blend, 0.0, 1.0)
+        w = u * u * (3 - 2 * u)
+        q = (1 - w) * self._buffer[:, old_index] + w * new
+        q[:, 0] = self.position
+        self._buffer, _ = make_feasible(q, self.limits, dt, anchors, initial_step=self.step)
+        self._buffer_t0 = float(times[0])
+        self._last_replan = t_s
+        self.stats.replans += 1
+        self.stats.reflect_s.extend(t_s - a for a in self._waiting)
+        self._waiting.clear()

@@ -1,0 +1,163 @@
+"""Online planning: the melody grows note by note; each update plans the window still being drawn.
+
+`LivePlanner.plan(now)` returns a MotionPlan in *music time* (the session clock at which a note arrived)
+for a window of the melody: from the first entry of the oldest segment still being drawn to the newest
+note. The offline pieces do the work, with live state carried between windows:
+- segments: `OnlineSegmenter` (the offline objective over the uncommitted tail); committed segments
+  never change; the open last segment sweeps as if it lasted the mean committed segment length;
+- sweep direction: from the global index of the window's first segment;
+- keys already drawn (up to the current plan time plus `FREEZE_S`) keep their positions;
+- beats: the melody's beats come from the live `BeatMap`; isBeat from the rhythm notes when any arrived
+  (drums, the bass side of a split), else from the predicted beat grid;
+- waist sway and head nod: keys on the *predicted* beats, each beat an extreme on alternating sides
+  (by beat number, so every window agrees), back to rest when the melody has been silent for two beats.
+  `body_shift_s` moves them so they land on the beat as the audience hears it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.motion import MotionPlan
+from planner.motion.body import RETURN, SWING
+from planner.motion.plan import left_hand_curves, right_hand_curves, sway_curves
+from planner.motion.right_hand import plan_right_hand
+from planner.music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
+from planner.segment import Objective, SegmentLimits, segmentation_from_bounds
+from planner.segment.online import OnlineSegmenter
+from planner.style import Style
+from robot.live.beats import BeatMap, LiveBeats
+from robot.live.notes import LiveNote, NoteTracker
+
+FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
+MAX_WINDOW_NOTES = 96  # a flood of notes never makes a window (and a replan) longer than this
+SILENT_BEATS = 2.0  # no melody onset for this long: the body returns to rest
+BODY_AHEAD_BEATS = 2.0  # sway keys are planned this far ahead of now
+RECENT_NOTES = 4  # the sway's amplitude: the mean intensity of the last notes
+
+
+@dataclass
+class LivePlanner:
+    style: Style = field(default_factory=Style)
+    notes: NoteTracker = field(default_factory=NoteTracker)
+    beats: LiveBeats = field(default_factory=LiveBeats)
+    body_shift_s: float = 0.0  # sway keys at beat time + this (music heard later: +delay; drawn later: −lag)
+
+    def __post_init__(self) -> None:
+        limits = SegmentLimits(max_notes=self.style.max_segment_notes or None,
+                               max_beats=self.style.max_segment_beats or None)
+        self.segmenter = OnlineSegmenter(Objective(self.style.weights, self.style.v), limits)
+        self._first_note = 0  # index (among melody notes) of the window's first note
+        self._first_segment = 0  # global index of the window's first segment
+        self._fixed: dict[int, np.ndarray] = {}  # onset (µs) → key position of keys already drawn
+        self._segment_beats: list[float] = []  # lengths of committed segments (beats)
+        self._counted = 0  # committed segments whose length is in _segment_beats
+
+    def melody_notes(self) -> list[LiveNote]:
+        return [n for n in self.notes.notes if n.role == "melody"]
+
+    def last_onset_s(self) -> float | None:
+        notes = self.melody_notes()
+        return notes[-1].start_s if notes else None
+
+    def plan(self, now_s: float, drawn_s: float) -> MotionPlan | None:
+        """The plan of the current window at session time now_s, while plan time drawn_s is being drawn;
+        None before the first melody note or when the beat grid is unknown."""
+        beat_map = self.beats.beat_map()
+        notes = self.melody_notes()[self._first_note :]
+        if beat_map is None or not notes:
+            return None
+        if len(notes) > MAX_WINDOW_NOTES:  # a flood: start the window afresh at the newest notes
+            self._first_note += len(notes) - MAX_WINDOW_NOTES
+            self._first_segment += len(self.segmenter.committed) + 1
+            self.segmenter.committed, self.segmenter.pending, self._counted = [], [], 0
+            notes = notes[-MAX_WINDOW_NOTES:]
+        melody = self._melody(notes, now_s, beat_map)
+        self.segmenter.update(melody)
+        self._segment_beats.extend(self._committed_beats(melody))
+        bounds = self.segmenter.committed + self.segmenter.pending
+        segmentation = segmentation_from_bounds(melody, bounds, self.segmenter.objective)
+        open_beats = float(np.mean(self._segment_beats[-8:])) if self._segment_beats else 2.0 * self.style.v
+        fixed_index = {i: self._fixed[k] for i, k in enumerate(_onset_keys(melody)) if k in self._fixed}
+        keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index)
+        for i, key in enumerate(_onset_keys(melody)):
+            if melody.onset_s[i] <= drawn_s + FREEZE_S:
+                self._fixed.setdefault(key, keys.positions[i].copy())
+        duration = float(melody.onset_s[-1] + melody.sound_s[-1])
+        right = right_hand_curves(keys, self.style, duration)
+        left = left_hand_curves(melody, self.style)
+        sway = sway_curves(*self._sway_keys(melody, now_s, beat_map))
+        plan = MotionPlan(right, left, sway, keys, segmentation, self.style, duration)
+        self._move_window(melody, drawn_s)
+        return plan
+
+    # ---- pieces ---------------------------------------------------------------------------------------
+    def _melody(self, notes: list[LiveNote], now_s: float, beat_map: BeatMap) -> Melody:
+        start = np.array([n.start_s for n in notes])
+        end = np.array([n.end_s if n.end_s is not None else max(now_s, n.start_s) for n in notes])
+        pitch = np.array([n.pitch for n in notes])
+        order = np.lexsort((-pitch, start))
+        rhythm_s = np.array([n.start_s for n in self.notes.notes if n.role == "rhythm" and n.start_s >= start[0] - 1])
+        if len(rhythm_s):
+            rhythm = RhythmSource("track", rhythm_s, detail="live rhythm notes")
+        else:
+            rhythm = RhythmSource("grid", beat_map.beats_between(start[0] - 1.0, now_s + 1.0)[1])
+        return melody_from_notes(pitch[order], np.array([n.velocity for n in notes])[order],
+                                 beat_map.beat_at(start[order]), beat_map.beat_at(end[order]),
+                                 beat_map.seconds_at, rhythm)
+
+    def _committed_beats(self, melody: Melody) -> list[float]:
+        out = [float(melody.onset_beat[b - 1] + melody.rhythm_beats[b - 1] - melody.onset_beat[a])
+               for a, b in self.segmenter.committed[self._counted :]]
+        self._counted = len(self.segmenter.committed)
+        return out
+
+    def _move_window(self, melody: Melody, drawn_s: float) -> None:
+        """Start the window at the latest committed boundary on a note that was drawn over a second ago."""
+        committed = self.segmenter.committed
+        drop = 0
+        for d in range(1, len(committed)):
+            boundary = committed[d][0]
+            if melody.onset_s[boundary] >= drawn_s - 1.0:
+                break
+            if not melody.is_rest[boundary]:
+                drop = d
+        if drop == 0:
+            return
+        entries = committed[drop][0]
+        self._first_note += int(np.count_nonzero(~melody.is_rest[:entries]))
+        self._first_segment += self.segmenter.rebase(entries)
+        self._counted = max(0, self._counted - drop)
+        cutoff = _onset_key(drawn_s - 2.0)
+        self._fixed = {k: v for k, v in self._fixed.items() if k >= cutoff}
+
+    def _sway_keys(self, melody: Melody, now_s: float, beat_map: BeatMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sway keys on the predicted beats from the window's start to BODY_AHEAD_BEATS after now."""
+        every = max(1, int(np.ceil(self.style.sway_min_beats)))
+        start = float(melody.onset_s[0])
+        numbers, times = beat_map.beats_between(start - beat_map.period_s, now_s + BODY_AHEAD_BEATS * beat_map.period_s)
+        notes = ~melody.is_rest
+        onsets = melody.onset_s[notes]
+        level = float(np.clip(np.mean(melody.intensity[notes][-RECENT_NOTES:]) / INTENSITY_MAX, 0.0, 1.0))
+        silent_after = float(onsets[-1]) + SILENT_BEATS * beat_map.period_s
+        key_times, angles, kinds = [], [], []
+        for number, t in zip(numbers, times, strict=True):
+            if number % every:
+                continue
+            playing = float(onsets[0]) - beat_map.period_s <= t <= silent_after
+            key_times.append(t + self.body_shift_s)
+            angles.append(level * (1.0 if (number // every) % 2 == 0 else -1.0) if playing else 0.0)
+            kinds.append(SWING if playing else RETURN)
+        if not key_times:
+            return np.array([start]), np.array([0.0]), np.array([RETURN])
+        return np.array(key_times), np.array(angles), np.array(kinds)
+
+
+def _onset_key(t_s: float) -> int:
+    return int(round(t_s * 1e6))
+
+
+def _onset_keys(melody: Melody) -> list[int]:
+    return [_onset_key(float(t)) for t in melody.onset_s]
