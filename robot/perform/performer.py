@@ -33,6 +33,7 @@ from robot.dynamixel.driver import (
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer
 from robot.perform.profiled import MAX_PIECE_S, profile_commands
+from robot.rig import Rig
 from robot.trajectory import JointTrajectory
 
 RAMP_SPEED_FRACTION = 0.3  # ramps move at most this share of each joint's speed limit
@@ -106,31 +107,19 @@ def perform(
         raise BusError("the trajectory's joints do not match the rig's (retarget for this rig)")
     frames = trajectory.to_ticks(rig)
     speed = np.array([j.max_velocity_dps for j in joints]) * 4096 / 360.0
-    rest = np.array([int(j.to_ticks(np.radians([j.rest_deg]))[0]) for j in joints])
     dt = 1.0 / rig.control_hz
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
 
-    bus.verify()
-    bus.configure(profiled=options.streaming == "profiled")
-    present = bus.present_ticks()
-    for joint, tick in zip(joints, present, strict=True):
-        low, high = joint.tick_limits()
-        if not low <= tick <= high:
-            raise BusError(f"servo {joint.servo_id} ({joint.name}) is at {joint.from_ticks(tick) * 57.2958:.1f}°, "
-                           f"outside its limits {joint.min_deg:g}…{joint.max_deg:g}°: move it inside by hand and retry")
-    bus.write_goals(present)
-    bus.torque(True)
+    present = start_safely(bus, profiled=options.streaming == "profiled")
     watchdog = options.watchdog_20ms
     if options.streaming == "profiled":  # commands come at most MAX_PIECE_S apart
         watchdog = min(127, int(np.ceil(MAX_PIECE_S / 0.020)) + 10)
     bus.arm_watchdog(watchdog)
-    try:
+    with stopping_safely(bus, music):
         ramp_in = _ramp(present, frames[0], speed, rig.control_hz)
         report.start_ramp_s = len(ramp_in) * dt
         clock = DeadlineClock(now() + 0.05, now)
-        for k, goal in enumerate(ramp_in):  # the start ramp (not music time)
-            clock.wait_until(k * dt)
-            bus.write_goals(goal)
+        run_ramp(bus, ramp_in, dt, clock)
         offset = report.start_ramp_s
         report.performance_start = clock.start + offset
         if music is not None:
@@ -172,23 +161,65 @@ def perform(
         if len(late):
             report.jitter_p50_ms, report.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
         report.overruns = clock.overruns
-        # The safe stop: ramp to the rest pose, then torque off (or hold).
         position = bus.present_ticks() if options.streaming == "profiled" else np.asarray(last)
         if options.streaming == "profiled":
             bus.configure(profiled=False)
             bus.write_goals(position)
             bus.torque(True)
-        ramp_out = _ramp(np.asarray(position), rest, speed, rig.control_hz)
-        out_clock = DeadlineClock(now(), now)
-        for k, goal in enumerate(ramp_out):
-            out_clock.wait_until(k * dt)
-            bus.write_goals(goal)
         if music is not None:
             music.stop()
-        if options.hold:
-            bus.arm_watchdog(0)
-        else:
-            _torque_off_confirmed(bus)
+        stop_at_rest(bus, np.asarray(position), options.hold, now)
+    report.bytes_written = bus.bytes_written
+    return report
+
+
+def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:
+    """Verify and configure the rig, refuse a servo outside its limits, hold the present pose and turn
+    torque on; returns the present position (ticks per rig joint)."""
+    bus.verify()
+    bus.configure(profiled=profiled)
+    present = bus.present_ticks()
+    for joint, tick in zip(bus.rig.joints, present, strict=True):
+        low, high = joint.tick_limits()
+        if not low <= tick <= high:
+            raise BusError(f"servo {joint.servo_id} ({joint.name}) is at {joint.from_ticks(tick) * 57.2958:.1f}°, "
+                           f"outside its limits {joint.min_deg:g}…{joint.max_deg:g}°: move it inside by hand and retry")
+    bus.write_goals(present)
+    bus.torque(True)
+    return present
+
+
+def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineClock) -> None:
+    """Write ramp frames one period apart from the clock's start."""
+    for k, goal in enumerate(frames):
+        clock.wait_until(k * dt)
+        bus.write_goals(goal)
+
+
+def rest_ticks(rig: Rig) -> np.ndarray:
+    """The rest pose of every rig joint, in ticks."""
+    return np.array([int(j.to_ticks(np.radians([j.rest_deg]))[0]) for j in rig.joints])
+
+
+def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool,
+                 now: Callable[[], float] = time.monotonic) -> None:
+    """The safe stop: ramp from `position` (ticks) to the rest pose, then torque off (or hold)."""
+    rig = bus.rig
+    speed = np.array([j.max_velocity_dps for j in rig.joints]) * 4096 / 360.0
+    run_ramp(bus, _ramp(position, rest_ticks(rig), speed, rig.control_hz), 1.0 / rig.control_hz,
+             DeadlineClock(now(), now))
+    if hold:
+        bus.arm_watchdog(0)
+    else:
+        _torque_off_confirmed(bus)
+
+
+@contextlib.contextmanager
+def stopping_safely(bus: DynamixelBus, music: MidiPlayer | None = None):
+    """On any exception inside: torque off at once (and music off), then raise it — a bus failure as
+    PerformanceStopped (exit code 3)."""
+    try:
+        yield
     except PerformanceStopped:
         _emergency_stop(bus, music)
         raise
@@ -198,8 +229,6 @@ def perform(
     except BaseException:
         _emergency_stop(bus, music)
         raise
-    report.bytes_written = bus.bytes_written
-    return report
 
 
 def _telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
