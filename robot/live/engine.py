@@ -91,7 +91,7 @@ class LiveEngine:
         self._buffer = self.rest[:, None].copy()
         self._buffer_t0 = 0.0
         self._last_replan = -np.inf
-        self._waiting: list[float] = []  # arrivals of melody notes not yet in a plan
+        self.waiting_arrivals: list[float] = []  # arrivals of melody notes not yet in a plan
         self._idle = True
 
     def start(self, angles_rad: np.ndarray, now_s: float = 0.0) -> None:
@@ -113,7 +113,7 @@ class LiveEngine:
         self.planner.beats.onsets.onset(t_s)
         if note.role == "melody":
             self.stats.melody_notes += 1
-            self._waiting.append(t_s)
+            self.waiting_arrivals.append(t_s)
 
     def all_notes_off(self, t_s: float) -> None:
         """The input is gone: end every sounding note (the robot then goes back to rest when idle)."""
@@ -122,7 +122,7 @@ class LiveEngine:
     # ---- output -----------------------------------------------------------------------------------------
     def frame(self, t_s: float) -> np.ndarray:
         """The goal (ticks per rig joint) for session time t_s; call once per control period."""
-        if self._waiting or t_s - self._last_replan >= self.options.replan_s:
+        if self.waiting_arrivals or t_s - self._last_replan >= self.options.replan_s:
             self._replan(t_s)
         k = int(round((t_s - self._buffer_t0) / self.dt))
         target = self._buffer[:, min(max(k, 0), self._buffer.shape[1] - 1)]
@@ -168,5 +168,5 @@ class LiveEngine:
         self._buffer_t0 = float(times[0])
         self._last_replan = t_s
         self.stats.replans += 1
-        self.stats.reflect_s.extend(t_s - a for a in self._waiting)
-        self._waiting.clear()
+        self.stats.reflect_s.extend(t_s - a for a in self.waiting_arrivals)
+        self.waiting_arrivals.clear()

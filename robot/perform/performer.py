@@ -81,7 +81,7 @@ class PerformanceReport:
         return {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
 
 
-def _ramp(start: np.ndarray, end: np.ndarray, speed_ticks_s: np.ndarray, rate_hz: float) -> np.ndarray:
+def ramp_frames(start: np.ndarray, end: np.ndarray, speed_ticks_s: np.ndarray, rate_hz: float) -> np.ndarray:
     """Frames (m, J) from start to end with a smoothstep, slow enough for every joint."""
     duration = max(MIN_RAMP_S, float(np.max(np.abs(end - start) * 1.5 / (RAMP_SPEED_FRACTION * speed_ticks_s))))
     u = np.linspace(0.0, 1.0, max(2, int(round(duration * rate_hz)) + 1))[:, None]
@@ -116,7 +116,7 @@ def perform(
         watchdog = min(127, int(np.ceil(MAX_PIECE_S / 0.020)) + 10)
     bus.arm_watchdog(watchdog)
     with stopping_safely(bus, music):
-        ramp_in = _ramp(present, frames[0], speed, rig.control_hz)
+        ramp_in = ramp_frames(present, frames[0], speed, rig.control_hz)
         report.start_ramp_s = len(ramp_in) * dt
         clock = DeadlineClock(now() + 0.05, now)
         run_ramp(bus, ramp_in, dt, clock)
@@ -150,7 +150,7 @@ def perform(
             report.frames = n + 1
             frame_index = int(round(t / dt))
             if frame_index % telemetry_every == 0 or options.streaming == "profiled":
-                failures = _telemetry(bus, report, clock, offset, failures, options,
+                failures = read_telemetry(bus, report, clock, offset, failures, options,
                                       check_health=frame_index % health_every == 0 or options.streaming == "profiled")
             if progress is not None:
                 progress(t, report)
@@ -206,7 +206,7 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool,
     """The safe stop: ramp from `position` (ticks) to the rest pose, then torque off (or hold)."""
     rig = bus.rig
     speed = np.array([j.max_velocity_dps for j in rig.joints]) * 4096 / 360.0
-    run_ramp(bus, _ramp(position, rest_ticks(rig), speed, rig.control_hz), 1.0 / rig.control_hz,
+    run_ramp(bus, ramp_frames(position, rest_ticks(rig), speed, rig.control_hz), 1.0 / rig.control_hz,
              DeadlineClock(now(), now))
     if hold:
         bus.arm_watchdog(0)
@@ -231,7 +231,7 @@ def stopping_safely(bus: DynamixelBus, music: MidiPlayer | None = None):
         raise
 
 
-def _telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
+def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
                options: PerformOptions, check_health: bool) -> int:
     """Read positions (and at the health rate errors, watchdog, temperature); returns consecutive failures."""
     try:

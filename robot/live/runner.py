@@ -1,0 +1,261 @@
+"""The live loop: MIDI input → LiveEngine → one sync write per control period, with perform's safety.
+
+Inputs are `Inbox`es: `PortInbox` (an rtmidi port; every message timestamped in the callback, on
+arrival) or `ScriptedInbox` (a schedule of messages released at their times: rehearsal from a file, and
+the tests). `DelayedThru` forwards what arrives to a synth, `delay_s` later (the --delay mode's music).
+Safety is perform's (robot.perform.performer): verify and configure, refuse a servo outside its limits,
+ramp from the present pose to rest, Bus Watchdog armed, telemetry and health checks, Ctrl-C → back to
+rest and torque off, any failure → torque off at once. The input port vanishing ends every note and
+stops the same safe way; a flood is taken at most `MAX_MESSAGES_PER_FRAME` messages per period.
+"""
+
+from __future__ import annotations
+
+import heapq
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mido
+import numpy as np
+
+from robot.dynamixel.driver import DynamixelBus
+from robot.live.engine import LiveEngine
+from robot.perform.clock import DeadlineClock
+from robot.perform.performer import (
+    PerformanceReport,
+    PerformOptions,
+    ramp_frames,
+    read_telemetry,
+    rest_ticks,
+    run_ramp,
+    start_safely,
+    stop_at_rest,
+    stopping_safely,
+)
+
+MAX_MESSAGES_PER_FRAME = 256
+INBOX_SIZE = 8192  # beyond this the oldest waiting messages are dropped (a flood)
+PORT_CHECK_S = 1.0
+
+
+class DelayedThru:
+    """Forward messages to an output port `delay_s` after they arrived, on a thread of its own."""
+
+    def __init__(self, port, delay_s: float, now: Callable[[], float] = time.monotonic) -> None:
+        self.port, self.delay_s, self.now = port, delay_s, now
+        self._queue: list[tuple[float, int, mido.Message]] = []
+        self._count = 0
+        self._wake = threading.Condition()
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="midi-thru", daemon=True)
+        self._thread.start()
+
+    def send(self, message: mido.Message, arrival: float) -> None:
+        if self.delay_s <= 0:
+            self.port.send(message)
+            return
+        with self._wake:
+            self._count += 1
+            heapq.heappush(self._queue, (arrival + self.delay_s, self._count, message))
+            self._wake.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._wake:
+                while not self._stop and (not self._queue or self._queue[0][0] > self.now()):
+                    self._wake.wait(None if not self._queue else max(0.0, self._queue[0][0] - self.now()))
+                if self._stop:
+                    return
+                _, _, message = heapq.heappop(self._queue)
+            self.port.send(message)
+
+    def close(self) -> None:
+        with self._wake:
+            self._stop = True
+            self._wake.notify()
+        self._thread.join(timeout=1.0)
+        self.port.reset()  # all notes off on the synth
+
+
+class Inbox:
+    """Messages waiting for the control loop, each with its arrival time (monotonic seconds)."""
+
+    def __init__(self, thru: DelayedThru | None = None) -> None:
+        self.messages: deque[tuple[mido.Message, float]] = deque(maxlen=INBOX_SIZE)
+        self.thru = thru
+
+    def put(self, message: mido.Message, arrival: float) -> None:
+        self.messages.append((message, arrival))
+        if self.thru is not None and not message.is_realtime:
+            self.thru.send(message, arrival)
+
+    def take(self, limit: int = MAX_MESSAGES_PER_FRAME) -> list[tuple[mido.Message, float]]:
+        out = []
+        while self.messages and len(out) < limit:
+            out.append(self.messages.popleft())
+        return out
+
+    def alive(self) -> bool:
+        return True
+
+    def finished(self) -> bool:
+        """No more input will come (a script that has run out)."""
+        return False
+
+    def close(self) -> None:
+        if self.thru is not None:
+            self.thru.close()
+
+
+class PortInbox(Inbox):
+    """An rtmidi input port; watches that the port still exists (checked once a second on a thread)."""
+
+    def __init__(self, name: str, thru: DelayedThru | None = None, now: Callable[[], float] = time.monotonic):
+        super().__init__(thru)
+        self.name, self.now = name, now
+        self.port = mido.open_input(name, callback=lambda message: self.put(message, self.now()))
+        self._alive = True
+        self._stop = threading.Event()
+        self._watch = threading.Thread(target=self._check, name="midi-in-watch", daemon=True)
+        self._watch.start()
+
+    def _check(self) -> None:
+        while not self._stop.wait(PORT_CHECK_S):
+            try:
+                self._alive = self.name in mido.get_input_names()
+            except Exception:  # noqa: BLE001 - the MIDI system itself went away
+                self._alive = False
+
+    def alive(self) -> bool:
+        return self._alive
+
+    def close(self) -> None:
+        self._stop.set()
+        self.port.close()
+        super().close()
+
+
+class ScriptedInbox(Inbox):
+    """Messages released at given times (seconds after `begin`): a file played in, or a test's script."""
+
+    def __init__(self, schedule: list[tuple[float, mido.Message]], thru: DelayedThru | None = None,
+                 now: Callable[[], float] = time.monotonic, vanish_at_s: float | None = None) -> None:
+        super().__init__(thru)
+        self.schedule, self.now, self.vanish_at_s = sorted(schedule, key=lambda x: x[0]), now, vanish_at_s
+        self._next, self._start = 0, None
+
+    def begin(self, start: float) -> None:
+        self._start = start
+
+    def take(self, limit: int = MAX_MESSAGES_PER_FRAME) -> list[tuple[mido.Message, float]]:
+        if self._start is not None:
+            now = self.now() - self._start
+            while self._next < len(self.schedule) and self.schedule[self._next][0] <= now:
+                t, message = self.schedule[self._next]
+                self._next += 1
+                if self.vanish_at_s is None or t < self.vanish_at_s:
+                    self.put(message, self._start + t)
+        return super().take(limit)
+
+    def alive(self) -> bool:
+        return self.vanish_at_s is None or self._start is None or self.now() - self._start < self.vanish_at_s
+
+    def finished(self) -> bool:
+        return self._next >= len(self.schedule) and not self.messages
+
+
+@dataclass
+class LiveReport:
+    performance: PerformanceReport
+    ended: str = "stopped (Ctrl-C / SIGTERM)"
+    notes: int = 0
+    melody_notes: int = 0
+    replans: int = 0
+    reflect_ms: list[float] = field(default_factory=list)  # note-on arrival → its first Goal Position write
+
+    def as_dict(self) -> dict:
+        lat = np.array(self.reflect_ms)
+        return {**self.performance.as_dict(), "ended": self.ended, "notes": self.notes,
+                "melody_notes": self.melody_notes, "replans": self.replans,
+                "reflect_p50_ms": round(float(np.percentile(lat, 50)), 2) if len(lat) else None,
+                "reflect_p99_ms": round(float(np.percentile(lat, 99)), 2) if len(lat) else None}
+
+
+def run_live(
+    bus: DynamixelBus,
+    engine: LiveEngine,
+    inbox: Inbox,
+    options: PerformOptions | None = None,
+    stop: threading.Event | None = None,
+    duration_s: float | None = None,
+    status: Callable[[float, LiveEngine, LiveReport], None] | None = None,
+    now: Callable[[], float] = time.monotonic,
+) -> LiveReport:
+    """Dance to the inbox until stopped (Ctrl-C), the input vanishes, `duration_s` passes or a script ends
+    and the robot is back at rest; raises PerformanceStopped on a safety stop."""
+    rig, stop, options = bus.rig, stop or threading.Event(), options or PerformOptions()
+    report = LiveReport(PerformanceReport("live"))
+    dt = 1.0 / rig.control_hz
+    latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
+    speed = np.array([j.max_velocity_dps for j in rig.joints]) * 4096 / 360.0
+    present = start_safely(bus)
+    bus.arm_watchdog(options.watchdog_20ms)
+    with stopping_safely(bus):
+        rest = rest_ticks(rig)
+        run_ramp(bus, ramp_frames(present, rest, speed, rig.control_hz), dt, DeadlineClock(now(), now))
+        start = now()
+        engine.start(np.array([j.from_ticks(t) for j, t in zip(rig.joints, rest, strict=True)]), 0.0)
+        if isinstance(inbox, ScriptedInbox):
+            inbox.begin(start)
+        clock = DeadlineClock(start, now)
+        telemetry_every = max(1, round(rig.control_hz / options.telemetry_hz))
+        health_every = max(1, round(rig.control_hz / options.health_hz))
+        failures, goal, k = 0, rest, 0
+        perf = report.performance
+        while True:
+            t = k * dt
+            if stop.is_set():
+                report.ended = "stopped (Ctrl-C / SIGTERM)"
+                break
+            if not inbox.alive():
+                engine.all_notes_off(t)
+                report.ended = "the MIDI input disappeared"
+                break
+            if duration_s is not None and t >= duration_s:
+                report.ended = "time is up (--duration)"
+                break
+            if inbox.finished() and engine.idle and t > 1.0:
+                report.ended = "end of input"
+                break
+            clock.wait_until(t)
+            for message, arrival in inbox.take():
+                engine.feed(message, arrival - start)
+            waiting = list(engine.waiting_arrivals)
+            goal = engine.frame(t + latency)
+            bus.write_goals(goal)
+            if waiting and not engine.waiting_arrivals:  # the frame just written is the first to reflect them
+                written = now() - start
+                report.reflect_ms.extend((written - a) * 1000.0 for a in waiting)
+            perf.commands += 1
+            perf.frames = k + 1
+            if k % telemetry_every == 0:
+                failures = read_telemetry(bus, perf, clock, 0.0, failures, options,
+                                          check_health=k % health_every == 0)
+            if status is not None:
+                status(t, engine, report)
+            k += 1
+        perf.duration_s = clock.elapsed()
+        late = np.array(clock.lateness) * 1000.0
+        if len(late):
+            perf.jitter_p50_ms, perf.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
+        perf.overruns = clock.overruns
+        perf.performance_start = start
+        stop_at_rest(bus, np.asarray(goal), options.hold, now)
+    stats = engine.stats
+    report.notes, report.melody_notes, report.replans = stats.notes, stats.melody_notes, stats.replans
+    report.performance.ended = report.ended
+    report.performance.bytes_written = bus.bytes_written
+    return report
