@@ -121,6 +121,11 @@ class Song:
 
 def load_song(path: str | PathLike[str]) -> Song:
     """Read a MIDI file into a `Song`. Raises `SongError` for anything unusable."""
+    return song_from_midi(read_midi(path), str(path))
+
+
+def read_midi(path: str | PathLike[str]) -> mido.MidiFile:
+    """Read a MIDI file with mido. Raises `SongError` naming the file when it cannot be read."""
     source = str(path)
     if not Path(path).exists():
         raise SongError(source, "no such file")
@@ -130,7 +135,7 @@ def load_song(path: str | PathLike[str]) -> Song:
         midi = mido.MidiFile(path, clip=True)
     except Exception as exc:  # mido raises many types for damaged files (see docs/music.md)
         raise SongError(source, f"not a readable MIDI file ({_describe(exc)})") from exc
-    return song_from_midi(midi, source)
+    return midi
 
 
 def _describe(exc: Exception) -> str:

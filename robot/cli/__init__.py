@@ -11,10 +11,10 @@ import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
-from robot.cli import bringup, character, demo, motion, music, perform, rig, segment, sim
+from robot.cli import bringup, character, demo, live, motion, music, perform, rig, segment, sim
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, perform, music, segment, motion, character, rig, sim, bringup)
+COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, rig, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:

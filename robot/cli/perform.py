@@ -3,11 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -18,14 +15,14 @@ from planner.music import extract_melody, pick_tracks
 from planner.music.demo import demo_midi
 from robot.cli.common import add_song_command, song_from_args, style_from_args
 from robot.cli.rig import add_rig_option
-from robot.dynamixel.driver import DynamixelBus
+from robot.cli.session import bus_session, stop_on_signals
 from robot.perform import PerformOptions, perform
 from robot.perform.analysis import analyse_recording
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, midi_schedule, open_output, output_names
 from robot.retarget import retarget
 from robot.rig import load_rig
-from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+from robot.sim import Recorder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -81,37 +78,21 @@ def run_perform(args: argparse.Namespace) -> int:
 
             midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
-    server = recorder = None
-    if args.sim:
-        recorder = Recorder()  # the simulator's truth: for the report's fidelity and beats, and --record
-        server = PtyServer(simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder)).start()
-    try:
-        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
-    except BaseException:
-        if server is not None:
-            server.stop()
-        raise
-    print(f"{song.source} → {rig.name} on {server.path + ' (simulated)' if server else bus.port.getPortName()}, "
-          f"{options.streaming} streaming at {rig.control_hz:g} Hz, {plan.duration_s:.1f} s", file=sys.stderr)
-    grid = song.grid
-    progress = None if args.quiet else _progress_printer(plan, grid)
-    stop = threading.Event()  # Ctrl-C / SIGTERM: the performer ramps to rest and stops
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        report = perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if progress is not None:
-            print(file=sys.stderr)
-        with contextlib.suppress(Exception):
-            bus.close()
-        if server is not None:
-            server.stop()
+    recorder = Recorder() if args.sim else None  # the simulator's truth: for the report and --record
+    with bus_session(rig, args.port, args.sim, args.faults, recorder) as (bus, server), stop_on_signals() as stop:
+        where = server.path + " (simulated)" if server else bus.port.getPortName()
+        print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
+              f"{plan.duration_s:.1f} s", file=sys.stderr)
+        progress = None if args.quiet else _progress_printer(plan, song.grid)
+        try:
+            report = perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
+        finally:
+            if progress is not None:
+                print(file=sys.stderr)
     result = {"source": song.source, "rig": rig.name, **report.as_dict(),
               "retarget": {"limited_samples": retarget_report.limited_samples,
                            "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
-    if server is not None and recorder is not None:
+    if server is not None and recorder is not None:  # the simulator has stopped: its record is complete
         if args.record:
             recorder.save(args.record)
         result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)

@@ -1,0 +1,183 @@
+"""`midi-dancer live`: dance to a keyboard player or a DAW in real time (or to a file played in)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import mido
+import numpy as np
+
+from planner.errors import MidiDancerError
+from planner.music import song_from_midi
+from planner.music.demo import demo_midi
+from planner.music.pitch import note_number
+from planner.music.song import read_midi
+from robot.cli.common import add_style_option, style_from_args
+from robot.cli.rig import add_rig_option
+from robot.cli.session import bus_session, stop_on_signals
+from robot.live.engine import LiveEngine, LiveOptions
+from robot.live.notes import Split
+from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
+from robot.perform import PerformOptions
+from robot.perform.music import MidiPortError, midi_schedule, open_output
+from robot.rig import load_rig
+from robot.sim import Recorder
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("live", help="dance live to a MIDI input (keyboard, DAW) with its clock")
+    add_rig_option(parser)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
+    where.add_argument("--sim", action="store_true", help="dry run on the simulated bus")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--midi-in", metavar="NAME", help="MIDI input port (`midi-dancer ports`)")
+    source.add_argument("--from-file", metavar="SONG", nargs="?", const="",
+                        help="rehearse: play a MIDI file into the live engine in real time (no file: the demo song)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lookahead", type=float, choices=(0.0,), metavar="0",
+                      help="react now: each note is reached --reaction ms after it arrives (the default)")
+    mode.add_argument("--delay", type=float, metavar="MS",
+                      help="delay everything (motion and --midi-thru music) by MS: the planner sees MS ahead")
+    parser.add_argument("--reaction", type=float, default=150.0, metavar="MS",
+                        help="react mode: how long the wrist takes to reach each new note (default 150)")
+    parser.add_argument("--midi-thru", metavar="NAME", help="forward the input to this output (a synth), delayed")
+    parser.add_argument("--bpm", type=float, help="tempo when no MIDI clock comes (default: from the onsets)")
+    split = parser.add_mutually_exclusive_group()
+    split.add_argument("--split", default="C4", metavar="NOTE", help="notes at or above are melody (default C4)")
+    split.add_argument("--melody-channels", metavar="1,2", help="melody channels (1–16); the others are rhythm")
+    parser.add_argument("--idle", type=float, default=4.0, metavar="S", help="silence this long: back to rest")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
+    parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
+    parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
+    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
+    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no status line")
+    add_style_option(parser)
+    parser.set_defaults(handler=run_live_command)
+
+
+def _split(args: argparse.Namespace) -> Split:
+    if args.melody_channels:
+        try:
+            channels = tuple(int(c) - 1 for c in args.melody_channels.split(","))
+        except ValueError:
+            raise MidiDancerError(f"--melody-channels {args.melody_channels!r}: give channel numbers 1–16") from None
+        if not all(0 <= c <= 15 for c in channels):
+            raise MidiDancerError(f"--melody-channels {args.melody_channels!r}: channels are 1–16")
+        return Split(melody_channels=channels)
+    try:
+        return Split(split_key=note_number(args.split))
+    except ValueError as exc:
+        raise MidiDancerError(f"--split {args.split!r}: {exc}") from None
+
+
+def _options(args: argparse.Namespace) -> LiveOptions:
+    if args.delay is not None and not 0 < args.delay <= 10_000:
+        raise MidiDancerError(f"--delay {args.delay:g}: give 1–10000 ms")
+    if not 1 <= args.reaction <= 2000:
+        raise MidiDancerError(f"--reaction {args.reaction:g}: give 1–2000 ms")
+    if args.bpm is not None and not 20 <= args.bpm <= 400:
+        raise MidiDancerError(f"--bpm {args.bpm:g}: give 20–400")
+    return LiveOptions(delay_s=(args.delay or 0.0) / 1000.0, reaction_s=args.reaction / 1000.0, bpm=args.bpm,
+                       idle_s=args.idle)
+
+
+def _inbox(args: argparse.Namespace, thru: DelayedThru | None) -> Inbox:
+    if args.midi_in is None and args.from_file is None:
+        raise MidiDancerError("give --midi-in NAME (see `midi-dancer ports`) or --from-file SONG")
+    if args.from_file is not None:
+        midi = demo_midi() if args.from_file == "" else read_midi(args.from_file)
+        return ScriptedInbox(with_clock(midi_schedule(midi), midi), thru)
+    try:
+        names = mido.get_input_names()
+    except Exception as exc:  # rtmidi.SystemError without ALSA/JACK
+        raise MidiDancerError(f"no MIDI system available ({exc})") from None
+    if args.midi_in not in names:
+        raise MidiPortError(f"no MIDI input named {args.midi_in!r} (inputs: {', '.join(names) or 'none'})")
+    return PortInbox(args.midi_in, thru)
+
+
+def with_clock(schedule: list[tuple[float, mido.Message]], midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
+    """The schedule with MIDI clock as a DAW sends it: start, 24 clocks per quarter note on the song's
+    tempo map, stop after the last message."""
+    tempo = song_from_midi(midi, "played in").tempo
+    end = max((t for t, _ in schedule), default=0.0) + 0.5
+    clock_ticks = np.arange(0.0, float(tempo.ticks(end)) + 1, midi.ticks_per_beat / 24.0)
+    clocks = [(float(t), mido.Message("clock")) for t in tempo.seconds(clock_ticks)]
+    return sorted([(0.0, mido.Message("start")), *clocks, *schedule, (end, mido.Message("stop"))],
+                  key=lambda x: x[0])
+
+
+def run_live_command(args: argparse.Namespace) -> int:
+    if (args.faults or args.record) and not args.sim:
+        raise MidiDancerError("--faults and --record need --sim")
+    rig = load_rig(args.rig)
+    options = _options(args)
+    engine = LiveEngine(rig, style_from_args(args), options, _split(args))
+    thru = None
+    if args.midi_thru:
+        port = open_output(args.midi_thru)
+        thru = DelayedThru(port, options.delay_s) if port is not None else None
+    inbox = _inbox(args, thru)
+    recorder = Recorder() if args.sim else None
+    mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
+    try:
+        with bus_session(rig, args.port, args.sim, args.faults, recorder) as (bus, server), stop_on_signals() as stop:
+            where = server.path + " (simulated)" if server else bus.port.getPortName()
+            source = args.midi_in or (args.from_file or "the demo song") + " (played in)"
+            print(f"live: {source} → {rig.name} on {where}, {mode}, {rig.control_hz:g} Hz; Ctrl-C stops",
+                  file=sys.stderr)
+            status = None if args.quiet else _status_printer()
+            try:
+                report = run_live(bus, engine, inbox, PerformOptions(latency_compensation=not args.no_latency,
+                                                                     hold=args.hold),
+                                  stop=stop, duration_s=args.duration, status=status)
+            finally:
+                if status is not None:
+                    print(file=sys.stderr)
+    finally:
+        inbox.close()
+    if args.record and recorder is not None:
+        recorder.save(args.record)
+    result = {"rig": rig.name, "mode": mode, **report.as_dict()}
+    print(_summary(report, result))
+    if args.report:
+        try:
+            Path(args.report).write_text(json.dumps(result, indent=2, default=float))
+        except OSError as exc:
+            raise MidiDancerError(f"{args.report}: cannot write ({exc.strerror or exc})") from None
+    if report.ended == "the MIDI input disappeared":
+        raise MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
+    return 0
+
+
+def _summary(report: LiveReport, result: dict) -> str:
+    reflect = (f", note → motion p50 {result['reflect_p50_ms']:.1f} ms p99 {result['reflect_p99_ms']:.1f} ms"
+               if result["reflect_p50_ms"] is not None else "")
+    return (f"live on {result['rig']}: {report.ended}, {result['frames']} frames, {report.notes} notes "
+            f"({report.melody_notes} melody), {report.replans} replans{reflect}, overruns {result['overruns']}, "
+            f"comm errors {result['comm_errors']}")
+
+
+def _status_printer():
+    state = {"last": -1.0}
+
+    def show(t: float, engine: LiveEngine, report: LiveReport) -> None:
+        if t - state["last"] < 0.5:
+            return
+        state["last"] = t
+        beat_map = engine.planner.beats.beat_map()
+        tempo = f"{beat_map.bpm:5.1f} bpm ({beat_map.source})" if beat_map else "tempo ?"
+        beat = f"beat {int(beat_map.beat_at(t)) + 1}" if beat_map else ""
+        sounding = len(engine.planner.notes.sounding())
+        state_text = "resting" if engine.idle else "dancing"
+        print(f"\r{t:7.1f} s  {tempo} {beat:>9}  notes {engine.stats.notes:5d} "
+              f"sounding {sounding:2d}  {state_text}  bus errors {report.performance.comm_errors}  ",
+              end="", file=sys.stderr, flush=True)
+
+    return show
