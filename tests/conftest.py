@@ -73,3 +73,22 @@ def write_midi(tmp_path: Path):
         return path
 
     return write
+
+
+@pytest.fixture
+def jack_server():
+    """A dummy JACK server (no sound card needed) for the MIDI port tests; skips when jackd is missing."""
+    import shutil
+    import subprocess
+    import time
+
+    if shutil.which("jackd") is None:
+        pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
+    proc = subprocess.Popen(["jackd", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(1.5)
+    if proc.poll() is not None:
+        pytest.skip("jackd did not start here")
+    yield
+    proc.terminate()
+    proc.wait(timeout=5)

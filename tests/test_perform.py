@@ -240,22 +240,6 @@ def test_no_midi_system_warns_once_and_performs_silently():
         port.close()
 
 
-@pytest.fixture
-def jack_server():
-    import shutil
-
-    if shutil.which("jackd") is None:
-        pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
-    proc = subprocess.Popen(["jackd", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(1.5)
-    if proc.poll() is not None:
-        pytest.skip("jackd did not start here")
-    yield
-    proc.terminate()
-    proc.wait(timeout=5)
-
-
 def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
     import os
 

@@ -4,7 +4,8 @@ Every source gives a `BeatMap` snapshot, a straight line between seconds (the se
 (quarter notes since beat 1, fractional), which the planner uses for the melody's beats and to schedule
 accents, sway and nods on beats that have not happened yet. `LiveBeats` picks the best source there is:
 a running, fitted MIDI clock; else `OnsetTempo` (`--bpm` for the tempo, or the median inter-onset
-interval folded into 80–160 BPM; the phase from the notes that fall near a predicted beat).
+interval folded into 80–160 BPM; the phase from the notes that fall near a predicted beat — the rhythm
+notes only, once any came).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ DEFAULT_BPM = 120.0
 FOLD_BPM = (80.0, 160.0)  # an estimated tempo is doubled or halved into this range
 MIN_IOI_S = 0.08  # onsets closer than this are one onset (a chord, a flam)
 PHASE_GAIN = 0.3  # an onset near a predicted beat pulls the phase this much of the way toward it
-PHASE_WINDOW_BEATS = 0.25  # only onsets this near a predicted beat correct the phase
+PHASE_WINDOW_BEATS = 0.15  # only onsets this near a predicted beat correct the phase
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,13 @@ class OnsetTempo:
     history: int = 24
     _onsets: deque = field(default_factory=lambda: deque(maxlen=25))
     _origin: float | None = None
+    _rhythm_seen: bool = False
 
-    def onset(self, t_s: float) -> None:
+    def onset(self, t_s: float, rhythm: bool = False) -> None:
+        """A note began at t_s; `rhythm` notes (drums, the bass side) alone set the phase once any came."""
+        self._rhythm_seen |= rhythm
+        if self._rhythm_seen and not rhythm:
+            return
         if self._onsets and t_s - self._onsets[-1] < MIN_IOI_S:
             return
         self._onsets.append(t_s)

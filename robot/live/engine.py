@@ -110,7 +110,7 @@ class LiveEngine:
         if note is None:
             return
         self.stats.notes += 1
-        self.planner.beats.onsets.onset(t_s)
+        self.planner.beats.onsets.onset(t_s, rhythm=note.role == "rhythm")
         if note.role == "melody":
             self.stats.melody_notes += 1
             self.waiting_arrivals.append(t_s)
@@ -138,6 +138,7 @@ class LiveEngine:
     def _replan(self, t_s: float) -> None:
         lag, dt = self.options.lag_s, self.dt
         drawn = t_s - lag
+        self.planner.notes.expire(t_s)  # a lost note-off must not keep the robot dancing
         plan = self.planner.plan(t_s, drawn)
         last = self.planner.last_onset_s()
         sounding = any(n.role == "melody" for n in self.planner.notes.sounding())

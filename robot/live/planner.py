@@ -88,7 +88,8 @@ class LivePlanner:
         duration = float(melody.onset_s[-1] + melody.sound_s[-1])
         right = right_hand_curves(keys, self.style, duration)
         left = left_hand_curves(melody, self.style)
-        sway = sway_curves(*self._sway_keys(melody, now_s, beat_map))
+        sounding = any(n.end_s is None for n in notes)
+        sway = sway_curves(*self._sway_keys(melody, now_s, beat_map, sounding))
         plan = MotionPlan(right, left, sway, keys, segmentation, self.style, duration)
         self._move_window(melody, drawn_s)
         return plan
@@ -133,15 +134,17 @@ class LivePlanner:
         cutoff = _onset_key(drawn_s - 2.0)
         self._fixed = {k: v for k, v in self._fixed.items() if k >= cutoff}
 
-    def _sway_keys(self, melody: Melody, now_s: float, beat_map: BeatMap) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Sway keys on the predicted beats from the window's start to BODY_AHEAD_BEATS after now."""
+    def _sway_keys(self, melody: Melody, now_s: float, beat_map: BeatMap,
+                   sounding: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sway keys on the predicted beats from the window's start to BODY_AHEAD_BEATS after now (a
+        melody note still sounding counts as playing)."""
         every = max(1, int(np.ceil(self.style.sway_min_beats)))
         start = float(melody.onset_s[0])
         numbers, times = beat_map.beats_between(start - beat_map.period_s, now_s + BODY_AHEAD_BEATS * beat_map.period_s)
         notes = ~melody.is_rest
         onsets = melody.onset_s[notes]
         level = float(np.clip(np.mean(melody.intensity[notes][-RECENT_NOTES:]) / INTENSITY_MAX, 0.0, 1.0))
-        silent_after = float(onsets[-1]) + SILENT_BEATS * beat_map.period_s
+        silent_after = max(float(onsets[-1]), now_s if sounding else -np.inf) + SILENT_BEATS * beat_map.period_s
         key_times, angles, kinds = [], [], []
         for number, t in zip(numbers, times, strict=True):
             if number % every:

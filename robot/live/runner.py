@@ -38,7 +38,8 @@ from robot.perform.performer import (
 
 MAX_MESSAGES_PER_FRAME = 256
 INBOX_SIZE = 8192  # beyond this the oldest waiting messages are dropped (a flood)
-PORT_CHECK_S = 1.0
+PORT_CHECK_S = 5.0  # while the input is silent, check this often that its port still exists ...
+PORT_SILENT_S = 3.0  # ... once it has been silent this long (listing ports stalls a JACK client ~50 ms)
 
 
 class DelayedThru:
@@ -111,19 +112,27 @@ class Inbox:
 
 
 class PortInbox(Inbox):
-    """An rtmidi input port; watches that the port still exists (checked once a second on a thread)."""
+    """An rtmidi input port; checks on a thread that the port still exists, while it is silent (a port
+    that sends is alive, and a silent robot is at rest, where a stall of the check costs nothing)."""
 
     def __init__(self, name: str, thru: DelayedThru | None = None, now: Callable[[], float] = time.monotonic):
         super().__init__(thru)
         self.name, self.now = name, now
-        self.port = mido.open_input(name, callback=lambda message: self.put(message, self.now()))
+        self._last_message = now()
+        self.port = mido.open_input(name, callback=self._receive)
         self._alive = True
         self._stop = threading.Event()
         self._watch = threading.Thread(target=self._check, name="midi-in-watch", daemon=True)
         self._watch.start()
 
+    def _receive(self, message: mido.Message) -> None:
+        self._last_message = self.now()
+        self.put(message, self._last_message)
+
     def _check(self) -> None:
         while not self._stop.wait(PORT_CHECK_S):
+            if self.now() - self._last_message < PORT_SILENT_S:
+                continue
             try:
                 self._alive = self.name in mido.get_input_names()
             except Exception:  # noqa: BLE001 - the MIDI system itself went away
@@ -175,11 +184,14 @@ class LiveReport:
     melody_notes: int = 0
     replans: int = 0
     reflect_ms: list[float] = field(default_factory=list)  # note-on arrival → its first Goal Position write
+    bpm: float | None = None  # the tempo at the end, and where it came from (clock, bpm, onsets)
+    beat_source: str | None = None
 
     def as_dict(self) -> dict:
         lat = np.array(self.reflect_ms)
         return {**self.performance.as_dict(), "ended": self.ended, "notes": self.notes,
                 "melody_notes": self.melody_notes, "replans": self.replans,
+                "bpm": round(self.bpm, 2) if self.bpm else None, "beat_source": self.beat_source,
                 "reflect_p50_ms": round(float(np.percentile(lat, 50)), 2) if len(lat) else None,
                 "reflect_p99_ms": round(float(np.percentile(lat, 99)), 2) if len(lat) else None}
 
@@ -255,6 +267,9 @@ def run_live(
         perf.performance_start = start
         stop_at_rest(bus, np.asarray(goal), options.hold, now)
     stats = engine.stats
+    beat_map = engine.planner.beats.beat_map()
+    if beat_map is not None:
+        report.bpm, report.beat_source = beat_map.bpm, beat_map.source
     report.notes, report.melody_notes, report.replans = stats.notes, stats.melody_notes, stats.replans
     report.performance.ended = report.ended
     report.performance.bytes_written = bus.bytes_written

@@ -1,0 +1,233 @@
+"""Live mode: the engine through a song on a fake clock (limits, continuity, beat grid), floods, silence,
+the loop on the simulated bus with a scripted input (end, port loss), the CLI, and JACK end to end."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import mido
+import numpy as np
+import pytest
+
+from planner.music import song_from_midi
+from planner.music.demo import demo_midi
+from robot.cli.live import with_clock
+from robot.dynamixel.driver import DynamixelBus
+from robot.live.engine import LiveEngine, LiveOptions
+from robot.live.planner import MAX_WINDOW_NOTES
+from robot.live.runner import ScriptedInbox, run_live
+from robot.perform.music import midi_schedule
+from robot.rig import load_rig
+from robot.sim import PtyServer, Recorder, simulated_rig
+from tests.test_perform import check_never_outside_limits
+
+RIG = load_rig("upper-body-8")
+pty_only = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+
+
+def demo_schedule(seconds: float = 20.0, clock: bool = True):
+    midi = demo_midi()
+    schedule = midi_schedule(midi)
+    if clock:
+        schedule = with_clock(schedule, midi)
+    return [(t, m) for t, m in schedule if t < seconds]
+
+
+def drive(engine: LiveEngine, schedule, seconds: float):
+    """Feed each message at its time and take one frame per period (a fake clock: no sleeping)."""
+    engine.start(engine.rest)
+    times, positions, goals, i = [], [], [], 0
+    for k in range(int(round(seconds / engine.dt))):
+        t = k * engine.dt
+        while i < len(schedule) and schedule[i][0] <= t:
+            engine.feed(schedule[i][1], schedule[i][0])
+            i += 1
+        goals.append(engine.frame(t))
+        times.append(t)
+        positions.append(engine.position.copy())
+    return np.array(times), np.array(positions), np.array(goals)
+
+
+def check_feasible(engine: LiveEngine, positions: np.ndarray, goals: np.ndarray) -> None:
+    limits, dt = engine.limits, engine.dt
+    low, high = np.array([j.tick_limits() for j in engine.joints]).T
+    assert np.all(goals >= low) and np.all(goals <= high)
+    assert np.all(positions >= limits.low - 1e-9) and np.all(positions <= limits.high + 1e-9)
+    step = np.diff(positions, axis=0)
+    assert np.all(np.abs(step) <= limits.speed * dt + 1e-9)  # no jump, ever
+    assert np.all(np.abs(np.diff(step, axis=0)) <= limits.acceleration * dt * dt + 1e-9)
+
+
+def turnarounds(times: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    v = np.diff(angle)
+    flips = (np.sign(v[:-1]) != np.sign(v[1:])) & (np.abs(v[:-1]) + np.abs(v[1:]) > 1e-6)
+    return times[1:-1][flips]
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.5])
+def test_a_clock_driven_song_moves_within_limits_and_sways_on_the_heard_beats(delay_s):
+    engine = LiveEngine(RIG, options=LiveOptions(delay_s=delay_s))
+    times, positions, goals = drive(engine, demo_schedule(20.0), 22.0)
+    check_feasible(engine, positions, goals)
+    assert engine.planner.beats.beat_map().source == "clock"
+    # It dances: the right wrist's joints move a good deal while the music plays.
+    arm = [k for k, j in enumerate(engine.joints) if j.role.startswith("right_")]
+    assert np.degrees(np.ptp(positions[(times > 2) & (times < 18)][:, arm], axis=0)).max() > 15
+    # The waist turns at the beats as the audience hears them (arrival + delay), within one period.
+    waist = next(k for k, j in enumerate(engine.joints) if j.role == "waist_yaw")
+    turns = turnarounds(times, positions[:, waist])
+    grid = song_from_midi(demo_midi()).grid.seconds
+    heard = grid[(grid > 3) & (grid < 17)] + delay_s
+    error = np.array([np.min(np.abs(turns - b)) for b in heard])
+    assert np.mean(error <= engine.dt + 1e-9) >= 0.9, np.round(error, 3)
+
+
+def test_react_mode_starts_toward_each_note_within_one_period():
+    engine = LiveEngine(RIG, options=LiveOptions())
+    drive(engine, demo_schedule(10.0), 11.0)
+    reflect = np.array(engine.stats.reflect_s)
+    assert len(reflect) == engine.stats.melody_notes > 5
+    assert reflect.max() <= engine.dt + 1e-9
+
+
+def test_without_clock_the_tempo_comes_from_bpm_or_the_onsets():
+    schedule = demo_schedule(12.0, clock=False)
+    for options, source in ((LiveOptions(bpm=60.0), "bpm"), (LiveOptions(), "onsets")):
+        engine = LiveEngine(RIG, options=options)
+        _, positions, goals = drive(engine, schedule, 12.0)
+        check_feasible(engine, positions, goals)
+        beat_map = engine.planner.beats.beat_map()
+        assert beat_map.source == source
+        # The demo song is at 60 BPM; an estimate from onsets is folded into 80–160 BPM, so it reads 120
+        # (an octave error every tempo estimator has: every other predicted beat is a real one).
+        expected = 60.0 if source == "bpm" else 120.0
+        assert beat_map.bpm == pytest.approx(expected, rel=0.05)
+        beats = beat_map.beat_at(song_from_midi(demo_midi()).grid.seconds[2:12])
+        assert np.abs(beats - np.round(beats)).max() < 0.1  # and the phase is on the song's beats
+
+
+def on(note, t, channel=0, velocity=100):
+    return (t, mido.Message("note_on", note=note, channel=channel, velocity=velocity))
+
+
+def test_a_flood_of_notes_never_makes_a_joint_jump():
+    schedule = demo_schedule(6.0)
+    rng = np.random.default_rng(1)
+    flood = [on(int(rng.integers(60, 100)), 3.0 + k * 0.00005) for k in range(200)]  # 200 notes in 10 ms
+    spread = [on(int(rng.integers(60, 100)), 4.0 + k * 0.005) for k in range(400)]  # 200 notes per second
+    engine = LiveEngine(RIG, options=LiveOptions())
+    _, positions, goals = drive(engine, sorted(schedule + flood + spread, key=lambda x: x[0]), 8.0)
+    check_feasible(engine, positions, goals)
+    assert engine.stats.melody_notes > 600
+    assert len(engine.planner.melody_notes()) - engine.planner._first_note <= MAX_WINDOW_NOTES
+
+
+def test_silence_returns_to_rest_smoothly_and_stuck_notes_end():
+    schedule = [on(72 + (k % 5), 0.5 * k) for k in range(8)]  # no note-offs at all: every note sticks
+    engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0, idle_s=1.0))
+    engine.planner.notes.stuck_s = 2.0
+    times, positions, goals = drive(engine, schedule, 12.0)
+    check_feasible(engine, positions, goals)
+    moved = np.abs(positions - engine.rest).max(axis=1)
+    assert moved[(times > 1) & (times < 4)].max() > np.radians(5)  # it danced
+    assert moved[-1] < np.radians(0.5) and engine.idle  # and came back to rest
+    assert not engine.planner.notes.sounding()
+
+
+def simulated(rig=RIG):
+    recorder = Recorder()
+    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
+    return recorder, server, DynamixelBus.open(rig, port_name=server.path)
+
+
+@pty_only
+def test_the_loop_dances_on_the_simulated_bus_and_ends_at_rest_with_torque_off():
+    recorder, server, bus = simulated()
+    try:
+        report = run_live(bus, LiveEngine(RIG, options=LiveOptions(idle_s=1.0)), ScriptedInbox(demo_schedule(7.0)))
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of input" and report.performance.comm_errors == 0
+    assert report.melody_notes > 3 and len(report.reflect_ms) == report.melody_notes
+    check_never_outside_limits(recorder, RIG)
+    assert not any(servo.torque for servo in server.sim.bus.servos.values())
+
+
+@pty_only
+def test_the_input_vanishing_stops_safely():
+    recorder, server, bus = simulated()
+    try:
+        report = run_live(bus, LiveEngine(RIG), ScriptedInbox(demo_schedule(8.0), vanish_at_s=2.0))
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "the MIDI input disappeared"
+    assert report.performance.duration_s < 3.0
+    check_never_outside_limits(recorder, RIG)
+    assert not any(servo.torque for servo in server.sim.bus.servos.values())
+
+
+def cli(*args, env=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "robot.cli", "live", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+@pytest.mark.parametrize("args, message", [
+    ((), "give --midi-in NAME"),
+    (("--split", "H9", "--from-file"), "--split 'H9'"),
+    (("--delay", "-5", "--from-file"), "--delay -5"),
+    (("--from-file", "missing.mid"), "missing.mid: no such file"),
+    (("--record", "x.npz", "--from-file"), "--faults and --record need --sim"),
+])
+def test_user_errors_are_one_line(args, message):
+    run = cli("--sim", *args) if "--record" not in args else cli(*args)
+    assert run.returncode == 2
+    assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1, run.stderr
+
+
+@pty_only
+def test_the_cli_rehearses_a_file_played_in(tmp_path):
+    report = tmp_path / "live.json"
+    run = cli("--sim", "--from-file", "--duration", "3", "--delay", "300", "--quiet", "--report", str(report))
+    assert run.returncode == 0, run.stderr
+    data = json.loads(report.read_text())
+    assert data["ended"] == "time is up (--duration)" and data["melody_notes"] > 0 and data["comm_errors"] == 0
+
+
+@pty_only
+def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack_server, tmp_path):
+    backend = mido.Backend("mido.backends.rtmidi/UNIX_JACK")
+    try:
+        daw = backend.open_output("dancer-daw", virtual=True)
+    except Exception as exc:  # noqa: BLE001 - rtmidi raises its own error types
+        pytest.skip(f"cannot open a JACK MIDI port here ({exc})")
+    source = next(n for n in backend.get_input_names() if "dancer-daw" in n)
+    report = tmp_path / "live.json"
+    env = {**os.environ, "MIDO_BACKEND": "mido.backends.rtmidi/UNIX_JACK"}
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--midi-in", source,
+                             "--duration", "12", "--quiet", "--report", str(report)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+    def play():
+        time.sleep(3.0)  # the loop is up (verify, configure, ramp to rest)
+        start = time.monotonic()
+        for t, message in demo_schedule(8.0):
+            delay = start + t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            daw.send(message)
+
+    player = threading.Thread(target=play)
+    player.start()
+    out, err = proc.communicate(timeout=120)
+    player.join()
+    daw.close()
+    assert proc.returncode == 0, err
+    data = json.loads(report.read_text())
+    assert data["melody_notes"] >= 5 and data["replans"] > 10 and data["comm_errors"] == 0
+    assert data["beat_source"] == "clock" and data["bpm"] == pytest.approx(60.0, rel=0.05)
+    assert data["reflect_p99_ms"] < 1000.0 / RIG.control_hz + 10.0
