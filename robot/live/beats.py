@@ -4,8 +4,8 @@ Every source gives a `BeatMap` snapshot, a straight line between seconds (the se
 (quarter notes since beat 1, fractional), which the planner uses for the melody's beats and to schedule
 accents, sway and nods on beats that have not happened yet. `LiveBeats` picks the best source there is:
 a running, fitted MIDI clock; else `OnsetTempo` (`--bpm` for the tempo, or the median inter-onset
-interval folded into 80–160 BPM; the phase from the notes that fall near a predicted beat — the rhythm
-notes only, once any came).
+interval folded into 80–160 BPM; the phase from the notes that fall near a predicted beat — of the
+notes that carry the beat best: kick and snare, else rhythm notes, else the melody).
 """
 
 from __future__ import annotations
@@ -57,13 +57,16 @@ class OnsetTempo:
     history: int = 24
     _onsets: deque = field(default_factory=lambda: deque(maxlen=25))
     _origin: float | None = None
-    _rhythm_seen: bool = False
+    _strongest: int = 0
 
-    def onset(self, t_s: float, rhythm: bool = False) -> None:
-        """A note began at t_s; `rhythm` notes (drums, the bass side) alone set the phase once any came."""
-        self._rhythm_seen |= rhythm
-        if self._rhythm_seen and not rhythm:
+    def onset(self, t_s: float, strength: int = 0) -> None:
+        """A note began at t_s. `strength` says how well it carries the beat (2: kick or snare, 1: another
+        rhythm note, 0: melody); once a stronger kind came, only that kind sets tempo and phase."""
+        if strength < self._strongest:
             return
+        if strength > self._strongest:
+            self._strongest = strength
+            self._onsets.clear()
         if self._onsets and t_s - self._onsets[-1] < MIN_IOI_S:
             return
         self._onsets.append(t_s)

@@ -110,7 +110,7 @@ class LiveEngine:
         if note is None:
             return
         self.stats.notes += 1
-        self.planner.beats.onsets.onset(t_s, rhythm=note.role == "rhythm")
+        self.planner.beats.onsets.onset(t_s, note.beat_strength)
         if note.role == "melody":
             self.stats.melody_notes += 1
             self.waiting_arrivals.append(t_s)

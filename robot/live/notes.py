@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 
 import mido
 
+from planner.music.song import BEAT_CARRYING_DRUMS
+
 DRUM_CHANNEL = 9
 SUSTAIN, ALL_SOUND_OFF, ALL_NOTES_OFF = 64, 120, 123
 
@@ -38,6 +40,13 @@ class LiveNote:
     velocity: int
     start_s: float
     end_s: float | None = None  # None while sounding
+
+    @property
+    def beat_strength(self) -> int:
+        """How well the note carries the beat: 2 a kick or snare, 1 another rhythm note, 0 melody."""
+        if self.channel == DRUM_CHANNEL and self.pitch in BEAT_CARRYING_DRUMS:
+            return 2
+        return 1 if self.role == "rhythm" else 0
 
 
 @dataclass

@@ -29,7 +29,7 @@ from planner.segment import Objective, SegmentLimits, segmentation_from_bounds
 from planner.segment.online import OnlineSegmenter
 from planner.style import Style
 from robot.live.beats import BeatMap, LiveBeats
-from robot.live.notes import LiveNote, NoteTracker
+from robot.live.notes import DRUM_CHANNEL, LiveNote, NoteTracker
 
 FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
 MAX_WINDOW_NOTES = 96  # a flood of notes never makes a window (and a replan) longer than this
@@ -75,7 +75,12 @@ class LivePlanner:
             self.segmenter.committed, self.segmenter.pending, self._counted = [], [], 0
             notes = notes[-MAX_WINDOW_NOTES:]
         melody = self._melody(notes, now_s, beat_map)
-        self.segmenter.update(melody)
+        final = _final_entries(melody, notes)
+        self.segmenter.update(melody.entries(0, final))
+        if self.segmenter.committed_until < len(melody):  # the entries not final yet join the open segment
+            pending = self.segmenter.pending
+            first = pending[-1][0] if pending else self.segmenter.committed_until
+            self.segmenter.pending = [*pending[:-1], (first, len(melody))] if pending else [(first, len(melody))]
         self._segment_beats.extend(self._committed_beats(melody))
         bounds = self.segmenter.committed + self.segmenter.pending
         segmentation = segmentation_from_bounds(melody, bounds, self.segmenter.objective)
@@ -100,14 +105,20 @@ class LivePlanner:
         end = np.array([n.end_s if n.end_s is not None else max(now_s, n.start_s) for n in notes])
         pitch = np.array([n.pitch for n in notes])
         order = np.lexsort((-pitch, start))
-        rhythm_s = np.array([n.start_s for n in self.notes.notes if n.role == "rhythm" and n.start_s >= start[0] - 1])
-        if len(rhythm_s):
-            rhythm = RhythmSource("track", rhythm_s, detail="live rhythm notes")
-        else:
-            rhythm = RhythmSource("grid", beat_map.beats_between(start[0] - 1.0, now_s + 1.0)[1])
+        rhythm = self._rhythm(float(start[0]) - 1.0, now_s, beat_map)
         return melody_from_notes(pitch[order], np.array([n.velocity for n in notes])[order],
                                  beat_map.beat_at(start[order]), beat_map.beat_at(end[order]),
                                  beat_map.seconds_at, rhythm)
+
+    def _rhythm(self, since_s: float, now_s: float, beat_map: BeatMap) -> RhythmSource:
+        """isBeat's rhythm onsets as offline: the drums' kicks and snares (else every drum hit); with no
+        drums, the predicted beat grid."""
+        drums = [n for n in self.notes.notes if n.channel == DRUM_CHANNEL and n.role == "rhythm"]
+        if drums:
+            carrying = [n.start_s for n in drums if n.beat_strength == 2]
+            onsets = np.array(carrying or [n.start_s for n in drums])
+            return RhythmSource("track", onsets[onsets >= since_s], detail="live drums")
+        return RhythmSource("grid", beat_map.beats_between(since_s, now_s + 1.0)[1])
 
     def _committed_beats(self, melody: Melody) -> list[float]:
         out = [float(melody.onset_beat[b - 1] + melody.rhythm_beats[b - 1] - melody.onset_beat[a])
@@ -156,6 +167,14 @@ class LivePlanner:
         if not key_times:
             return np.array([start]), np.array([0.0]), np.array([RETURN])
         return np.array(key_times), np.array(angles), np.array(kinds)
+
+
+def _final_entries(melody: Melody, notes: list[LiveNote]) -> int:
+    """How many leading entries are final: all but a last note still sounding (its length, and whether a
+    rest follows it, are not known yet)."""
+    if notes and notes[-1].end_s is None:
+        return int(np.flatnonzero(~melody.is_rest)[-1])
+    return len(melody)
 
 
 def _onset_key(t_s: float) -> int:

@@ -1,0 +1,134 @@
+"""Live mode on the simulated bus: note → motion latency, and beat timing in react and delay modes.
+
+For the demo song and the shortest real songs, the first CLIP_S seconds are played into the live loop
+in real time (with MIDI clock, as a DAW sends it; melody = the offline melody track's channels):
+- react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
+  and p99 over every melody note (goal: under one control period + 2 ms);
+- beat timing of the true servo positions (the simulator's 1 kHz record): kinematic beats of the right
+  wrist vs. the melody's beat notes as the audience hears them — the same measure as bench/perform —
+  for react mode, `--delay` DELAY_MS, and, in the same run, the offline performance of the same clip.
+Prints JSON. Run: `.venv/bin/python bench/live.py [--quick]` (a few minutes: songs play in real time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+from datetime import date
+from pathlib import Path
+
+import mido
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from songs import available_songs  # noqa: E402
+
+from planner.motion import plan_motion  # noqa: E402
+from planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
+from planner.music.demo import demo_midi  # noqa: E402
+from robot.cli.live import with_clock  # noqa: E402
+from robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
+from robot.live.notes import Split  # noqa: E402
+from robot.live.runner import ScriptedInbox, run_live  # noqa: E402
+from robot.perform import PerformOptions, perform  # noqa: E402
+from robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
+from robot.perform.music import midi_schedule  # noqa: E402
+from robot.retarget import retarget  # noqa: E402
+from robot.rig import load_rig  # noqa: E402
+from robot.sim import PtyServer, Recorder, simulated_rig  # noqa: E402
+
+CLIP_S = 20.0
+DELAY_MS = 1000.0
+
+
+def clips(count: int) -> list[tuple[str, mido.MidiFile]]:
+    """The demo song and the `count` − 1 shortest real songs."""
+    real = sorted(((p.name, mido.MidiFile(p, clip=True)) for p in available_songs()), key=lambda x: x[1].length)
+    return [("demo", demo_midi()), *real[: count - 1]]
+
+
+def beats_seen(rig, recorder, start_sim_s: float, music_beats: np.ndarray, until_s: float) -> dict:
+    t, angles, names = true_angles(rig, recorder.arrays(), start_sim_s)
+    inside = (t >= 0) & (t <= until_s)
+    motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
+    return {k: round(v, 4) for k, v in beat_alignment(music_beats, motion).items()}
+
+
+def offline(song, rig) -> dict:
+    melody = melody_of(song)
+    melody = melody.entries(0, int(np.searchsorted(melody.onset_s, CLIP_S)))
+    plan = plan_motion(melody)
+    trajectory, _ = retarget(plan, rig)
+    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    recorder = Recorder()
+    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
+    bus = DynamixelBus.open(rig, port_name=server.path)
+    try:
+        report = perform(bus, trajectory, keys, PerformOptions())
+    finally:
+        bus.close()
+        server.stop()
+    return beats_seen(rig, recorder, report.performance_start - server.started_at, plan.beat_times,
+                      float(trajectory.times_s[-1]))
+
+
+def live(midi, song, rig, delay_ms: float) -> dict:
+    track, _, _ = pick_tracks(song)
+    schedule = [(t, m) for t, m in with_clock(midi_schedule(midi), midi) if t < CLIP_S]
+    engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
+                        split=Split(melody_channels=track.channels))
+    recorder = Recorder()
+    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
+    bus = DynamixelBus.open(rig, port_name=server.path)
+    try:
+        report = run_live(bus, engine, ScriptedInbox(schedule), PerformOptions())
+    finally:
+        bus.close()
+        server.stop()
+    melody = melody_of(song)
+    heard = melody.onset_s[melody.is_beat & (melody.onset_s < CLIP_S - 0.5)] + delay_ms / 1000.0
+    beats = beats_seen(rig, recorder, report.performance.performance_start - server.started_at, heard,
+                       CLIP_S + delay_ms / 1000.0)
+    return {"reflect_ms": report.reflect_ms, "overruns": report.performance.overruns,
+            "jitter_p99_ms": round(report.performance.jitter_p99_ms, 3), "replans": report.replans,
+            "melody_notes": report.melody_notes, **beats}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="the demo song only")
+    args = parser.parse_args()
+    rig = load_rig("upper-body-8")
+    rows, latencies = [], []
+    for name, midi in clips(1 if args.quick else 3):
+        song = song_from_midi(midi, name)
+        row = {"song": name, "offline": offline(song, rig)}
+        for mode, delay in (("react", 0.0), ("delay", DELAY_MS)):
+            result = live(midi, song, rig, delay)
+            if mode == "react":
+                latencies.extend(result["reflect_ms"])
+            row[mode] = {k: v for k, v in result.items() if k != "reflect_ms"}
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr)
+    lat = np.array(latencies)
+    summary = {mode: {k: round(statistics.median(r[mode][k] for r in rows), 4)
+                      for k in ("bas_music", "bas_motion", "error_median_ms", "error_p95_ms")}
+               for mode in ("offline", "react", "delay")}
+    print(json.dumps({
+        "benchmark": "live mode on the simulated bus", "date": date.today().isoformat(),
+        "machine": f"{platform.machine()} Python {platform.python_version()}", "rig": rig.name,
+        "control_period_ms": 1000.0 / rig.control_hz, "clip_s": CLIP_S, "delay_ms": DELAY_MS,
+        "react_note_to_write_ms": {"notes": len(lat), "p50": round(float(np.percentile(lat, 50)), 2),
+                                   "p99": round(float(np.percentile(lat, 99)), 2),
+                                   "goal": 1000.0 / rig.control_hz + 2.0},
+        "beat_timing_median": summary, "rows": rows,
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()
