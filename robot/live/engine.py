@@ -92,6 +92,8 @@ class LiveEngine:
         self._buffer_t0 = 0.0
         self._last_replan = -np.inf
         self.waiting_arrivals: list[float] = []  # arrivals of melody notes not yet in a plan
+        self._planned: list[float] = []  # ... in a plan, not yet in a frame
+        self.reflected: list[float] = []  # arrivals of the notes the last frame was the first to reflect
         self._idle = True
 
     def start(self, angles_rad: np.ndarray, now_s: float = 0.0) -> None:
@@ -120,10 +122,18 @@ class LiveEngine:
         self.planner.notes.all_off(t_s)
 
     # ---- output -----------------------------------------------------------------------------------------
+    def prepare(self, t_s: float) -> None:
+        """Plan the notes that arrived, now, for the frame at t_s (the next one): call between frames so
+        the next frame reflects them without waiting for its own replan."""
+        if self.waiting_arrivals:
+            self._replan(t_s)
+
     def frame(self, t_s: float) -> np.ndarray:
         """The goal (ticks per rig joint) for session time t_s; call once per control period."""
         if self.waiting_arrivals or t_s - self._last_replan >= self.options.replan_s:
             self._replan(t_s)
+        self.reflected, self._planned = self._planned, []
+        self.stats.reflect_s.extend(t_s - a for a in self.reflected)
         k = int(round((t_s - self._buffer_t0) / self.dt))
         target = self._buffer[:, min(max(k, 0), self._buffer.shape[1] - 1)]
         self.step = limited_step(self.position, self.step, target, self.limits, self.dt)
@@ -169,5 +179,5 @@ class LiveEngine:
         self._buffer_t0 = float(times[0])
         self._last_replan = t_s
         self.stats.replans += 1
-        self.stats.reflect_s.extend(t_s - a for a in self.waiting_arrivals)
+        self._planned.extend(self.waiting_arrivals)
         self.waiting_arrivals.clear()

@@ -38,6 +38,10 @@ from robot.perform.performer import (
 
 MAX_MESSAGES_PER_FRAME = 256
 INBOX_SIZE = 8192  # beyond this the oldest waiting messages are dropped (a flood)
+POLL_S = 0.001  # between frames the loop looks at the input this often
+SPIN_S = 0.002  # ... until this close to the deadline (then DeadlineClock takes over)
+REPLAN_BUDGET_S = 0.010  # a replan between frames starts only if the worst recent one fits before the deadline
+BUDGET_MARGIN = 1.2
 PORT_CHECK_S = 5.0  # while the input is silent, check this often that its port still exists ...
 PORT_SILENT_S = 3.0  # ... once it has been silent this long (listing ports stalls a JACK client ~50 ms)
 
@@ -176,6 +180,24 @@ class ScriptedInbox(Inbox):
         return self._next >= len(self.schedule) and not self.messages
 
 
+def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: float, start: float,
+                  budget: deque, now: Callable[[], float]) -> None:
+    """Until the frame's deadline (monotonic s): take what arrives and, when there is time for it before
+    the deadline, plan it at once for that frame — so the frame reflects a note that came just before."""
+    while True:
+        remaining = deadline - now()
+        if remaining <= SPIN_S:
+            return
+        for message, arrival in inbox.take():
+            engine.feed(message, arrival - start)
+        if engine.waiting_arrivals and remaining > max(budget) * BUDGET_MARGIN:
+            began = now()
+            engine.prepare(frame_t)
+            budget.append(now() - began)
+            continue
+        time.sleep(min(POLL_S, remaining - SPIN_S))
+
+
 @dataclass
 class LiveReport:
     performance: PerformanceReport
@@ -226,6 +248,7 @@ def run_live(
         telemetry_every = max(1, round(rig.control_hz / options.telemetry_hz))
         health_every = max(1, round(rig.control_hz / options.health_hz))
         failures, goal, k = 0, rest, 0
+        budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
         perf = report.performance
         while True:
             t = k * dt
@@ -242,15 +265,15 @@ def run_live(
             if inbox.finished() and engine.idle and t > 1.0:
                 report.ended = "end of input"
                 break
+            _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now)
             clock.wait_until(t)
             for message, arrival in inbox.take():
                 engine.feed(message, arrival - start)
-            waiting = list(engine.waiting_arrivals)
             goal = engine.frame(t + latency)
             bus.write_goals(goal)
-            if waiting and not engine.waiting_arrivals:  # the frame just written is the first to reflect them
+            if engine.reflected:  # the frame just written is the first to reflect these notes
                 written = now() - start
-                report.reflect_ms.extend((written - a) * 1000.0 for a in waiting)
+                report.reflect_ms.extend((written - a) * 1000.0 for a in engine.reflected)
             perf.commands += 1
             perf.frames = k + 1
             if k % telemetry_every == 0:
