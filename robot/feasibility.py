@@ -114,6 +114,16 @@ def _windowed_acceleration(v: np.ndarray, dt: float) -> np.ndarray:
     return (padded[:, 2 * n :] - padded[:, : -2 * n]) / (2 * n * dt)
 
 
+def within_limits(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None) -> bool:
+    """Whether q (J, k), entered moving by `initial_step` (rad per sample; None: at rest), is already
+    within every position, speed and acceleration limit (then it is its own best follower)."""
+    first = np.zeros((q.shape[0], 1)) if initial_step is None else np.asarray(initial_step, dtype=np.float64)[:, None]
+    steps = np.diff(q, axis=1, prepend=q[:, :1] - first)
+    return bool(np.all(q >= limits.low[:, None]) and np.all(q <= limits.high[:, None])
+                and np.all(np.abs(steps) <= (limits.speed * dt)[:, None])
+                and np.all(np.abs(np.diff(steps, axis=1)) <= (limits.acceleration * dt * dt)[:, None]))
+
+
 def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None) -> np.ndarray:
     """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] at rest
     (or moving by `initial_step` rad per sample), never so fast toward a position limit that it could not

@@ -205,12 +205,17 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
         daw = backend.open_output("dancer-daw", virtual=True)
     except Exception as exc:  # noqa: BLE001 - rtmidi raises its own error types
         pytest.skip(f"cannot open a JACK MIDI port here ({exc})")
+    heard = []
+    synth = backend.open_input("dancer-synth", virtual=True, callback=lambda m: heard.append((time.monotonic(), m)))
     source = next(n for n in backend.get_input_names() if "dancer-daw" in n)
+    thru = next(n for n in backend.get_output_names() if "dancer-synth" in n)
     report = tmp_path / "live.json"
     env = {**os.environ, "MIDO_BACKEND": "mido.backends.rtmidi/UNIX_JACK"}
     proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--midi-in", source,
-                             "--duration", "12", "--quiet", "--report", str(report)],
+                             "--midi-thru", thru, "--delay", "300", "--duration", "12", "--quiet",
+                             "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    played = []
 
     def play():
         time.sleep(3.0)  # the loop is up (verify, configure, ramp to rest)
@@ -220,14 +225,72 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
             if delay > 0:
                 time.sleep(delay)
             daw.send(message)
+            played.append((time.monotonic(), message))
 
     player = threading.Thread(target=play)
     player.start()
     out, err = proc.communicate(timeout=120)
     player.join()
     daw.close()
+    synth.close()
     assert proc.returncode == 0, err
+    # The synth got every note, in order, each at least the delay after the DAW sent it.
+    notes = [(t, m) for t, m in played if m.type in ("note_on", "note_off")]
+    got = [(t, m) for t, m in heard if m.type in ("note_on", "note_off")][: len(notes)]
+    assert [(m.type, m.note) for _, m in got] == [(m.type, m.note) for _, m in notes]
+    assert all(t_got - t_sent >= 0.25 for (t_got, _), (t_sent, _) in zip(got, notes, strict=True))
     data = json.loads(report.read_text())
     assert data["melody_notes"] >= 5 and data["replans"] > 10 and data["comm_errors"] == 0
     assert data["beat_source"] == "clock" and data["bpm"] == pytest.approx(60.0, rel=0.05)
     assert data["reflect_p50_ms"] is not None  # every note reached a write (its latency is a benchmark figure)
+
+
+class CollectingPort:
+    def __init__(self):
+        self.sent, self.resets = [], 0
+
+    def send(self, message):
+        self.sent.append((time.monotonic(), message))
+
+    def reset(self):
+        self.resets += 1
+
+
+def test_midi_thru_forwards_in_order_after_the_delay_and_silences_the_synth_at_the_end():
+    from robot.live.runner import DelayedThru
+
+    port = CollectingPort()
+    thru = DelayedThru(port, delay_s=0.3)
+    sent_at = time.monotonic()
+    notes = [mido.Message("note_on", note=60 + k, velocity=90) for k in range(5)]
+    for message in notes:
+        thru.send(message, sent_at)
+    assert port.sent == []  # nothing before its time
+    time.sleep(0.8)
+    thru.close()
+    assert [m for _, m in port.sent] == notes
+    assert all(t >= sent_at + 0.3 for t, _ in port.sent) and port.resets == 1
+    direct = CollectingPort()
+    DelayedThru(direct, delay_s=0.0).send(notes[0], time.monotonic())
+    assert [m for _, m in direct.sent] == notes[:1]  # react mode: forwarded at once
+
+
+@pty_only
+def test_ctrl_c_goes_back_to_rest_and_turns_torque_off(tmp_path):
+    import signal
+
+    from robot.sim import load_recording
+
+    record, report = tmp_path / "rec.npz", tmp_path / "live.json"
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--from-file", "--quiet",
+                             "--record", str(record), "--report", str(report)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(8.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert json.loads(report.read_text())["ended"] == "stopped (Ctrl-C / SIGTERM)"
+    rec = load_recording(record)
+    assert not rec["torque"][-1].any()
+    rest = [j.to_ticks(np.radians([j.rest_deg]))[0] for j in RIG.joints]
+    assert np.allclose(rec["goal_ticks"][-1], rest, atol=2)

@@ -1,7 +1,7 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
 It grows as the product grows; today it shows the music model of the bundled song, its segments, and
-the motion plan (with a picture) and a dry run on the simulated bus.
+the motion plan (with a picture), a dry run on the simulated bus, and a short live-mode rehearsal.
 """
 
 from __future__ import annotations
@@ -68,4 +68,14 @@ def run_demo(args: argparse.Namespace) -> int:
     perform_args = build_parser().parse_args(["perform", "--sim", "--quiet", "--report", str(report)])
     status = perform_args.handler(perform_args)
     print(f"Full report: {report}")
+    if status:
+        return status
+    print()
+    print("Live mode, rehearsed: the song played into the live engine as a keyboard would (react mode, 10 s):",
+          flush=True)
+    live_report = args.output_dir / "live-report.json"
+    live_args = build_parser().parse_args(["live", "--sim", "--from-file", "--duration", "10", "--quiet",
+                                           "--report", str(live_report)])
+    status = live_args.handler(live_args)
+    print(f"Full report: {live_report}")
     return status

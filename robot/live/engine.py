@@ -27,7 +27,7 @@ import mido
 import numpy as np
 
 from planner.style import Style
-from robot.feasibility import limited_step, make_feasible
+from robot.feasibility import limited_step, make_feasible, within_limits
 from robot.live.beats import LiveBeats, OnsetTempo
 from robot.live.notes import NoteTracker, Split
 from robot.live.planner import LivePlanner
@@ -175,7 +175,10 @@ class LiveEngine:
         w = u * u * (3 - 2 * u)
         q = (1 - w) * self._buffer[:, old_index] + w * new
         q[:, 0] = self.position
-        self._buffer, _ = make_feasible(q, self.limits, dt, anchors, initial_step=self.step)
+        if within_limits(q, self.limits, dt, self.step):  # often so (holds, small moves): nothing to do
+            self._buffer = q
+        else:
+            self._buffer, _ = make_feasible(q, self.limits, dt, anchors, initial_step=self.step)
         self._buffer_t0 = float(times[0])
         self._last_replan = t_s
         self.stats.replans += 1

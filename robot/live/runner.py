@@ -1,8 +1,8 @@
 """The live loop: MIDI input → LiveEngine → one sync write per control period, with perform's safety.
 
-Inputs are `Inbox`es: `PortInbox` (an rtmidi port; every message timestamped in the callback, on
-arrival) or `ScriptedInbox` (a schedule of messages released at their times: rehearsal from a file, and
-the tests). `DelayedThru` forwards what arrives to a synth, `delay_s` later (the --delay mode's music).
+Inputs are `Inbox`es: `PortInbox` (an rtmidi port, polled every millisecond, arrival times rebuilt
+from RtMidi's own intervals) or `ScriptedInbox` (a schedule of messages released at their times:
+rehearsal from a file, and the tests). `DelayedThru` forwards what arrives to a synth, `delay_s` later (the --delay mode's music).
 Safety is perform's (robot.perform.performer): verify and configure, refuse a servo outside its limits,
 ramp from the present pose to rest, Bus Watchdog armed, telemetry and health checks, Ctrl-C → back to
 rest and torque off, any failure → torque off at once. The input port vanishing ends every note and
@@ -12,6 +12,7 @@ stops the same safe way; a flood is taken at most `MAX_MESSAGES_PER_FRAME` messa
 from __future__ import annotations
 
 import heapq
+import statistics
 import threading
 import time
 from collections import deque
@@ -40,8 +41,10 @@ MAX_MESSAGES_PER_FRAME = 256
 INBOX_SIZE = 8192  # beyond this the oldest waiting messages are dropped (a flood)
 POLL_S = 0.001  # between frames the loop looks at the input this often
 SPIN_S = 0.002  # ... until this close to the deadline (then DeadlineClock takes over)
-REPLAN_BUDGET_S = 0.010  # a replan between frames starts only if the worst recent one fits before the deadline
-BUDGET_MARGIN = 1.2
+REPLAN_BUDGET_S = 0.010  # a replan between frames starts only if a typical one (the median of the recent
+BUDGET_MARGIN = 1.5  # ones, with this margin) fits before the deadline
+RTMIDI_QUEUE = 4096  # messages RtMidi holds between two polls
+OFFSET_CREEP_S = 0.0005  # the arrival-time anchor may move later by this per poll (clock drift)
 PORT_CHECK_S = 5.0  # while the input is silent, check this often that its port still exists ...
 PORT_SILENT_S = 3.0  # ... once it has been silent this long (listing ports stalls a JACK client ~50 ms)
 
@@ -116,22 +119,51 @@ class Inbox:
 
 
 class PortInbox(Inbox):
-    """An rtmidi input port; checks on a thread that the port still exists, while it is silent (a port
-    that sends is alive, and a silent robot is at rest, where a stall of the check costs nothing)."""
+    """An rtmidi input port, read without a callback.
+
+    A Python callback would run on RtMidi's thread — for JACK, inside JACK's process cycle — and wait
+    there for the interpreter lock while the control loop plans, and JACK drops the cycle's events. So
+    RtMidi queues the messages itself (with the time between them) and the loop takes them every
+    millisecond; arrival times are rebuilt from those intervals, anchored to the monotonic clock by the
+    smallest delay seen between a message and the poll that took it. The port's presence is checked on a
+    thread while the input is silent (a port that sends is alive; a silent robot is at rest, where the
+    check's stall costs nothing).
+    """
 
     def __init__(self, name: str, thru: DelayedThru | None = None, now: Callable[[], float] = time.monotonic):
+        import rtmidi
+
         super().__init__(thru)
         self.name, self.now = name, now
+        api = getattr(rtmidi, f"API_{mido.backend.api}") if mido.backend.api else rtmidi.API_UNSPECIFIED
+        self._rt = rtmidi.MidiIn(api, "midi-dancer", queue_size_limit=RTMIDI_QUEUE)
+        self._rt.ignore_types(sysex=True, timing=False, active_sense=True)  # keep MIDI clock
+        self._rt.open_port(self._rt.get_ports().index(name))
+        self._rt_clock = 0.0  # seconds since the first message, from RtMidi's intervals
+        self._offset: float | None = None  # monotonic − RtMidi clock
         self._last_message = now()
-        self.port = mido.open_input(name, callback=self._receive)
         self._alive = True
         self._stop = threading.Event()
         self._watch = threading.Thread(target=self._check, name="midi-in-watch", daemon=True)
         self._watch.start()
 
-    def _receive(self, message: mido.Message) -> None:
-        self._last_message = self.now()
-        self.put(message, self._last_message)
+    def take(self, limit: int = MAX_MESSAGES_PER_FRAME) -> list[tuple[mido.Message, float]]:
+        polled = self.now()
+        raw = []
+        while len(raw) < INBOX_SIZE and (item := self._rt.get_message()) is not None:
+            data, delta = item
+            self._rt_clock += delta
+            raw.append((data, self._rt_clock))
+        if raw:
+            lag = polled - raw[-1][1]
+            self._offset = lag if self._offset is None else min(lag, self._offset + OFFSET_CREEP_S)
+            self._last_message = polled
+            for data, t in raw:
+                try:
+                    self.put(mido.Message.from_bytes(data), t + self._offset)
+                except ValueError:  # not a MIDI message mido knows: ignore it
+                    continue
+        return super().take(limit)
 
     def _check(self) -> None:
         while not self._stop.wait(PORT_CHECK_S):
@@ -147,7 +179,8 @@ class PortInbox(Inbox):
 
     def close(self) -> None:
         self._stop.set()
-        self.port.close()
+        self._rt.close_port()
+        self._rt.delete()
         super().close()
 
 
@@ -190,7 +223,7 @@ def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: fl
             return
         for message, arrival in inbox.take():
             engine.feed(message, arrival - start)
-        if engine.waiting_arrivals and remaining > max(budget) * BUDGET_MARGIN:
+        if engine.waiting_arrivals and remaining > statistics.median(budget) * BUDGET_MARGIN:
             began = now()
             engine.prepare(frame_t)
             budget.append(now() - began)

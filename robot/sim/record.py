@@ -31,10 +31,18 @@ class Recorder:
         self._next = now_s + self.every_s
         if not self.ids:
             self.ids = sorted(bus.servos)
-        servos = [bus.servos.get(i) for i in self.ids]
         self.times.append(now_s)
-        self.rows.append([(s.motor, s.traj, s.goal, s.torque) if s else (np.nan, np.nan, np.nan, False)
-                          for s in servos])
+        self.rows.append(self._state(bus))
+
+    def refresh(self, bus: SimBus) -> None:
+        """An instruction changed the servos between two samples: the latest row takes their new state (so
+        a torque-off just before the end is in the record)."""
+        if self.rows:
+            self.rows[-1] = self._state(bus)
+
+    def _state(self, bus: SimBus) -> list[tuple[float, float, float, bool]]:
+        servos = [bus.servos.get(i) for i in self.ids]
+        return [(s.motor, s.traj, s.goal, s.torque) if s else (np.nan, np.nan, np.nan, False) for s in servos]
 
     def instruction(self, now_s: float, packet: p.Packet) -> None:
         self.instructions.append((now_s, packet.raw.hex(), packet.name))

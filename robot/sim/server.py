@@ -87,6 +87,8 @@ class SimulatedBus:
                     self.recorder.instruction(arrived, packet)
                 self.bus.deaf = self._deaf()
                 replies = self.bus.handle(packet, arrived)
+                if self.recorder is not None:
+                    self.recorder.refresh(self.bus)
                 ready = arrived
                 for reply in replies:
                     data_out = self.faults.disturb(reply.data, self._random)
