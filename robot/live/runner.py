@@ -2,7 +2,8 @@
 
 Inputs are `Inbox`es: `PortInbox` (an rtmidi port, polled every millisecond, arrival times rebuilt
 from RtMidi's own intervals) or `ScriptedInbox` (a schedule of messages released at their times:
-rehearsal from a file, and the tests). `DelayedThru` forwards what arrives to a synth, `delay_s` later (the --delay mode's music).
+rehearsal from a file, and the tests). `DelayedThru` forwards what arrives to a synth, `delay_s`
+later (the --delay mode's music).
 Safety is perform's (robot.perform.performer): verify and configure, refuse a servo outside its limits,
 ramp from the present pose to rest, Bus Watchdog armed, telemetry and health checks, Ctrl-C → back to
 rest and torque off, any failure → torque off at once. The input port vanishing ends every note and
