@@ -1,7 +1,8 @@
 """Live mode on the simulated bus: note → motion latency, and beat timing in react and delay modes.
 
 For the demo song and the shortest real songs, the first CLIP_S seconds are played into the live loop
-in real time (with MIDI clock, as a DAW sends it; melody = the offline melody track's channels):
+in real time (with MIDI clock, as a DAW sends it; melody = the offline melody track's channels), the
+simulated bus running in a process of its own, as a real bus would:
 - react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
   and p99 over every melody note (goal: under one control period + 2 ms);
 - beat timing of the true servo positions (the simulator's 1 kHz record): kinematic beats of the right
@@ -13,10 +14,14 @@ Prints JSON. Run: `.venv/bin/python bench/live.py [--quick]` (a few minutes: son
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
+import signal
 import statistics
+import subprocess
 import sys
+import tempfile
 from datetime import date
 from pathlib import Path
 
@@ -40,7 +45,7 @@ from robot.perform.analysis import beat_alignment, kinematic_beats, true_angles,
 from robot.perform.music import midi_schedule  # noqa: E402
 from robot.retarget import retarget  # noqa: E402
 from robot.rig import load_rig  # noqa: E402
-from robot.sim import PtyServer, Recorder, simulated_rig  # noqa: E402
+from robot.sim import load_recording  # noqa: E402
 
 CLIP_S = 20.0
 DELAY_MS = 1000.0
@@ -52,47 +57,60 @@ def clips(count: int) -> list[tuple[str, mido.MidiFile]]:
     return [("demo", demo_midi()), *real[: count - 1]]
 
 
-def beats_seen(rig, recorder, start_sim_s: float, music_beats: np.ndarray, until_s: float) -> dict:
-    t, angles, names = true_angles(rig, recorder.arrays(), start_sim_s)
+@contextlib.contextmanager
+def simulator(rig_name: str, record: Path):
+    """`midi-dancer sim` in a process of its own (a real bus does not share the controller's interpreter
+    lock); yields its port; the record is written when it stops."""
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--rig", rig_name, "--record", str(record)],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        line = proc.stdout.readline()
+        while not line.startswith("port: "):
+            line = proc.stdout.readline()
+        yield line.split(": ", 1)[1].strip()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+
+
+def beats_seen(rig, recording: dict, start_s: float, music_beats: np.ndarray, until_s: float) -> dict:
+    """Beat timing of the true right-wrist motion; start_s: the monotonic time of performance time 0."""
+    t, angles, names = true_angles(rig, recording, start_s - float(recording["started_at_s"]))
     inside = (t >= 0) & (t <= until_s)
     motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
     return {k: round(v, 4) for k, v in beat_alignment(music_beats, motion).items()}
 
 
-def offline(song, rig) -> dict:
+def offline(song, rig, record: Path) -> dict:
     melody = melody_of(song)
     melody = melody.entries(0, int(np.searchsorted(melody.onset_s, CLIP_S)))
     plan = plan_motion(melody)
     trajectory, _ = retarget(plan, rig)
     keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
-    recorder = Recorder()
-    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
-    bus = DynamixelBus.open(rig, port_name=server.path)
-    try:
-        report = perform(bus, trajectory, keys, PerformOptions())
-    finally:
-        bus.close()
-        server.stop()
-    return beats_seen(rig, recorder, report.performance_start - server.started_at, plan.beat_times,
+    with simulator(rig.name, record) as port:
+        bus = DynamixelBus.open(rig, port_name=port)
+        try:
+            report = perform(bus, trajectory, keys, PerformOptions())
+        finally:
+            bus.close()
+    return beats_seen(rig, load_recording(record), report.performance_start, plan.beat_times,
                       float(trajectory.times_s[-1]))
 
 
-def live(midi, song, rig, delay_ms: float) -> dict:
+def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
     track, _, _ = pick_tracks(song)
     schedule = [(t, m) for t, m in with_clock(midi_schedule(midi), midi) if t < CLIP_S]
     engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
                         split=Split(melody_channels=track.channels))
-    recorder = Recorder()
-    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
-    bus = DynamixelBus.open(rig, port_name=server.path)
-    try:
-        report = run_live(bus, engine, ScriptedInbox(schedule), PerformOptions())
-    finally:
-        bus.close()
-        server.stop()
+    with simulator(rig.name, record) as port:
+        bus = DynamixelBus.open(rig, port_name=port)
+        try:
+            report = run_live(bus, engine, ScriptedInbox(schedule), PerformOptions())
+        finally:
+            bus.close()
     melody = melody_of(song)
     heard = melody.onset_s[melody.is_beat & (melody.onset_s < CLIP_S - 0.5)] + delay_ms / 1000.0
-    beats = beats_seen(rig, recorder, report.performance.performance_start - server.started_at, heard,
+    beats = beats_seen(rig, load_recording(record), report.performance.performance_start, heard,
                        CLIP_S + delay_ms / 1000.0)
     return {"reflect_ms": report.reflect_ms, "overruns": report.performance.overruns,
             "jitter_p99_ms": round(report.performance.jitter_p99_ms, 3), "replans": report.replans,
@@ -105,11 +123,13 @@ def main() -> None:
     args = parser.parse_args()
     rig = load_rig("upper-body-8")
     rows, latencies = [], []
+    scratch = Path(tempfile.mkdtemp(prefix="bench-live-"))
+    record = scratch / "truth.npz"
     for name, midi in clips(1 if args.quick else 3):
         song = song_from_midi(midi, name)
-        row = {"song": name, "offline": offline(song, rig)}
+        row = {"song": name, "offline": offline(song, rig, record)}
         for mode, delay in (("react", 0.0), ("delay", DELAY_MS)):
-            result = live(midi, song, rig, delay)
+            result = live(midi, song, rig, delay, record)
             if mode == "react":
                 latencies.extend(result["reflect_ms"])
             row[mode] = {k: v for k, v in result.items() if k != "reflect_ms"}

@@ -126,7 +126,7 @@ def joint_limits(joints: list[Joint]) -> Limits:
 def plan_angles(plan: MotionPlan, rig: Rig, times: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Joint angles (rad) by role for the plan at `times` (s), braking into each beat stop, and the
     times of those beat stops."""
-    beats, braking = _braking_times(plan, rig)
+    beats, braking = _braking_times(plan, rig, (float(times[0]), float(times[-1])))
     wanted, _, _ = _joint_targets(plan, rig, stop_warp(times, beats, braking))
     return wanted, beats
 
@@ -148,12 +148,16 @@ def _joint_targets(plan: MotionPlan, rig: Rig, plan_times: np.ndarray) -> tuple[
     return wanted, scales, unreachable
 
 
-def _braking_times(plan: MotionPlan, rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    """For each beat key: the braking time τ = 4·v/a·margin for the arm joint that needs longest (v its
-    speed arriving at the beat), capped at `MAX_BRAKING_FRACTION` of the curve into the beat."""
+def _braking_times(plan: MotionPlan, rig: Rig, between: tuple[float, float] | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """For each beat key (only those within `between` (s) when given): the braking time τ = 4·v/a·margin
+    for the arm joint that needs longest (v its speed arriving at the beat), capped at
+    `MAX_BRAKING_FRACTION` of the curve into the beat."""
     keys = plan.keys.times_s
     index = np.flatnonzero(plan.keys.is_beat)
     index = index[index > 0]
+    if between is not None:
+        index = index[(keys[index] >= between[0]) & (keys[index] <= between[1] + (keys[index] - keys[index - 1]))]
     if len(index) == 0 or not rig.arms:
         return keys[index], np.zeros(len(index))
     beats = keys[index]

@@ -41,5 +41,6 @@ def run_sim(args: argparse.Namespace) -> int:
     finally:
         server.stop()
         if recorder is not None:
-            print(f"recorded {len(recorder.instructions)} instructions to {recorder.save(args.record)}")
+            saved = recorder.save(args.record, server.started_at)
+            print(f"recorded {len(recorder.instructions)} instructions to {saved}")
     return 0

@@ -45,7 +45,7 @@ class LiveOptions:
     bpm: float | None = None  # the tempo when no MIDI clock runs (None: estimated from the onsets)
     idle_s: float = 4.0
     replan_s: float = 0.1
-    horizon_s: float = 1.5
+    horizon_s: float = 1.0
     max_blend_s: float = 0.1
 
     def __post_init__(self) -> None:

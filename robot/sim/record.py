@@ -1,7 +1,8 @@
 """Recording a simulated session: every instruction received, and every servo's true state at 1 kHz.
 
 Saved as NPZ: `t_s` (k,), `ids` (N,), `position_ticks`, `trajectory_ticks`, `goal_ticks` (k, N) floats,
-`torque` (k, N) bools, and the instructions as `instr_t_s`, `instr_raw` (hex strings), `instr_name`.
+`torque` (k, N) bools, the instructions as `instr_t_s`, `instr_raw` (hex strings), `instr_name`, and
+(from `midi-dancer sim --record`) `started_at_s`, the monotonic clock at simulated time 0.
 `load_recording` reads it back; `decode_instructions` parses the raw bytes again.
 """
 
@@ -62,9 +63,12 @@ class Recorder:
             arrays["torque"] = rows[:, :, 3].astype(bool)
         return arrays
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, started_at_s: float | None = None) -> Path:
+        """Write the NPZ; `started_at_s`: the monotonic clock at simulated time 0 (as `started_at_s`), so
+        another process can line the record up with its own times."""
         out = Path(path)
-        np.savez_compressed(out, **self.arrays())
+        extra = {} if started_at_s is None else {"started_at_s": np.array(started_at_s)}
+        np.savez_compressed(out, **self.arrays(), **extra)
         return out
 
 
