@@ -1,7 +1,7 @@
 """Live mode on the simulated bus: note → motion latency, and beat timing in react and delay modes.
 
 For the demo song and the shortest real songs, the first CLIP_S seconds are played into the live loop
-in real time (with MIDI clock, as a DAW sends it; melody = the offline melody track's channels), the
+in real time (with MIDI clock, as a DAW sends it; the offline melody track on a channel of its own), the
 simulated bus running in a process of its own, as a real bus would:
 - react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
   and p99 over every melody note (goal: under one control period + 2 ms);
@@ -97,11 +97,24 @@ def offline(song, rig, record: Path) -> dict:
                       float(trajectory.times_s[-1]))
 
 
-def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
+def melody_on_its_own_channel(midi: mido.MidiFile, song) -> tuple[mido.MidiFile, int]:
+    """A copy of the song whose melody track (the offline choice) plays on a channel no other track uses,
+    as a live rig would be wired (a keyboard, or the DAW's melody track, on its own channel)."""
     track, _, _ = pick_tracks(song)
+    used = {m.channel for i, t in enumerate(midi.tracks) if i != track.index for m in t if hasattr(m, "channel")}
+    channel = next(c for c in range(16) if c not in used and c != 9)
+    out = mido.MidiFile(type=midi.type, ticks_per_beat=midi.ticks_per_beat)
+    for i, t in enumerate(midi.tracks):
+        out.tracks.append(mido.MidiTrack(m.copy(channel=channel) if i == track.index and hasattr(m, "channel") else m
+                                         for m in t))
+    return out, channel
+
+
+def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
+    midi, channel = melody_on_its_own_channel(midi, song)
     schedule = [(t, m) for t, m in with_clock(midi_schedule(midi), midi) if t < CLIP_S]
     engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
-                        split=Split(melody_channels=track.channels))
+                        split=Split(melody_channels=(channel,)))
     with simulator(rig.name, record) as port:
         bus = DynamixelBus.open(rig, port_name=port)
         try:

@@ -59,7 +59,8 @@ def make_feasible(
     for _ in range(MAX_LAG_ROUNDS):
         x, scaled = target.copy(), 0
         for n, (a, b) in enumerate(stretches):
-            x[:, a : b + 1], count = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n])
+            entry = initial_step if a == 0 else None  # the first stretch may begin in motion
+            x[:, a : b + 1], count = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
             scaled += count
         result = _clamp(limit_path(x, limits, dt, initial_step), limits)
         lagged = False
@@ -81,17 +82,22 @@ def _clamp(x: np.ndarray, limits: Limits) -> np.ndarray:
 
 
 def _shrink_stretch(
-    x: np.ndarray, limits: Limits, dt: float, extra: np.ndarray | None = None
+    x: np.ndarray, limits: Limits, dt: float, extra: np.ndarray | None = None,
+    entry_step: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Scale one stretch (J, m) between two anchors about a smooth baseline through its end points.
 
-    The baseline b(t) moves from the first to the last sample with a smoothstep (at rest at both ends);
-    x' = b + s·(x − b) with one factor s per joint, the largest that keeps speed and acceleration within
-    `SPEED_MARGIN` of the limits. End points and their rest are kept; the excursions in between shrink.
+    The baseline b(t) moves from the first to the last sample with a smoothstep (at rest at both ends;
+    with `entry_step`, rad per sample, a cubic Hermite that starts at that speed: a stretch entered in
+    motion); x' = b + s·(x − b) with one factor s per joint, the largest that keeps speed and
+    acceleration within `SPEED_MARGIN` of the limits. End points and their speeds are kept; the
+    excursions in between shrink.
     """
     m = x.shape[1]
     u = np.linspace(0.0, 1.0, m)
     base = x[:, :1] + (x[:, -1:] - x[:, :1]) * (3 * u * u - 2 * u**3)
+    if entry_step is not None:
+        base = base + (np.asarray(entry_step)[:, None] * (m - 1)) * (u**3 - 2 * u * u + u)
     dev = x - base
     v_dev, v_base = np.gradient(dev, dt, axis=1), np.gradient(base, dt, axis=1)
     a_dev, a_base = _windowed_acceleration(v_dev, dt), _windowed_acceleration(v_base, dt)

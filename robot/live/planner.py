@@ -32,7 +32,7 @@ from robot.live.beats import BeatMap, LiveBeats
 from robot.live.notes import DRUM_CHANNEL, LiveNote, NoteTracker
 
 FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
-MAX_WINDOW_NOTES = 96  # a flood of notes never makes a window (and a replan) longer than this
+MAX_WINDOW_NOTES = 256  # a flood of notes never makes a window (and a replan) longer than this
 SILENT_BEATS = 2.0  # no melody onset for this long: the body returns to rest
 BODY_AHEAD_BEATS = 2.0  # sway keys are planned this far ahead of now
 RECENT_NOTES = 4  # the sway's amplitude: the mean intensity of the last notes
