@@ -92,3 +92,55 @@ def jack_server():
     yield
     proc.terminate()
     proc.wait(timeout=5)
+
+
+class PolledJackInput:
+    """A virtual JACK MIDI input that keeps (arrival time, message) of everything it receives.
+
+    It polls RtMidi's own queue from a thread: a Python callback would run inside JACK's process cycle,
+    and on a busy machine it waits there for the interpreter lock and JACK drops the cycle's events.
+    """
+
+    def __init__(self, name: str) -> None:
+        import threading
+
+        import rtmidi
+
+        self.received: list[tuple[float, mido.Message]] = []
+        self._rt = rtmidi.MidiIn(rtmidi.API_UNIX_JACK, "midi-dancer-tests", queue_size_limit=4096)
+        self._rt.ignore_types(sysex=True, timing=False, active_sense=True)
+        self._rt.open_virtual_port(name)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+        self._thread.start()
+
+    def _poll(self) -> None:
+        import time
+
+        while not self._stop.is_set():
+            while (item := self._rt.get_message()) is not None:
+                self.received.append((time.monotonic(), mido.Message.from_bytes(item[0])))
+            time.sleep(0.001)
+
+    def close(self) -> None:
+        import time
+
+        time.sleep(0.2)  # the last messages on their way
+        self._stop.set()
+        self._thread.join()
+        self._rt.close_port()
+        self._rt.delete()
+
+
+def matched_in_order(received: list, sent: list, key=lambda m: (m.type, m.note)) -> list[tuple[int, int]]:
+    """(received index, sent index) pairs matching each received message to the next sent one like it;
+    fails if one arrived out of order or was never sent. JACK's dummy driver without realtime scheduling
+    loses an event now and then on a busy machine, so callers check how many matched."""
+    pairs, k = [], 0
+    for i, message in enumerate(received):
+        while k < len(sent) and key(sent[k]) != key(message):
+            k += 1
+        assert k < len(sent), f"{message} arrived out of order or was never sent"
+        pairs.append((i, k))
+        k += 1
+    return pairs

@@ -76,3 +76,15 @@ def test_stop_continue_and_song_position():
     for k in range(5):
         clock.feed("clock", 1.0 + k * 0.02)
     assert clock.beat_at(1.0) == pytest.approx(4.0, abs=0.01)
+
+
+def test_a_lost_clock_does_not_slow_the_tempo_or_shift_the_beat():
+    tracker = ClockTracker()
+    tracker.feed("start", 0.0)
+    period = 0.5 / CLOCKS_PER_QUARTER  # 120 BPM
+    for k in range(96):
+        if k in (30, 61, 62):  # three clocks never arrive
+            continue
+        tracker.feed("clock", k * period)
+    assert tracker.bpm == pytest.approx(120.0, rel=1e-6)
+    assert tracker.beat_at(2.0) == pytest.approx(4.0, abs=1e-6)

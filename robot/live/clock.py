@@ -3,8 +3,10 @@
 Single clock intervals jitter (1 ms of jitter is ±8 BPM at 120 BPM), so the tracker fits a line,
 time = t0 + period · clock_index, by least squares over the last `window` clocks. Start (0xFA) makes
 the next clock beat 1; Continue (0xFB) resumes counting; Stop (0xFC) pauses; Song Position Pointer
-(0xF2, in 16th notes) sets the count. `beat_at(t)` predicts the beat (in quarter notes) at any time,
-so accents can be scheduled on beats that have not happened yet.
+(0xF2, in 16th notes) sets the count. A gap of two to four periods counts the clocks lost in it (a
+busy USB or JACK link drops one now and then), so the count keeps its place in the bar. `beat_at(t)`
+predicts the beat (in quarter notes) at any time, so accents can be scheduled on beats that have not
+happened yet.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 CLOCKS_PER_QUARTER = 24
+MAX_MISSED_CLOCKS = 3  # a gap of up to this many clocks is counted as lost clocks; a longer one is a pause
 
 
 @dataclass
@@ -38,6 +41,11 @@ class ClockTracker:
             self._times.clear()
             self._indexes.clear()
         elif message_type == "clock" and self.running:
+            fit = self.fit()
+            if fit is not None and self._times:  # a clock lost on the way: count it, or the fit slows down
+                missed = round((now_s - self._times[-1]) / fit[0]) - 1
+                if 1 <= missed <= MAX_MISSED_CLOCKS:
+                    self._count += missed
             self._times.append(now_s)
             self._indexes.append(self._count)
             self._count += 1

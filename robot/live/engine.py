@@ -66,6 +66,7 @@ class LiveOptions:
 class LiveStats:
     notes: int = 0
     melody_notes: int = 0
+    clocks: int = 0  # MIDI clock messages
     replans: int = 0
     reflect_s: list[float] = field(default_factory=list)  # note-on arrival → the first frame reflecting it
 
@@ -106,6 +107,7 @@ class LiveEngine:
     def feed(self, message: mido.Message, t_s: float) -> None:
         """One incoming message, timestamped on arrival (session seconds)."""
         if message.type in CLOCK_MESSAGES:
+            self.stats.clocks += message.type == "clock"
             self.planner.beats.clock.feed(message.type, t_s, getattr(message, "pos", None))
             return
         note = self.planner.notes.feed(message, t_s)

@@ -46,8 +46,8 @@ REPLAN_BUDGET_S = 0.010  # a replan between frames starts only if a typical one 
 BUDGET_MARGIN = 1.5  # ones, with this margin) fits before the deadline
 RTMIDI_QUEUE = 4096  # messages RtMidi holds between two polls
 OFFSET_CREEP_S = 0.0005  # the arrival-time anchor may move later by this per poll (clock drift)
-PORT_CHECK_S = 5.0  # while the input is silent, check this often that its port still exists ...
-PORT_SILENT_S = 3.0  # ... once it has been silent this long (listing ports stalls a JACK client ~50 ms)
+PORT_CHECK_S = 2.0  # while the input is silent, check this often that its port still exists ...
+PORT_SILENT_S = 1.0  # ... once it has been silent this long
 
 
 class DelayedThru:
@@ -126,9 +126,8 @@ class PortInbox(Inbox):
     there for the interpreter lock while the control loop plans, and JACK drops the cycle's events. So
     RtMidi queues the messages itself (with the time between them) and the loop takes them every
     millisecond; arrival times are rebuilt from those intervals, anchored to the monotonic clock by the
-    smallest delay seen between a message and the poll that took it. The port's presence is checked on a
-    thread while the input is silent (a port that sends is alive; a silent robot is at rest, where the
-    check's stall costs nothing).
+    smallest delay seen between a message and the poll that took it. The port's presence is checked
+    while the input is silent (a port that sends is alive).
     """
 
     def __init__(self, name: str, thru: DelayedThru | None = None, now: Callable[[], float] = time.monotonic):
@@ -142,11 +141,8 @@ class PortInbox(Inbox):
         self._rt.open_port(self._rt.get_ports().index(name))
         self._rt_clock = 0.0  # seconds since the first message, from RtMidi's intervals
         self._offset: float | None = None  # monotonic − RtMidi clock
-        self._last_message = now()
+        self._last_message = self._last_check = now()
         self._alive = True
-        self._stop = threading.Event()
-        self._watch = threading.Thread(target=self._check, name="midi-in-watch", daemon=True)
-        self._watch.start()
 
     def take(self, limit: int = MAX_MESSAGES_PER_FRAME) -> list[tuple[mido.Message, float]]:
         polled = self.now()
@@ -166,20 +162,19 @@ class PortInbox(Inbox):
                     continue
         return super().take(limit)
 
-    def _check(self) -> None:
-        while not self._stop.wait(PORT_CHECK_S):
-            if self.now() - self._last_message < PORT_SILENT_S:
-                continue
+    def alive(self) -> bool:
+        """Whether the port still exists; looked up (on this port's own client: a new client would make
+        JACK reorder its graph and drop events) every PORT_CHECK_S while the input is silent."""
+        now = self.now()
+        if self._alive and now - self._last_message >= PORT_SILENT_S and now - self._last_check >= PORT_CHECK_S:
+            self._last_check = now
             try:
-                self._alive = self.name in mido.get_input_names()
+                self._alive = self.name in self._rt.get_ports()
             except Exception:  # noqa: BLE001 - the MIDI system itself went away
                 self._alive = False
-
-    def alive(self) -> bool:
         return self._alive
 
     def close(self) -> None:
-        self._stop.set()
         self._rt.close_port()
         self._rt.delete()
         super().close()
@@ -238,6 +233,7 @@ class LiveReport:
     ended: str = "stopped (Ctrl-C / SIGTERM)"
     notes: int = 0
     melody_notes: int = 0
+    clocks: int = 0
     replans: int = 0
     reflect_ms: list[float] = field(default_factory=list)  # note-on arrival → its first Goal Position write
     bpm: float | None = None  # the tempo at the end, and where it came from (clock, bpm, onsets)
@@ -246,7 +242,7 @@ class LiveReport:
     def as_dict(self) -> dict:
         lat = np.array(self.reflect_ms)
         return {**self.performance.as_dict(), "ended": self.ended, "notes": self.notes,
-                "melody_notes": self.melody_notes, "replans": self.replans,
+                "melody_notes": self.melody_notes, "clocks": self.clocks, "replans": self.replans,
                 "bpm": round(self.bpm, 2) if self.bpm else None, "beat_source": self.beat_source,
                 "reflect_p50_ms": round(float(np.percentile(lat, 50)), 2) if len(lat) else None,
                 "reflect_p99_ms": round(float(np.percentile(lat, 99)), 2) if len(lat) else None}
@@ -328,6 +324,7 @@ def run_live(
     if beat_map is not None:
         report.bpm, report.beat_source = beat_map.bpm, beat_map.source
     report.notes, report.melody_notes, report.replans = stats.notes, stats.melody_notes, stats.replans
+    report.clocks = stats.clocks
     report.performance.ended = report.ended
     report.performance.bytes_written = bus.bytes_written
     return report
