@@ -48,7 +48,7 @@ class LivePlanner:
     def __post_init__(self) -> None:
         limits = SegmentLimits(max_notes=self.style.max_segment_notes or None,
                                max_beats=self.style.max_segment_beats or None)
-        self.segmenter = OnlineSegmenter(Objective(self.style.weights, self.style.v), limits)
+        self.segmenter = OnlineSegmenter(Objective(self.style.weights, self.style.v), limits, lookahead_segments=2)
         self._first_note = 0  # index (among melody notes) of the window's first note
         self._first_segment = 0  # global index of the window's first segment
         self._fixed: dict[int, np.ndarray] = {}  # onset (µs) → key position of keys already drawn
