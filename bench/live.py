@@ -4,7 +4,7 @@ For the demo song and the shortest real songs, the first CLIP_S seconds are play
 in real time (with MIDI clock, as a DAW sends it; the offline melody track on a channel of its own), the
 simulated bus running in a process of its own, as a real bus would:
 - react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
-  and p99 over every melody note (goal: under one control period + 2 ms);
+  and p99 over every melody note (goal: under one control period + 2 ms), and how long replans take;
 - beat timing of the true servo positions (the simulator's 1 kHz record): kinematic beats of the right
   wrist vs. the melody's beat notes as the audience hears them — the same measure as bench/perform —
   for react mode, `--delay` DELAY_MS, and, in the same run, the offline performance of the same clip.
@@ -125,7 +125,7 @@ def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
     heard = melody.onset_s[melody.is_beat & (melody.onset_s < CLIP_S - 0.5)] + delay_ms / 1000.0
     beats = beats_seen(rig, load_recording(record), report.performance.performance_start, heard,
                        CLIP_S + delay_ms / 1000.0)
-    return {"reflect_ms": report.reflect_ms, "overruns": report.performance.overruns,
+    return {"reflect_ms": report.reflect_ms, "replan_ms": report.replan_ms, "overruns": report.performance.overruns,
             "jitter_p99_ms": round(report.performance.jitter_p99_ms, 3), "replans": report.replans,
             "melody_notes": report.melody_notes, **beats}
 
@@ -135,7 +135,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="the demo song only")
     args = parser.parse_args()
     rig = load_rig("upper-body-8")
-    rows, latencies = [], []
+    rows, latencies, replans = [], [], []
     scratch = Path(tempfile.mkdtemp(prefix="bench-live-"))
     record = scratch / "truth.npz"
     for name, midi in clips(1 if args.quick else 3):
@@ -145,7 +145,8 @@ def main() -> None:
             result = live(midi, song, rig, delay, record)
             if mode == "react":
                 latencies.extend(result["reflect_ms"])
-            row[mode] = {k: v for k, v in result.items() if k != "reflect_ms"}
+                replans.extend(result["replan_ms"])
+            row[mode] = {k: v for k, v in result.items() if k not in ("reflect_ms", "replan_ms")}
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     lat = np.array(latencies)
@@ -159,6 +160,9 @@ def main() -> None:
         "react_note_to_write_ms": {"notes": len(lat), "p50": round(float(np.percentile(lat, 50)), 2),
                                    "p99": round(float(np.percentile(lat, 99)), 2),
                                    "goal": 1000.0 / rig.control_hz + 2.0},
+        "react_replan_ms": {"replans": len(replans), "p50": round(float(np.percentile(replans, 50)), 2),
+                            "p90": round(float(np.percentile(replans, 90)), 2),
+                            "p99": round(float(np.percentile(replans, 99)), 2)},
         "beat_timing_median": summary, "rows": rows,
     }, indent=2))
 

@@ -21,6 +21,7 @@ melody yet) returns the robot to its rest pose.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import mido
@@ -69,6 +70,7 @@ class LiveStats:
     clocks: int = 0  # MIDI clock messages
     replans: int = 0
     reflect_s: list[float] = field(default_factory=list)  # note-on arrival → the first frame reflecting it
+    replan_cpu_s: list[float] = field(default_factory=list)  # how long each replan took (perf_counter)
 
 
 class LiveEngine:
@@ -148,6 +150,11 @@ class LiveEngine:
         return self._idle
 
     def _replan(self, t_s: float) -> None:
+        began = time.perf_counter()
+        self._plan_buffer(t_s)
+        self.stats.replan_cpu_s.append(time.perf_counter() - began)
+
+    def _plan_buffer(self, t_s: float) -> None:
         lag, dt = self.options.lag_s, self.dt
         drawn = t_s - lag
         self.planner.notes.expire(t_s)  # a lost note-off must not keep the robot dancing

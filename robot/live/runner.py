@@ -236,16 +236,19 @@ class LiveReport:
     clocks: int = 0
     replans: int = 0
     reflect_ms: list[float] = field(default_factory=list)  # note-on arrival → its first Goal Position write
+    replan_ms: list[float] = field(default_factory=list)  # how long each replan took
     bpm: float | None = None  # the tempo at the end, and where it came from (clock, bpm, onsets)
     beat_source: str | None = None
 
     def as_dict(self) -> dict:
-        lat = np.array(self.reflect_ms)
+        lat, replan = np.array(self.reflect_ms), np.array(self.replan_ms)
         return {**self.performance.as_dict(), "ended": self.ended, "notes": self.notes,
                 "melody_notes": self.melody_notes, "clocks": self.clocks, "replans": self.replans,
                 "bpm": round(self.bpm, 2) if self.bpm else None, "beat_source": self.beat_source,
                 "reflect_p50_ms": round(float(np.percentile(lat, 50)), 2) if len(lat) else None,
-                "reflect_p99_ms": round(float(np.percentile(lat, 99)), 2) if len(lat) else None}
+                "reflect_p99_ms": round(float(np.percentile(lat, 99)), 2) if len(lat) else None,
+                "replan_p50_ms": round(float(np.percentile(replan, 50)), 2) if len(replan) else None,
+                "replan_p99_ms": round(float(np.percentile(replan, 99)), 2) if len(replan) else None}
 
 
 def run_live(
@@ -325,6 +328,7 @@ def run_live(
         report.bpm, report.beat_source = beat_map.bpm, beat_map.source
     report.notes, report.melody_notes, report.replans = stats.notes, stats.melody_notes, stats.replans
     report.clocks = stats.clocks
+    report.replan_ms = [s * 1000.0 for s in stats.replan_cpu_s]
     report.performance.ended = report.ended
     report.performance.bytes_written = bus.bytes_written
     return report
