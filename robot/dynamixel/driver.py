@@ -106,6 +106,14 @@ class DynamixelBus:
         joints = list(joints or self.rig.joints)
         self.sync_write_bytes(TORQUE_ENABLE, 1, [int(on)] * len(joints), joints)
 
+    def torque_off_confirmed(self, attempts: int = 3) -> None:
+        """Torque off, then read it back from every servo (retrying): a stop is not done until it is."""
+        for _ in range(attempts):
+            self.torque(False)
+            if not any(self.read_items(TORQUE_ENABLE, 1).values()):
+                return
+        raise BusError("torque did not turn off on every servo: switch the power off")
+
     # ---- streaming ------------------------------------------------------------------------------------
     def write_goals(self, ticks: Sequence[int], joints: Sequence[Joint] | None = None,
                     profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:

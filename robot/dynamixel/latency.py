@@ -8,6 +8,7 @@ from the write's return to the first read showing the joint ≥ `MOVED_TICKS` aw
 
 from __future__ import annotations
 
+import contextlib
 import re
 import statistics
 import time
@@ -52,9 +53,12 @@ def measure_latency(bus: DynamixelBus, steps: int = STEPS, now=time.monotonic) -
                                        f"{TIMEOUT_S * 1000:.0f} ms of a {STEP_DEG:g}° step")
                 time.sleep(0.15)  # let it settle before the next step
             bus.write(joint, GOAL_POSITION, 4, int(start[k]))
-    finally:
-        time.sleep(0.2)
-        bus.torque(False)
+    except BaseException:
+        with contextlib.suppress(Exception):  # at least send it; the first error is the one to report
+            bus.torque(False)
+        raise
+    time.sleep(0.2)
+    bus.torque_off_confirmed()
     return results
 
 

@@ -24,7 +24,6 @@ from robot.dynamixel.driver import (
     BUS_WATCHDOG,
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
-    TORQUE_ENABLE,
     WATCHDOG_TRIPPED,
     BusError,
     DynamixelBus,
@@ -211,7 +210,7 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool,
     if hold:
         bus.arm_watchdog(0)
     else:
-        _torque_off_confirmed(bus)
+        bus.torque_off_confirmed()
 
 
 @contextlib.contextmanager
@@ -269,22 +268,13 @@ def _name(bus: DynamixelBus, servo_id: int) -> str:
     return next((j.name for j in bus.rig.joints if j.servo_id == servo_id), "?")
 
 
-def _torque_off_confirmed(bus: DynamixelBus) -> None:
-    """Torque off, then read it back from every servo (retrying): the stop is not done until it is."""
-    for _ in range(3):
-        bus.torque(False)
-        if not any(bus.read_items(TORQUE_ENABLE, 1).values()):
-            return
-    raise BusError("torque did not turn off on every servo: switch the power off")
-
-
 def _emergency_stop(bus: DynamixelBus, music: MidiPlayer | None) -> None:
     """Torque off everywhere, as fast as possible; never raises."""
     if music is not None:
         music.stop()
     for _ in range(3):
         try:
-            _torque_off_confirmed(bus)
+            bus.torque_off_confirmed()
             return
         except Exception:  # noqa: BLE001 - keep trying, then give up quietly: we are already failing
             with contextlib.suppress(Exception):
