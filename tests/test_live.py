@@ -190,6 +190,13 @@ def test_user_errors_are_one_line(args, message):
     assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1, run.stderr
 
 
+def test_a_missing_midi_input_is_one_line():
+    run = cli("--sim", "--midi-in", "no such keyboard", "--midi-thru", "no such synth")
+    assert run.returncode == 2
+    assert ("no MIDI system available" in run.stderr or "no MIDI input named 'no such keyboard'" in run.stderr)
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr  # alsa-lib's own line is silenced
+
+
 @pty_only
 def test_the_cli_rehearses_a_file_played_in(tmp_path):
     report = tmp_path / "live.json"

@@ -22,7 +22,7 @@ from robot.live.engine import LiveEngine, LiveOptions
 from robot.live.notes import Split
 from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
 from robot.perform import PerformOptions
-from robot.perform.music import MidiPortError, midi_schedule, open_output
+from robot.perform.music import MidiPortError, input_names, midi_schedule, open_output
 from robot.rig import load_rig
 from robot.sim import Recorder
 
@@ -87,19 +87,19 @@ def _options(args: argparse.Namespace) -> LiveOptions:
                        idle_s=args.idle)
 
 
-def _inbox(args: argparse.Namespace, thru: DelayedThru | None) -> Inbox:
+def _inbox(args: argparse.Namespace) -> Inbox:
     if args.midi_in is None and args.from_file is None:
         raise MidiDancerError("give --midi-in NAME (see `midi-dancer ports`) or --from-file SONG")
     if args.from_file is not None:
         midi = demo_midi() if args.from_file == "" else read_midi(args.from_file)
-        return ScriptedInbox(with_clock(midi_schedule(midi), midi), thru)
+        return ScriptedInbox(with_clock(midi_schedule(midi), midi))
     try:
-        names = mido.get_input_names()
+        names = input_names()
     except Exception as exc:  # rtmidi.SystemError without ALSA/JACK
         raise MidiDancerError(f"no MIDI system available ({exc})") from None
     if args.midi_in not in names:
         raise MidiPortError(f"no MIDI input named {args.midi_in!r} (inputs: {', '.join(names) or 'none'})")
-    return PortInbox(args.midi_in, thru)
+    return PortInbox(args.midi_in)
 
 
 def with_clock(schedule: list[tuple[float, mido.Message]], midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
@@ -119,11 +119,10 @@ def run_live_command(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     options = _options(args)
     engine = LiveEngine(rig, style_from_args(args), options, _split(args))
-    thru = None
+    inbox = _inbox(args)  # the input first: without it there is no show
     if args.midi_thru:
         port = open_output(args.midi_thru)
-        thru = DelayedThru(port, options.delay_s) if port is not None else None
-    inbox = _inbox(args, thru)
+        inbox.thru = DelayedThru(port, options.delay_s) if port is not None else None
     recorder = Recorder() if args.sim else None
     mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
     try:

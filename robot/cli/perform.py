@@ -19,7 +19,7 @@ from robot.cli.session import bus_session, stop_on_signals
 from robot.perform import PerformOptions, perform
 from robot.perform.analysis import analyse_recording
 from robot.perform.clock import DeadlineClock
-from robot.perform.music import MidiPlayer, midi_schedule, open_output, output_names
+from robot.perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
 from robot.retarget import retarget
 from robot.rig import load_rig
 from robot.sim import Recorder
@@ -48,10 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_ports(args: argparse.Namespace) -> int:
-    import mido
 
     try:
-        outputs, inputs = output_names(), list(mido.get_input_names())
+        outputs, inputs = output_names(), input_names()
     except Exception as exc:  # rtmidi.SystemError without ALSA/JACK
         raise MidiDancerError(f"no MIDI system available ({exc})") from None
     print("outputs: " + (", ".join(outputs) or "none"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -27,9 +28,35 @@ def midi_schedule(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
     return out
 
 
+@contextlib.contextmanager
+def c_stderr_silenced():
+    """Silence what C libraries write to stderr meanwhile (alsa-lib prints its own line when there is no
+    sequencer; the product's one-line message says it instead)."""
+    sys.stderr.flush()
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all
+        yield
+        return
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def output_names() -> list[str]:
     """MIDI output ports; raises OSError (rtmidi.SystemError) when there is no MIDI system."""
-    return list(mido.get_output_names())
+    with c_stderr_silenced():
+        return list(mido.get_output_names())
+
+
+def input_names() -> list[str]:
+    """MIDI input ports; raises OSError (rtmidi.SystemError) when there is no MIDI system."""
+    with c_stderr_silenced():
+        return list(mido.get_input_names())
 
 
 def open_output(name: str | None, warn=lambda text: print(text, file=sys.stderr)):

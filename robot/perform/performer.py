@@ -165,9 +165,9 @@ def perform(
             bus.configure(profiled=False)
             bus.write_goals(position)
             bus.torque(True)
-        if music is not None:
-            music.stop()
         stop_at_rest(bus, np.asarray(position), options.hold, now)
+        if music is not None:  # after the ramp: the song's last messages are out by then
+            music.stop()
     report.bytes_written = bus.bytes_written
     return report
 
