@@ -123,7 +123,7 @@ def test_a_flood_of_notes_never_makes_a_joint_jump():
     _, positions, goals = drive(engine, sorted(schedule + flood + spread, key=lambda x: x[0]), 8.0)
     check_feasible(engine, positions, goals)
     assert engine.stats.melody_notes > 600
-    assert len(engine.planner.melody_notes()) - engine.planner._first_note <= MAX_WINDOW_NOTES
+    assert len(engine.planner.window_notes()) <= MAX_WINDOW_NOTES
 
 
 def test_silence_returns_to_rest_smoothly_and_stuck_notes_end():
@@ -304,3 +304,26 @@ def test_ctrl_c_goes_back_to_rest_and_turns_torque_off(tmp_path):
     assert not rec["torque"][-1].any()
     rest = [j.to_ticks(np.radians([j.rest_deg]))[0] for j in RIG.joints]
     assert np.allclose(rec["goal_ticks"][-1], rest, atol=2)
+
+
+def test_a_long_show_keeps_the_planning_window_short():
+    schedule = []
+    for k in range(400):  # 100 s of eighth notes at 120 BPM, with drums (sorted below)
+        t = 0.25 * k
+        schedule += [on(67 + (k * 5) % 12, t), (t + 0.2, mido.Message("note_off", note=67 + (k * 5) % 12))]
+        if k % 2 == 0:
+            schedule.append(on(36 if k % 4 == 0 else 38, t, channel=9))
+    schedule.sort(key=lambda item: item[0])
+    engine = LiveEngine(RIG, options=LiveOptions(delay_s=0.5))
+    longest = 0
+    engine.start(engine.rest)
+    i = 0
+    for k in range(int(101 / engine.dt)):
+        t = k * engine.dt
+        while i < len(schedule) and schedule[i][0] <= t:
+            engine.feed(schedule[i][1], schedule[i][0])
+            i += 1
+        engine.frame(t)
+        longest = max(longest, len(engine.planner.window_notes()))
+    assert engine.stats.melody_notes == 400
+    assert 8 < longest <= 48, longest  # a few segments, not the whole show

@@ -54,6 +54,8 @@ class NoteTracker:
     split: Split = field(default_factory=Split)
     stuck_s: float = 8.0
     notes: list[LiveNote] = field(default_factory=list)  # every note, in onset order
+    melody: list[int] = field(default_factory=list)  # indexes (into notes) of the melody notes, in order
+    drums: list[int] = field(default_factory=list)  # ... of the rhythm notes on the drum channel
     _sounding: dict[tuple[int, int], int] = field(default_factory=dict)  # (channel, pitch) → index
     _sustain: dict[int, bool] = field(default_factory=dict)
     _held: dict[int, set[int]] = field(default_factory=dict)  # channel → indexes held by the pedal
@@ -67,7 +69,12 @@ class NoteTracker:
                 self._end(self._sounding.pop(key), now_s)
             note = LiveNote(self.split.role(message), message.channel, message.note, message.velocity, now_s)
             self.notes.append(note)
-            self._sounding[key] = len(self.notes) - 1
+            index = len(self.notes) - 1
+            self._sounding[key] = index
+            if note.role == "melody":
+                self.melody.append(index)
+            elif note.channel == DRUM_CHANNEL:
+                self.drums.append(index)
             return note
         if message.type in ("note_off", "note_on"):
             index = self._sounding.pop((message.channel, message.note), None)
@@ -107,4 +114,6 @@ class NoteTracker:
             self.notes[index] = LiveNote(note.role, note.channel, note.pitch, note.velocity, note.start_s, end_s)
 
     def sounding(self) -> list[LiveNote]:
-        return [n for n in self.notes if n.end_s is None]
+        """The notes sounding now (struck, or held by the pedal), in onset order."""
+        held = {i for indexes in self._held.values() for i in indexes}
+        return [self.notes[i] for i in sorted(set(self._sounding.values()) | held) if self.notes[i].end_s is None]

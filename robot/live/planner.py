@@ -29,7 +29,7 @@ from planner.segment import Objective, SegmentLimits, segmentation_from_bounds
 from planner.segment.online import OnlineSegmenter
 from planner.style import Style
 from robot.live.beats import BeatMap, LiveBeats
-from robot.live.notes import DRUM_CHANNEL, LiveNote, NoteTracker
+from robot.live.notes import LiveNote, NoteTracker
 
 FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
 MAX_WINDOW_NOTES = 256  # a flood of notes never makes a window (and a replan) longer than this
@@ -55,18 +55,19 @@ class LivePlanner:
         self._segment_beats: list[float] = []  # lengths of committed segments (beats)
         self._counted = 0  # committed segments whose length is in _segment_beats
 
-    def melody_notes(self) -> list[LiveNote]:
-        return [n for n in self.notes.notes if n.role == "melody"]
+    def window_notes(self) -> list[LiveNote]:
+        """The melody notes from the window's first on (a window, not the whole show: replans stay cheap)."""
+        return [self.notes.notes[i] for i in self.notes.melody[self._first_note :]]
 
     def last_onset_s(self) -> float | None:
-        notes = self.melody_notes()
-        return notes[-1].start_s if notes else None
+        melody = self.notes.melody
+        return self.notes.notes[melody[-1]].start_s if melody else None
 
     def plan(self, now_s: float, drawn_s: float) -> MotionPlan | None:
         """The plan of the current window at session time now_s, while plan time drawn_s is being drawn;
         None before the first melody note or when the beat grid is unknown."""
         beat_map = self.beats.beat_map()
-        notes = self.melody_notes()[self._first_note :]
+        notes = self.window_notes()
         if beat_map is None or not notes:
             return None
         if len(notes) > MAX_WINDOW_NOTES:  # a flood: start the window afresh at the newest notes
@@ -77,12 +78,12 @@ class LivePlanner:
         melody = self._melody(notes, now_s, beat_map)
         final = _final_entries(melody, notes)
         self.segmenter.update(melody.entries(0, final))
+        pending = list(self.segmenter.pending)
         if self.segmenter.committed_until < len(melody):  # the entries not final yet join the open segment
-            pending = self.segmenter.pending
-            first = pending[-1][0] if pending else self.segmenter.committed_until
-            self.segmenter.pending = [*pending[:-1], (first, len(melody))] if pending else [(first, len(melody))]
+            first = pending.pop()[0] if pending else self.segmenter.committed_until
+            pending.append((first, len(melody)))
         self._segment_beats.extend(self._committed_beats(melody))
-        bounds = self.segmenter.committed + self.segmenter.pending
+        bounds = self.segmenter.committed + pending
         segmentation = segmentation_from_bounds(melody, bounds, self.segmenter.objective)
         open_beats = float(np.mean(self._segment_beats[-8:])) if self._segment_beats else 2.0 * self.style.v
         fixed_index = {i: self._fixed[k] for i, k in enumerate(_onset_keys(melody)) if k in self._fixed}
@@ -113,11 +114,15 @@ class LivePlanner:
     def _rhythm(self, since_s: float, now_s: float, beat_map: BeatMap) -> RhythmSource:
         """isBeat's rhythm onsets as offline: the drums' kicks and snares (else every drum hit); with no
         drums, the predicted beat grid."""
-        drums = [n for n in self.notes.notes if n.channel == DRUM_CHANNEL and n.role == "rhythm"]
-        if drums:
+        drums = []
+        for i in reversed(self.notes.drums):  # the recent ones only
+            if self.notes.notes[i].start_s < since_s:
+                break
+            drums.append(self.notes.notes[i])
+        if self.notes.drums:
             carrying = [n.start_s for n in drums if n.beat_strength == 2]
-            onsets = np.array(carrying or [n.start_s for n in drums])
-            return RhythmSource("track", onsets[onsets >= since_s], detail="live drums")
+            onsets = np.sort(np.array(carrying or [n.start_s for n in drums], dtype=np.float64))
+            return RhythmSource("track", onsets, detail="live drums")
         return RhythmSource("grid", beat_map.beats_between(since_s, now_s + 1.0)[1])
 
     def _committed_beats(self, melody: Melody) -> list[float]:
