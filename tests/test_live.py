@@ -172,6 +172,16 @@ def test_the_input_vanishing_stops_safely():
     assert not any(servo.torque for servo in server.sim.bus.servos.values())
 
 
+def wait_until_live(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Read the command's stderr until its `live: …` line: the input is open and Ctrl-C is handled."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        line = proc.stderr.readline()
+        if line.startswith("live: ") or not line:
+            return
+    raise AssertionError("live did not start")
+
+
 def cli(*args, env=None, timeout=120):
     return subprocess.run([sys.executable, "-m", "robot.cli", "live", *args], capture_output=True, text=True,
                           timeout=timeout, env=env)
@@ -225,7 +235,6 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
     played = []
 
     def play():
-        time.sleep(3.0)  # the loop is up (verify, configure, ramp to rest)
         start = time.monotonic()
         for t, message in demo_schedule(8.0):
             delay = start + t - time.monotonic()
@@ -234,6 +243,7 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
             daw.send(message)
             played.append((time.monotonic(), message))
 
+    wait_until_live(proc)  # the input is open: what comes now is queued until the loop takes it
     player = threading.Thread(target=play)
     player.start()
     out, err = proc.communicate(timeout=120)
@@ -295,7 +305,8 @@ def test_ctrl_c_goes_back_to_rest_and_turns_torque_off(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--from-file", "--quiet",
                              "--record", str(record), "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)
+    wait_until_live(proc)
+    time.sleep(5.0)  # dancing by now (the ramp to rest takes about a second)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
