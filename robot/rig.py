@@ -35,6 +35,11 @@ class RigError(MidiDancerError):
     """A rig file that cannot be used: names the file and the key."""
 
 
+def angle_to_ticks(zero_tick: np.ndarray | float, direction: np.ndarray | float, angle_rad: np.ndarray) -> np.ndarray:
+    """Servo ticks (int, not clipped) of joint angles, vectorised over joints or samples."""
+    return np.rint(zero_tick + direction * np.asarray(angle_rad) * TICKS_PER_REV / (2 * math.pi)).astype(np.int64)
+
+
 @dataclass(frozen=True)
 class Joint:
     """One servo-driven joint. Angles: degrees in the file, radians in code; `direction` maps joint to servo."""
@@ -61,8 +66,7 @@ class Joint:
         lo, hi = self.limits_rad
         if np.any(angle < lo - 1e-9) or np.any(angle > hi + 1e-9):
             raise ValueError(f"joint {self.name}: angle outside its limits {self.min_deg}…{self.max_deg}°")
-        ticks = np.rint(self.zero_tick + self.direction * angle * TICKS_PER_REV / (2 * math.pi)).astype(np.int64)
-        return np.clip(ticks, *self.tick_limits())
+        return np.clip(angle_to_ticks(self.zero_tick, self.direction, angle), *self.tick_limits())
 
     def from_ticks(self, ticks: np.ndarray) -> np.ndarray:
         """Joint angles (radians) of servo ticks."""

@@ -33,7 +33,7 @@ from robot.live.beats import LiveBeats, OnsetTempo
 from robot.live.notes import NoteTracker, Split
 from robot.live.planner import LivePlanner
 from robot.retarget import joint_limits, plan_angles
-from robot.rig import TICKS_PER_REV, Rig
+from robot.rig import Rig, angle_to_ticks
 
 CLOCK_MESSAGES = ("clock", "start", "stop", "continue", "songpos")
 REST_BLEND_S = 1.5  # going back to rest (silence) blends in this slowly
@@ -83,7 +83,7 @@ class LiveEngine:
         self.limits = joint_limits(self.joints)
         self.rest = np.radians([j.rest_deg for j in self.joints])
         self._zero = np.array([j.zero_tick for j in self.joints], dtype=np.float64)
-        self._ticks_per_rad = np.array([j.direction for j in self.joints]) * TICKS_PER_REV / (2 * np.pi)
+        self._direction = np.array([j.direction for j in self.joints], dtype=np.float64)
         self._tick_limits = np.array([j.tick_limits() for j in self.joints]).T
         body_shift = options.delay_s - options.lag_s  # beats heard at +delay, drawn at +lag
         self.planner = LivePlanner(self.style, NoteTracker(split or Split()),
@@ -142,7 +142,7 @@ class LiveEngine:
         target = self._buffer[:, min(max(k, 0), self._buffer.shape[1] - 1)]
         self.step = limited_step(self.position, self.step, target, self.limits, self.dt)
         self.position = np.clip(self.position + self.step, self.limits.low, self.limits.high)
-        ticks = np.rint(self._zero + self._ticks_per_rad * self.position).astype(np.int64)
+        ticks = angle_to_ticks(self._zero, self._direction, self.position)  # Joint.to_ticks, for all at once
         return np.clip(ticks, self._tick_limits[0], self._tick_limits[1])
 
     @property
