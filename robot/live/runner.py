@@ -31,6 +31,7 @@ from robot.perform.performer import (
     PerformOptions,
     ramp_frames,
     read_telemetry,
+    record_timing,
     rest_ticks,
     run_ramp,
     start_safely,
@@ -106,6 +107,9 @@ class Inbox:
         while self.messages and len(out) < limit:
             out.append(self.messages.popleft())
         return out
+
+    def begin(self, start: float) -> None:
+        """The session starts at monotonic time `start` (a script counts its times from there)."""
 
     def alive(self) -> bool:
         return True
@@ -209,6 +213,12 @@ class ScriptedInbox(Inbox):
         return self._next >= len(self.schedule) and not self.messages
 
 
+def _feed(engine: LiveEngine, inbox: Inbox, start: float) -> None:
+    """What the inbox holds, into the engine, with arrival times in session seconds (since `start`)."""
+    for message, arrival in inbox.take():
+        engine.feed(message, arrival - start)
+
+
 def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: float, start: float,
                   budget: deque, now: Callable[[], float]) -> None:
     """Until the frame's deadline (monotonic s): take what arrives and, when there is time for it before
@@ -217,8 +227,7 @@ def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: fl
         remaining = deadline - now()
         if remaining <= SPIN_S:
             return
-        for message, arrival in inbox.take():
-            engine.feed(message, arrival - start)
+        _feed(engine, inbox, start)
         if engine.waiting_arrivals and remaining > statistics.median(budget) * BUDGET_MARGIN:
             began = now()
             engine.prepare(frame_t)
@@ -267,16 +276,14 @@ def run_live(
     report = LiveReport(PerformanceReport("live"))
     dt = 1.0 / rig.control_hz
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
-    speed = np.array([j.max_velocity_dps for j in rig.joints]) * 4096 / 360.0
     present = start_safely(bus)
     bus.arm_watchdog(options.watchdog_20ms)
     with stopping_safely(bus):
         rest = rest_ticks(rig)
-        run_ramp(bus, ramp_frames(present, rest, speed, rig.control_hz), dt, DeadlineClock(now(), now))
+        run_ramp(bus, ramp_frames(rig, present, rest), dt, DeadlineClock(now(), now))
         start = now()
-        engine.start(np.array([j.from_ticks(t) for j, t in zip(rig.joints, rest, strict=True)]), 0.0)
-        if isinstance(inbox, ScriptedInbox):
-            inbox.begin(start)
+        engine.start(engine.rest, 0.0)
+        inbox.begin(start)
         clock = DeadlineClock(start, now)
         telemetry_every = max(1, round(rig.control_hz / options.telemetry_hz))
         health_every = max(1, round(rig.control_hz / options.health_hz))
@@ -300,8 +307,7 @@ def run_live(
                 break
             _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now)
             clock.wait_until(t)
-            for message, arrival in inbox.take():
-                engine.feed(message, arrival - start)
+            _feed(engine, inbox, start)
             goal = engine.frame(t + latency)
             bus.write_goals(goal)
             if engine.reflected:  # the frame just written is the first to reflect these notes
@@ -316,10 +322,7 @@ def run_live(
                 status(t, engine, report)
             k += 1
         perf.duration_s = clock.elapsed()
-        late = np.array(clock.lateness) * 1000.0
-        if len(late):
-            perf.jitter_p50_ms, perf.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
-        perf.overruns = clock.overruns
+        record_timing(perf, clock)
         perf.performance_start = start
         stop_at_rest(bus, np.asarray(goal), options.hold, now)
     stats = engine.stats

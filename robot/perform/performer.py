@@ -32,7 +32,7 @@ from robot.dynamixel.driver import (
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer
 from robot.perform.profiled import MAX_PIECE_S, profile_commands
-from robot.rig import Rig
+from robot.rig import TICKS_PER_REV, Rig
 from robot.trajectory import JointTrajectory
 
 RAMP_SPEED_FRACTION = 0.3  # ramps move at most this share of each joint's speed limit
@@ -80,11 +80,21 @@ class PerformanceReport:
         return {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
 
 
-def ramp_frames(start: np.ndarray, end: np.ndarray, speed_ticks_s: np.ndarray, rate_hz: float) -> np.ndarray:
-    """Frames (m, J) from start to end with a smoothstep, slow enough for every joint."""
+def ramp_frames(rig: Rig, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Frames (m, J) in ticks from start to end at the rig's control rate, with a smoothstep, slow enough
+    for every joint."""
+    speed_ticks_s = np.array([j.max_velocity_dps for j in rig.joints]) * TICKS_PER_REV / 360.0
     duration = max(MIN_RAMP_S, float(np.max(np.abs(end - start) * 1.5 / (RAMP_SPEED_FRACTION * speed_ticks_s))))
-    u = np.linspace(0.0, 1.0, max(2, int(round(duration * rate_hz)) + 1))[:, None]
+    u = np.linspace(0.0, 1.0, max(2, int(round(duration * rig.control_hz)) + 1))[:, None]
     return np.rint(start + (end - start) * (3 * u * u - 2 * u**3)).astype(np.int64)
+
+
+def record_timing(report: PerformanceReport, clock: DeadlineClock) -> None:
+    """How late the loop's deadlines were (p50, p99 ms) and its overruns, into the report."""
+    late = np.array(clock.lateness) * 1000.0
+    if len(late):
+        report.jitter_p50_ms, report.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
+    report.overruns = clock.overruns
 
 
 def perform(
@@ -105,7 +115,6 @@ def perform(
     if [j.name for j in joints] != [j.name for j in rig.joints]:
         raise BusError("the trajectory's joints do not match the rig's (retarget for this rig)")
     frames = trajectory.to_ticks(rig)
-    speed = np.array([j.max_velocity_dps for j in joints]) * 4096 / 360.0
     dt = 1.0 / rig.control_hz
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
 
@@ -115,7 +124,7 @@ def perform(
         watchdog = min(127, int(np.ceil(MAX_PIECE_S / 0.020)) + 10)
     bus.arm_watchdog(watchdog)
     with stopping_safely(bus, music):
-        ramp_in = ramp_frames(present, frames[0], speed, rig.control_hz)
+        ramp_in = ramp_frames(rig, present, frames[0])
         report.start_ramp_s = len(ramp_in) * dt
         clock = DeadlineClock(now() + 0.05, now)
         run_ramp(bus, ramp_in, dt, clock)
@@ -156,10 +165,7 @@ def perform(
         if options.streaming == "profiled" and not stop.is_set():
             clock.wait_until(offset + float(trajectory.times_s[-1]))
         report.duration_s = clock.elapsed() - offset
-        late = np.array(clock.lateness) * 1000.0
-        if len(late):
-            report.jitter_p50_ms, report.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
-        report.overruns = clock.overruns
+        record_timing(report, clock)
         position = bus.present_ticks() if options.streaming == "profiled" else np.asarray(last)
         if options.streaming == "profiled":
             bus.configure(profiled=False)
@@ -204,9 +210,7 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool,
                  now: Callable[[], float] = time.monotonic) -> None:
     """The safe stop: ramp from `position` (ticks) to the rest pose, then torque off (or hold)."""
     rig = bus.rig
-    speed = np.array([j.max_velocity_dps for j in rig.joints]) * 4096 / 360.0
-    run_ramp(bus, ramp_frames(position, rest_ticks(rig), speed, rig.control_hz), 1.0 / rig.control_hz,
-             DeadlineClock(now(), now))
+    run_ramp(bus, ramp_frames(rig, position, rest_ticks(rig)), 1.0 / rig.control_hz, DeadlineClock(now(), now))
     if hold:
         bus.arm_watchdog(0)
     else:
