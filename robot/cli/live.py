@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 
 import mido
 import numpy as np
@@ -16,8 +14,7 @@ from planner.music.demo import demo_midi
 from planner.music.pitch import note_number
 from planner.music.song import read_midi
 from robot.cli.common import add_style_option, style_from_args
-from robot.cli.rig import add_rig_option
-from robot.cli.session import bus_session, stop_on_signals
+from robot.cli.session import add_bus_options, bus_session, check_sim_options, stop_on_signals, write_report
 from robot.live.engine import LiveEngine, LiveOptions
 from robot.live.notes import Split
 from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
@@ -29,10 +26,7 @@ from robot.sim import Recorder
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("live", help="dance live to a MIDI input (keyboard, DAW) with its clock")
-    add_rig_option(parser)
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
-    where.add_argument("--sim", action="store_true", help="dry run on the simulated bus")
+    add_bus_options(parser, sim_help="dry run on the simulated bus", quiet_help="no status line")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--midi-in", metavar="NAME", help="MIDI input port (`midi-dancer ports`)")
     source.add_argument("--from-file", metavar="SONG", nargs="?", const="",
@@ -51,12 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     split.add_argument("--melody-channels", metavar="1,2", help="melody channels (1–16); the others are rhythm")
     parser.add_argument("--idle", type=float, default=4.0, metavar="S", help="silence this long: back to rest")
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
-    parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
-    parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
-    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
-    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no status line")
     add_style_option(parser)
     parser.set_defaults(handler=run_live_command)
 
@@ -114,8 +102,7 @@ def with_clock(schedule: list[tuple[float, mido.Message]], midi: mido.MidiFile) 
 
 
 def run_live_command(args: argparse.Namespace) -> int:
-    if (args.faults or args.record) and not args.sim:
-        raise MidiDancerError("--faults and --record need --sim")
+    check_sim_options(args)
     rig = load_rig(args.rig)
     options = _options(args)
     engine = LiveEngine(rig, style_from_args(args), options, _split(args))
@@ -145,11 +132,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         recorder.save(args.record)
     result = {"rig": rig.name, "mode": mode, **report.as_dict()}
     print(_summary(report, result))
-    if args.report:
-        try:
-            Path(args.report).write_text(json.dumps(result, indent=2, default=float))
-        except OSError as exc:
-            raise MidiDancerError(f"{args.report}: cannot write ({exc.strerror or exc})") from None
+    write_report(args.report, result)
     if report.ended == "the MIDI input disappeared":
         raise MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
     return 0

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -14,8 +12,7 @@ from planner.motion import plan_motion
 from planner.music import extract_melody, pick_tracks
 from planner.music.demo import demo_midi
 from robot.cli.common import add_song_command, song_from_args, style_from_args
-from robot.cli.rig import add_rig_option
-from robot.cli.session import bus_session, stop_on_signals
+from robot.cli.session import add_bus_options, bus_session, check_sim_options, stop_on_signals, write_report
 from robot.perform import PerformOptions, perform
 from robot.perform.analysis import analyse_recording
 from robot.perform.clock import DeadlineClock
@@ -28,20 +25,12 @@ from robot.sim import Recorder
 def register(sub: argparse._SubParsersAction) -> None:
     parser = add_song_command(sub, "perform", "perform a song on the robot (or, with --sim, on the simulated bus)",
                               run_perform, style=True, json=False)
-    add_rig_option(parser)
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
-    where.add_argument("--sim", action="store_true", help="dry run: start the simulated bus and perform on it")
+    add_bus_options(parser, sim_help="dry run: start the simulated bus and perform on it",
+                    quiet_help="no progress line")
     parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
     parser.add_argument("--midi-out", metavar="NAME", help="MIDI output for the music (`midi-dancer ports`)")
     parser.add_argument("--no-music", action="store_true", help="perform silently")
     parser.add_argument("--audio-offset", type=float, default=0.0, metavar="MS", help="shift the music (ms)")
-    parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
-    parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
-    parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
-    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
-    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress line")
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports")
     ports.set_defaults(handler=run_ports)
@@ -59,8 +48,7 @@ def run_ports(args: argparse.Namespace) -> int:
 
 
 def run_perform(args: argparse.Namespace) -> int:
-    if (args.faults or args.record) and not args.sim:
-        raise MidiDancerError("--faults and --record need --sim")
+    check_sim_options(args)
     rig = load_rig(args.rig)
     song = song_from_args(args)
     track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
@@ -96,11 +84,7 @@ def run_perform(args: argparse.Namespace) -> int:
             recorder.save(args.record)
         result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)
     _print_report(result)
-    if args.report:
-        try:
-            Path(args.report).write_text(json.dumps(result, indent=2, default=float))
-        except OSError as exc:
-            raise MidiDancerError(f"{args.report}: cannot write ({exc.strerror or exc})") from None
+    write_report(args.report, result)
     return 0
 
 

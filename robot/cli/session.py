@@ -1,15 +1,50 @@
-"""What `perform` and `live` share: the bus (real, or the simulator started for --sim) and Ctrl-C."""
+"""What `perform` and `live` share: their bus options, the bus (real, or the simulator started for
+--sim), Ctrl-C, and the JSON report."""
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import json
 import signal
 import threading
 from collections.abc import Iterator
+from pathlib import Path
 
+from planner.errors import MidiDancerError
+from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
 from robot.rig import Rig
 from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+
+
+def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str) -> None:
+    """--rig, --port | --sim, --no-latency, --hold, --faults, --record, --report, --quiet."""
+    add_rig_option(parser)
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
+    where.add_argument("--sim", action="store_true", help=sim_help)
+    parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
+    parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
+    parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
+    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
+    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    parser.add_argument("--quiet", action="store_true", help=quiet_help)
+
+
+def check_sim_options(args: argparse.Namespace) -> None:
+    if (args.faults or args.record) and not args.sim:
+        raise MidiDancerError("--faults and --record need --sim")
+
+
+def write_report(path: str | None, result: dict) -> None:
+    """The report as JSON at `path` (when given)."""
+    if not path:
+        return
+    try:
+        Path(path).write_text(json.dumps(result, indent=2, default=float))
+    except OSError as exc:
+        raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
 @contextlib.contextmanager
