@@ -1,7 +1,12 @@
-"""Shared helpers: build small MIDI songs with mido, in memory or as files."""
+"""Shared helpers: small MIDI songs built with mido (in memory or as files), a dummy JACK server and a
+JACK input that keeps what it receives."""
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -78,10 +83,6 @@ def write_midi(tmp_path: Path):
 @pytest.fixture
 def jack_server():
     """A dummy JACK server (no sound card needed) for the MIDI port tests; skips when jackd is missing."""
-    import shutil
-    import subprocess
-    import time
-
     if shutil.which("jackd") is None:
         pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
     proc = subprocess.Popen(["jackd", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
@@ -102,9 +103,7 @@ class PolledJackInput:
     """
 
     def __init__(self, name: str) -> None:
-        import threading
-
-        import rtmidi
+        import rtmidi  # only where a JACK test runs
 
         self.received: list[tuple[float, mido.Message]] = []
         self._rt = rtmidi.MidiIn(rtmidi.API_UNIX_JACK, "midi-dancer-tests", queue_size_limit=4096)
@@ -115,16 +114,12 @@ class PolledJackInput:
         self._thread.start()
 
     def _poll(self) -> None:
-        import time
-
         while not self._stop.is_set():
             while (item := self._rt.get_message()) is not None:
                 self.received.append((time.monotonic(), mido.Message.from_bytes(item[0])))
             time.sleep(0.001)
 
     def close(self) -> None:
-        import time
-
         time.sleep(0.2)  # the last messages on their way
         self._stop.set()
         self._thread.join()

@@ -54,10 +54,13 @@ class OnsetTempo:
     """Tempo from `bpm` (fixed) or estimated from onsets; phase from onsets that fall near a beat."""
 
     bpm: float | None = None
-    history: int = 24
-    _onsets: deque = field(default_factory=lambda: deque(maxlen=25))
+    history: int = 24  # inter-onset intervals the estimate uses
+    _onsets: deque = field(init=False, repr=False)
     _origin: float | None = None
     _strongest: int = 0
+
+    def __post_init__(self) -> None:
+        self._onsets = deque(maxlen=self.history + 1)
 
     def onset(self, t_s: float, strength: int = 0) -> None:
         """A note began at t_s. `strength` says how well it carries the beat (2: kick or snare, 1: another

@@ -86,9 +86,10 @@ class LivePlanner:
         bounds = self.segmenter.committed + pending
         segmentation = segmentation_from_bounds(melody, bounds, self.segmenter.objective)
         open_beats = float(np.mean(self._segment_beats[-8:])) if self._segment_beats else 2.0 * self.style.v
-        fixed_index = {i: self._fixed[k] for i, k in enumerate(_onset_keys(melody)) if k in self._fixed}
+        onset_keys = _onset_keys(melody)
+        fixed_index = {i: self._fixed[k] for i, k in enumerate(onset_keys) if k in self._fixed}
         keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index)
-        for i, key in enumerate(_onset_keys(melody)):
+        for i, key in enumerate(onset_keys):
             if melody.onset_s[i] <= drawn_s + FREEZE_S:
                 self._fixed.setdefault(key, keys.positions[i].copy())
         duration = float(melody.onset_s[-1] + melody.sound_s[-1])
