@@ -35,14 +35,13 @@ from songs import available_songs  # noqa: E402
 from planner.motion import plan_motion  # noqa: E402
 from planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
 from planner.music.demo import demo_midi  # noqa: E402
-from robot.cli.live import with_clock  # noqa: E402
 from robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from robot.live.clock import schedule_with_clock  # noqa: E402
 from robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
 from robot.live.notes import Split  # noqa: E402
 from robot.live.runner import ScriptedInbox, run_live  # noqa: E402
 from robot.perform import PerformOptions, perform  # noqa: E402
 from robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
-from robot.perform.music import midi_schedule  # noqa: E402
 from robot.retarget import retarget  # noqa: E402
 from robot.rig import load_rig  # noqa: E402
 from robot.sim import load_recording  # noqa: E402
@@ -112,7 +111,7 @@ def melody_on_its_own_channel(midi: mido.MidiFile, song) -> tuple[mido.MidiFile,
 
 def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
     midi, channel = melody_on_its_own_channel(midi, song)
-    schedule = [(t, m) for t, m in with_clock(midi_schedule(midi), midi) if t < CLIP_S]
+    schedule = [(t, m) for t, m in schedule_with_clock(midi) if t < CLIP_S]
     engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
                         split=Split(melody_channels=(channel,)))
     with simulator(rig.name, record) as port:

@@ -14,8 +14,8 @@ import pytest
 
 from planner.music import song_from_midi
 from planner.music.demo import demo_midi
-from robot.cli.live import with_clock
 from robot.dynamixel.driver import DynamixelBus
+from robot.live.clock import schedule_with_clock
 from robot.live.engine import LiveEngine, LiveOptions
 from robot.live.planner import MAX_WINDOW_NOTES
 from robot.live.runner import ScriptedInbox, run_live
@@ -30,10 +30,7 @@ pty_only = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals 
 
 
 def demo_schedule(seconds: float = 20.0, clock: bool = True):
-    midi = demo_midi()
-    schedule = midi_schedule(midi)
-    if clock:
-        schedule = with_clock(schedule, midi)
+    schedule = schedule_with_clock(demo_midi()) if clock else midi_schedule(demo_midi())
     return [(t, m) for t, m in schedule if t < seconds]
 
 

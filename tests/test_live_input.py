@@ -88,3 +88,16 @@ def test_a_lost_clock_does_not_slow_the_tempo_or_shift_the_beat():
         tracker.feed("clock", k * period)
     assert tracker.bpm == pytest.approx(120.0, rel=1e-6)
     assert tracker.beat_at(2.0) == pytest.approx(4.0, abs=1e-6)
+
+
+def test_late_clocks_in_a_burst_are_not_taken_for_lost_ones():
+    tracker = ClockTracker()
+    tracker.feed("start", 0.0)
+    period = 0.5 / CLOCKS_PER_QUARTER  # 120 BPM
+    for k in range(96):
+        late = k in (30, 31) or k in (60, 61, 62)  # held up, then delivered with the next one
+        tracker.feed("clock", (32 if k in (30, 31) else 63 if late else k) * period)
+    # The late clocks' own times still jitter the fit a little; counted as lost, the bar would be 5
+    # clocks ahead (a fifth of a beat) and the tempo 8 % fast.
+    assert tracker.bpm == pytest.approx(120.0, rel=0.01)
+    assert tracker.beat_at(2.0) == pytest.approx(4.0, abs=0.02)

@@ -5,21 +5,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-import mido
-import numpy as np
-
 from planner.errors import MidiDancerError
-from planner.music import song_from_midi
 from planner.music.demo import demo_midi
 from planner.music.pitch import note_number
 from planner.music.song import read_midi
 from robot.cli.common import add_style_option, style_from_args
 from robot.cli.session import add_bus_options, bus_session, check_sim_options, stop_on_signals, write_report
+from robot.live.clock import schedule_with_clock
 from robot.live.engine import LiveEngine, LiveOptions
 from robot.live.notes import Split
 from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
 from robot.perform import PerformOptions
-from robot.perform.music import MidiPortError, input_names, midi_schedule, open_output
+from robot.perform.music import MidiPortError, input_names, open_output
 from robot.rig import load_rig
 from robot.sim import Recorder
 
@@ -80,7 +77,7 @@ def _inbox(args: argparse.Namespace) -> Inbox:
         raise MidiDancerError("give --midi-in NAME (see `midi-dancer ports`) or --from-file SONG")
     if args.from_file is not None:
         midi = demo_midi() if args.from_file == "" else read_midi(args.from_file)
-        return ScriptedInbox(with_clock(midi_schedule(midi), midi))
+        return ScriptedInbox(schedule_with_clock(midi))
     try:
         names = input_names()
     except Exception as exc:  # rtmidi.SystemError without ALSA/JACK
@@ -88,17 +85,6 @@ def _inbox(args: argparse.Namespace) -> Inbox:
     if args.midi_in not in names:
         raise MidiPortError(f"no MIDI input named {args.midi_in!r} (inputs: {', '.join(names) or 'none'})")
     return PortInbox(args.midi_in)
-
-
-def with_clock(schedule: list[tuple[float, mido.Message]], midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
-    """The schedule with MIDI clock as a DAW sends it: start, 24 clocks per quarter note on the song's
-    tempo map, stop after the last message."""
-    tempo = song_from_midi(midi, "played in").tempo
-    end = max((t for t, _ in schedule), default=0.0) + 0.5
-    clock_ticks = np.arange(0.0, float(tempo.ticks(end)) + 1, midi.ticks_per_beat / 24.0)
-    clocks = [(float(t), mido.Message("clock")) for t in tempo.seconds(clock_ticks)]
-    return sorted([(0.0, mido.Message("start")), *clocks, *schedule, (end, mido.Message("stop"))],
-                  key=lambda x: x[0])
 
 
 def run_live_command(args: argparse.Namespace) -> int:

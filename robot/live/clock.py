@@ -4,7 +4,8 @@ Single clock intervals jitter (1 ms of jitter is ±8 BPM at 120 BPM), so the tra
 time = t0 + period · clock_index, by least squares over the last `window` clocks. Start (0xFA) makes
 the next clock beat 1; Continue (0xFB) resumes counting; Stop (0xFC) pauses; Song Position Pointer
 (0xF2, in 16th notes) sets the count. A gap of two to four periods counts the clocks lost in it (a
-busy USB or JACK link drops one now and then), so the count keeps its place in the bar. `beat_at(t)`
+busy USB or JACK link drops one now and then), so the count keeps its place in the bar — unless the
+next clock follows at once: then they were late, not lost, and the count is put back. `beat_at(t)`
 predicts the beat (in quarter notes) at any time, so accents can be scheduled on beats that have not
 happened yet.
 """
@@ -13,10 +14,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import mido
 import numpy as np
+
+from planner.music import song_from_midi
+from robot.perform.music import midi_schedule
 
 CLOCKS_PER_QUARTER = 24
 MAX_MISSED_CLOCKS = 3  # a gap of up to this many clocks is counted as lost clocks; a longer one is a pause
+MIN_INTERVALS = 12  # lost clocks are looked for once this many intervals were seen
 
 
 @dataclass
@@ -26,6 +32,7 @@ class ClockTracker:
     _count: int = 0  # clocks since beat 1 (the position of the next clock)
     _times: list[float] = field(default_factory=list)
     _indexes: list[int] = field(default_factory=list)
+    _assumed_lost: int = 0  # clocks the last gap was taken to have lost (until the next clock confirms it)
 
     def feed(self, message_type: str, now_s: float, song_position_16ths: int | None = None) -> None:
         if message_type == "start":
@@ -41,11 +48,19 @@ class ClockTracker:
             self._times.clear()
             self._indexes.clear()
         elif message_type == "clock" and self.running:
-            fit = self.fit()
-            if fit is not None and self._times:  # a clock lost on the way: count it, or the fit slows down
-                missed = round((now_s - self._times[-1]) / fit[0]) - 1
-                if 1 <= missed <= MAX_MISSED_CLOCKS:
-                    self._count += missed
+            missed = 0
+            if len(self._times) > MIN_INTERVALS:
+                # In periods of the median recent interval: measured times only, so a mistake here cannot
+                # feed back through the fitted line (a lost clock does not move the median).
+                period = float(np.median(np.diff(self._times[-2 * MIN_INTERVALS :])))
+                gap = (now_s - self._times[-1]) / period
+                if self._assumed_lost and gap < 0.5:  # no loss: those clocks were late and come in a burst
+                    self._indexes[-1] -= self._assumed_lost
+                    self._count -= self._assumed_lost
+                elif 1 <= round(gap) - 1 <= MAX_MISSED_CLOCKS:  # clocks lost on the way: count them
+                    missed = round(gap) - 1
+            self._assumed_lost = missed
+            self._count += missed
             self._times.append(now_s)
             self._indexes.append(self._count)
             self._count += 1
@@ -79,3 +94,15 @@ class ClockTracker:
             return None
         period, t0 = fit
         return t0 + beat * CLOCKS_PER_QUARTER * period
+
+
+def schedule_with_clock(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
+    """The song's messages with their times (s) and MIDI clock as a DAW sends it: Start, 24 clocks per
+    quarter note on the song's tempo map, Stop after the last message."""
+    schedule = midi_schedule(midi)
+    tempo = song_from_midi(midi, "played in").tempo
+    end = max((t for t, _ in schedule), default=0.0) + 0.5
+    clock_ticks = np.arange(0.0, float(tempo.ticks(end)) + 1, midi.ticks_per_beat / CLOCKS_PER_QUARTER)
+    clocks = [(float(t), mido.Message("clock")) for t in tempo.seconds(clock_ticks)]
+    return sorted([(0.0, mido.Message("start")), *clocks, *schedule, (end, mido.Message("stop"))],
+                  key=lambda x: x[0])
