@@ -85,7 +85,10 @@ def jack_server():
     """A dummy JACK server (no sound card needed) for the MIDI port tests; skips when jackd is missing."""
     if shutil.which("jackd") is None:
         pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
-    proc = subprocess.Popen(["jackd", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
+    # -S (synchronous): the server waits for every client each cycle. In JACK2's default asynchronous
+    # mode a client that is late on a busy machine has its cycle dropped — notes were lost that way
+    # (about 1 in 60 on 2 loaded cores); -t gives a starved client time before it is thrown out.
+    proc = subprocess.Popen(["jackd", "-S", "-t", "5000", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.5)
     if proc.poll() is not None:
@@ -127,15 +130,7 @@ class PolledJackInput:
         self._rt.delete()
 
 
-def matched_in_order(received: list, sent: list, key=lambda m: (m.type, m.note)) -> list[tuple[int, int]]:
-    """(received index, sent index) pairs matching each received message to the next sent one like it;
-    fails if one arrived out of order or was never sent. JACK's dummy driver without realtime scheduling
-    loses an event now and then on a busy machine, so callers check how many matched."""
-    pairs, k = [], 0
-    for i, message in enumerate(received):
-        while k < len(sent) and key(sent[k]) != key(message):
-            k += 1
-        assert k < len(sent), f"{message} arrived out of order or was never sent"
-        pairs.append((i, k))
-        k += 1
-    return pairs
+def note_events(messages: list) -> list[tuple[str, int, int]]:
+    """(type, channel, note) of the note-ons and note-offs among `messages`, in order: what a MIDI
+    port test compares between what was sent and what arrived."""
+    return [(m.type, m.channel, m.note) for m in messages if m.type in ("note_on", "note_off")]

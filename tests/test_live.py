@@ -22,7 +22,7 @@ from robot.live.runner import ScriptedInbox, run_live
 from robot.perform.music import midi_schedule
 from robot.rig import load_rig
 from robot.sim import PtyServer, Recorder, simulated_rig
-from tests.conftest import PolledJackInput, matched_in_order
+from tests.conftest import PolledJackInput, note_events
 from tests.test_perform import check_never_outside_limits
 
 RIG = load_rig("upper-body-8")
@@ -249,13 +249,11 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
     synth.close()
     heard = synth.received
     assert proc.returncode == 0, err
-    # The synth got the notes in order (nearly all: see matched_in_order), each at least the delay after
-    # the DAW sent it.
+    # The synth got every note, in order, each at least the delay after the DAW sent it.
     notes = [(t, m) for t, m in played if m.type in ("note_on", "note_off")]
     got = [(t, m) for t, m in heard if m.type in ("note_on", "note_off")]
-    pairs = matched_in_order([m for _, m in got], [m for _, m in notes])
-    assert len(pairs) >= 0.9 * len(notes)
-    assert all(got[i][0] - notes[k][0] >= 0.25 for i, k in pairs)
+    assert note_events([m for _, m in got]) == note_events([m for _, m in notes])
+    assert all(arrived - sent >= 0.25 for (arrived, _), (sent, _) in zip(got, notes, strict=True))
     data = json.loads(report.read_text())
     assert data["melody_notes"] >= 5 and data["replans"] > 10 and data["comm_errors"] == 0
     assert data["beat_source"] == "clock" and data["bpm"] == pytest.approx(60.0, rel=0.05)

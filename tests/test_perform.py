@@ -9,10 +9,11 @@ import time
 import mido
 import numpy as np
 import pytest
+from dynamixel_sdk import PacketHandler
 
 from planner.motion import plan_motion
 from planner.music import melody_of, song_from_midi
-from robot.dynamixel.driver import GOAL_POSITION, BusError, DynamixelBus, SafetyError
+from robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus, SafetyError
 from robot.perform import PerformanceStopped, PerformOptions, perform
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, midi_schedule
@@ -20,7 +21,7 @@ from robot.retarget import retarget
 from robot.rig import load_rig
 from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
 from robot.sim import protocol as p
-from tests.conftest import PolledJackInput, conductor, make_midi, matched_in_order, note_track
+from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
 
@@ -91,6 +92,49 @@ def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
     # Torque off at the end, everywhere (the servos' final state: the 1 kHz record can end in the same
     # millisecond step as the torque-off instruction, before it was handled).
     assert not any(servo.torque for servo in server.sim.bus.servos.values())
+
+
+@pytest.mark.parametrize("retries", [3, 1])
+def test_a_lost_reply_during_start_up_is_asked_again(retries):
+    # One reply in 10 lost: the 8 pings and ~64 register writes of verify + configure each get
+    # `read_retries` tries; with one try each, start-up fails on the first lost reply.
+    *_, server, bus, _ = setup(faults="drop=0.1,seed=1")
+    bus.read_retries = retries
+    try:
+        if retries == 1:
+            with pytest.raises(BusError, match=r"servo \d \(\w+\)"):
+                bus.verify()
+                bus.configure(profiled=False)
+        else:
+            bus.verify()
+            bus.configure(profiled=False)
+            assert all(servo.get("return_delay_time") == 0 for servo in server.sim.bus.servos.values())
+    finally:
+        bus.close()
+        server.stop()
+
+
+@pytest.mark.parametrize("handler", ["checked", "sdk"])
+def test_a_late_reply_is_not_read_as_the_next_item(handler):
+    # Every reply comes late (only when the next instruction goes out): each read first meets the
+    # previous read's replies. The SDK's handler takes a Present Position reply as Hardware Error
+    # Status (garbage bits: a false emergency stop); the driver's skips replies of another length.
+    *_, server, bus, _ = setup(faults="late=1.0")
+    if handler == "sdk":
+        bus.packets = PacketHandler(2.0)
+    truth = {sid: round(servo.motor) for sid, servo in server.sim.bus.servos.items()}
+    try:
+        results = []
+        for _ in range(2):
+            try:
+                results.append((bus.read_items(PRESENT_POSITION, 4, signed=True), bus.hardware_errors()))
+            except IndexError:  # the SDK slicing a 1-byte reply as 4 bytes
+                results.append(None)
+    finally:
+        bus.close()
+        server.stop()
+    right = [r is not None and r[0] == truth and r[1] == {} for r in results]
+    assert all(right) if handler == "checked" else not all(right)
 
 
 def test_a_servo_that_stops_answering_stops_everything():
@@ -257,6 +301,5 @@ def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
                           "--quiet", "--midi-out", target], capture_output=True, text=True, env=env, timeout=120)
     listener.close()
     assert run.returncode == 0, run.stderr
-    notes = [m for _, m in listener.received if m.type in ("note_on", "note_off")]
-    expected = [m for _, m in midi_schedule(midi) if m.type in ("note_on", "note_off")]
-    assert len(matched_in_order(notes, expected)) >= 0.9 * len(expected)  # in order, (nearly) all
+    heard = note_events([m for _, m in listener.received])
+    assert heard == note_events([m for _, m in midi_schedule(midi)])  # every note, in order

@@ -190,6 +190,32 @@ def test_bus_watchdog(bus):
     assert ph.write4ByteTxRx(port, 1, GOAL, 2100) == (COMM_SUCCESS, 0)
 
 
+@pytest.mark.parametrize("controller_speaks", [True, False])
+def test_a_stalled_simulator_does_not_trip_the_watchdog_of_a_controller_that_spoke(controller_speaks):
+    # The simulator's thread is held for 300 ms (as a busy machine or the interpreter lock would); a
+    # goal the controller wrote meanwhile counts from the stall's start, so a 100 ms watchdog holds —
+    # but it still trips when the controller really said nothing.
+    sim = SimulatedBus.from_servos(CHAIN)
+    server = PtyServer(sim).start()
+    port = PortHandler(server.path)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(2.0)
+    try:
+        ph.write1ByteTxRx(port, 1, TORQUE, 1)
+        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+        with sim.lock:
+            time.sleep(0.05)
+            if controller_speaks:
+                ph.write4ByteTxOnly(port, 1, GOAL, 2100)
+            time.sleep(0.25)
+        time.sleep(0.02)
+        assert (ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 0xFF) is not controller_speaks
+        assert max(server.stalls, default=0.0) >= (0.25 if controller_speaks else 0.0)
+    finally:
+        port.closePort()
+        server.stop()
+
+
 @pytest.mark.parametrize("bus", [{"faults": parse_faults("overload=2@0.0")}], indirect=True)
 def test_overload_shuts_down_with_the_alert_bit(bus):
     sim, port, ph = bus

@@ -10,7 +10,14 @@ from planner.music.demo import demo_midi
 from planner.music.pitch import note_number
 from planner.music.song import read_midi
 from robot.cli.common import add_style_option, style_from_args
-from robot.cli.session import add_bus_options, bus_session, check_sim_options, stop_on_signals, write_report
+from robot.cli.session import (
+    add_bus_options,
+    bus_session,
+    check_sim_options,
+    stall_summary,
+    stop_on_signals,
+    write_report,
+)
 from robot.live.clock import schedule_with_clock
 from robot.live.engine import LiveEngine, LiveOptions
 from robot.live.notes import Split
@@ -117,6 +124,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     if args.record and recorder is not None:
         recorder.save(args.record)
     result = {"rig": rig.name, "mode": mode, **report.as_dict()}
+    if server is not None:
+        result["sim_stalls"] = stall_summary(server)
     print(_summary(report, result))
     write_report(args.report, result)
     if report.ended == "the MIDI input disappeared":

@@ -12,7 +12,14 @@ from planner.motion import plan_motion
 from planner.music import extract_melody, pick_tracks
 from planner.music.demo import demo_midi
 from robot.cli.common import add_song_command, song_from_args, style_from_args
-from robot.cli.session import add_bus_options, bus_session, check_sim_options, stop_on_signals, write_report
+from robot.cli.session import (
+    add_bus_options,
+    bus_session,
+    check_sim_options,
+    stall_summary,
+    stop_on_signals,
+    write_report,
+)
 from robot.perform import PerformOptions, perform
 from robot.perform.analysis import analyse_recording
 from robot.perform.clock import DeadlineClock
@@ -83,6 +90,7 @@ def run_perform(args: argparse.Namespace) -> int:
         if args.record:
             recorder.save(args.record)
         result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)
+        result["simulated"]["stalls"] = stall_summary(server)
     _print_report(result)
     write_report(args.report, result)
     return 0

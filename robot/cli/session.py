@@ -47,6 +47,12 @@ def write_report(path: str | None, result: dict) -> None:
         raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
+def stall_summary(server: PtyServer) -> dict:
+    """How often and how long the simulator itself did not run (a busy machine): its record is less
+    exact there, and a Bus Watchdog does not count those gaps against the controller."""
+    return {"count": len(server.stalls), "max_ms": round(1000 * max(server.stalls, default=0.0), 1)}
+
+
 @contextlib.contextmanager
 def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None,
                 recorder: Recorder | None = None) -> Iterator[tuple[DynamixelBus, PtyServer | None]]:

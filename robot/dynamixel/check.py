@@ -36,7 +36,7 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
                                                 "so commands reach the servos on the beat"))
     for joint in rig.joints:
         subject = f"servo {joint.servo_id} ({joint.name})"
-        number, result, _ = bus.packets.ping(bus.port, joint.servo_id)
+        number, result, _ = bus.retried(bus.packets.ping, joint.servo_id)
         if result != COMM_SUCCESS:
             out.append(Finding("fail", subject, f"does not answer at {rig.baud} baud"))
             continue

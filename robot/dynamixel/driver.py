@@ -8,7 +8,7 @@ proper byte stuffing by this module (the SDK would send it unstuffed), and Fast 
 from __future__ import annotations
 
 import errno
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +16,7 @@ from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHan
 
 from planner.errors import MidiDancerError
 from robot.dynamixel.models import BY_NUMBER, VELOCITY_UNIT_RPM
+from robot.dynamixel.packets import CheckedPacketHandler
 from robot.rig import Joint, Rig
 from robot.sim import protocol as wire
 
@@ -60,7 +61,7 @@ class DynamixelBus:
         """Open the rig's port (or `port_name`, or an already prepared PortHandler) at the rig's baud rate."""
         if port is None:
             port = open_port(port_name or rig.port, rig.baud)
-        return cls(port, PacketHandler(2.0), rig)
+        return cls(port, CheckedPacketHandler(), rig)
 
     def close(self) -> None:
         self.port.closePort()
@@ -69,7 +70,7 @@ class DynamixelBus:
     def verify(self) -> None:
         """Every joint's servo answers a ping with the model the rig names."""
         for joint in self.rig.joints:
-            number, result, error = self.packets.ping(self.port, joint.servo_id)
+            number, result, error = self.retried(self.packets.ping, joint.servo_id)
             if result != COMM_SUCCESS:
                 raise BusError(f"servo {joint.servo_id} ({joint.name}) does not answer on {self.port.getPortName()} "
                                f"at {self.rig.baud} baud ({self.packets.getTxRxResult(result)})")
@@ -92,11 +93,21 @@ class DynamixelBus:
 
     def write(self, joint: Joint, address: int, size: int, value: int) -> None:
         write = {1: self.packets.write1ByteTxRx, 2: self.packets.write2ByteTxRx, 4: self.packets.write4ByteTxRx}[size]
-        result, error = write(self.port, joint.servo_id, address, int(value))
+        result, error = self.retried(write, joint.servo_id, address, int(value))
         if result != COMM_SUCCESS or error & 0x7F:
             why = self.packets.getTxRxResult(result) if result != COMM_SUCCESS else self.packets.getRxPacketError(error)
             raise BusError(f"servo {joint.servo_id} ({joint.name}): writing {value} at address {address} "
                            f"failed ({why})")
+
+    def retried(self, instruction: Callable[..., tuple], servo_id: int, *args: int) -> tuple:
+        """One SDK TxRx instruction (ping, register write: safe to repeat) to `servo_id`, sent again up to
+        `read_retries` times while no status packet comes back (a lost or late reply); the SDK's result
+        tuple, whose second-last item is the communication result."""
+        for _ in range(self.read_retries):
+            answer = instruction(self.port, servo_id, *args)
+            if answer[-2] == COMM_SUCCESS:
+                break
+        return answer
 
     def arm_watchdog(self, units_20ms: int) -> None:
         """Bus Watchdog on every servo (0 disarms): it stops a servo that hears nothing for that long."""

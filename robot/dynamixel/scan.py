@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from dynamixel_sdk import COMM_SUCCESS, PacketHandler
+from dynamixel_sdk import COMM_SUCCESS
 
 from robot.dynamixel.driver import (
     HARDWARE_ERROR,
@@ -15,6 +15,7 @@ from robot.dynamixel.driver import (
     open_port,
 )
 from robot.dynamixel.models import BY_NUMBER
+from robot.dynamixel.packets import CheckedPacketHandler
 
 PRESENT_VOLTAGE = 144
 ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
@@ -37,7 +38,7 @@ class FoundServo:
 
 def scan(port_name: str, bauds: tuple[int, ...] = ALL_BAUDS) -> list[FoundServo]:
     """Every servo that answers on the port at any of the baud rates (sorted by baud, then ID)."""
-    port, packets = open_port(port_name), PacketHandler(2.0)
+    port, packets = open_port(port_name), CheckedPacketHandler()
     found: list[FoundServo] = []
     try:
         for baud in bauds:

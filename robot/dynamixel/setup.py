@@ -5,10 +5,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from dynamixel_sdk import COMM_SUCCESS, PacketHandler
+from dynamixel_sdk import COMM_SUCCESS
 
 from robot.dynamixel.driver import TORQUE_ENABLE, BusError, open_port
 from robot.dynamixel.models import BY_NUMBER
+from robot.dynamixel.packets import CheckedPacketHandler
 
 ID_ADDRESS, BAUD_ADDRESS = 7, 8
 BAUD_INDEX = {9600: 0, 57600: 1, 115200: 2, 1_000_000: 3, 2_000_000: 4, 3_000_000: 5, 4_000_000: 6}
@@ -22,7 +23,7 @@ def setup_servo(port_name: str, new_id: int, new_baud: int | None = None, from_i
         raise BusError(f"ID {new_id} is outside 0–252")
     if new_baud is not None and new_baud not in BAUD_INDEX:
         raise BusError(f"baud {new_baud} is not one of {', '.join(map(str, BAUD_INDEX))}")
-    port, packets = open_port(port_name), PacketHandler(2.0)
+    port, packets = open_port(port_name), CheckedPacketHandler()
     try:
         return _setup(port, packets, new_id, new_baud or from_baud, from_id, from_baud, confirm, say)
     finally:

@@ -1,9 +1,10 @@
 """Fault injection for the simulated bus: lost or corrupted replies, silent servos, hardware errors.
 
 A plan comes from a TOML file or a one-line spec (`midi-dancer sim --faults ...`):
-    drop=0.01,corrupt=0.005,seed=3,silent=2@5.0,overheat=3@10,overload=1@4.5,sag=4@2.0:6.0
-(probabilities per reply; `silent=ID@T`: servo ID stops answering at T s; `overheat` / `overload`:
-that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by VOLTS at T s.)
+    drop=0.01,corrupt=0.005,late=0.01,seed=3,silent=2@5.0,overheat=3@10,overload=1@4.5,sag=4@2.0:6.0
+(probabilities per reply — `late`: the reply is held back and goes out only when the next instruction
+arrives, as from a starved machine or a slow adapter; `silent=ID@T`: servo ID stops answering at T s;
+`overheat` / `overload`: that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by VOLTS at T s.)
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ class FaultError(MidiDancerError):
 class FaultPlan:
     drop: float = 0.0
     corrupt: float = 0.0
+    late: float = 0.0
     seed: int = 0
     silent: dict[int, float] = field(default_factory=dict)
     overheat: dict[int, float] = field(default_factory=dict)
@@ -64,6 +66,10 @@ class FaultPlan:
             return data[:at] + bytes([data[at] ^ 0xFF]) + data[at + 1 :]
         return data
 
+    def is_late(self, rng: random.Random) -> bool:
+        """This reply is held back until the next instruction (drawn only when `late` is set)."""
+        return bool(self.late) and rng.random() < self.late
+
 
 def parse_faults(spec: str | None) -> FaultPlan:
     """A plan from a spec string or a TOML file path (None: no faults)."""
@@ -82,7 +88,7 @@ def parse_faults(spec: str | None) -> FaultPlan:
     for part in filter(None, (s.strip() for s in spec.split(","))):
         key, _, value = part.partition("=")
         try:
-            if key in ("drop", "corrupt"):
+            if key in ("drop", "corrupt", "late"):
                 probability = float(value)
                 if not 0 <= probability <= 1:
                     raise ValueError("a probability must be in 0…1")
@@ -97,7 +103,7 @@ def parse_faults(spec: str | None) -> FaultPlan:
                 at, _, volts = rest.partition(":")
                 plan.sag[int(servo_id)] = (float(at), float(volts))
             else:
-                raise ValueError(f"unknown fault {key!r} (drop, corrupt, seed, silent, overheat, overload, sag)")
+                raise ValueError(f"unknown fault {key!r} (drop, corrupt, late, seed, silent, overheat, overload, sag)")
         except ValueError as exc:
             raise FaultError(f"fault {part!r}: {exc}") from None
     return plan

@@ -34,6 +34,7 @@ BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_
 INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}
 BITS_PER_BYTE = 10
 RETURN_DELAY_UNIT_S = 2e-6
+STALL_S = 0.010  # a gap this long between two looks at the pty: the simulator itself was not running
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
 
 
@@ -53,6 +54,7 @@ class SimulatedBus:
         self.client_baud: int | None = None  # the controller's baud rate, when the transport knows it
         self.lock = threading.RLock()
         self._wire_free_s = 0.0  # the bus is one wire: nothing starts before what is on it has ended
+        self._held: list[bytes] = []  # late replies (fault `late`): they go out with the next instruction
 
     @classmethod
     def from_servos(cls, specs: list[tuple[int, str, float]], baud: int = 1_000_000, **kwargs) -> SimulatedBus:
@@ -74,6 +76,14 @@ class SimulatedBus:
                 if self.recorder is not None:
                     self.recorder.sample(self.time_s, self.bus)
 
+    def excuse_silence(self, until_s: float) -> None:
+        """The simulator did not watch the wire from its present time to `until_s`, and bytes came in
+        that gap: the Bus Watchdog does not count it as silence (the servos still move through it)."""
+        with self.lock:
+            gap = max(0.0, until_s - self.time_s)
+            for servo in self.bus.servos.values():
+                servo.last_packet_s += gap
+
     # ---- bytes in, replies out --------------------------------------------------------------------
     def receive(self, data: bytes, now_s: float) -> list[tuple[float, bytes]]:
         """Handle bytes from the controller; returns (ready time s, bytes) of every reply, in order."""
@@ -90,9 +100,14 @@ class SimulatedBus:
                 if self.recorder is not None:
                     self.recorder.refresh(self.bus)
                 ready = arrived
+                out.extend((arrived, late) for late in self._held)
+                self._held = []
                 for reply in replies:
                     data_out = self.faults.disturb(reply.data, self._random)
                     if data_out is None:
+                        continue
+                    if self.faults.is_late(self._random):
+                        self._held.append(data_out)
                         continue
                     if self.wire_time and reply.servo is not None:
                         ready += reply.servo.get("return_delay_time") * RETURN_DELAY_UNIT_S
@@ -138,6 +153,7 @@ class PtyServer:
         self._stop = threading.Event()
         self._start = clock()
         self.started_at = self._start  # the clock reading at simulated time 0
+        self.stalls: list[float] = []  # seconds the simulator did not run (see _run)
         self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
 
     def start(self) -> PtyServer:
@@ -154,20 +170,29 @@ class PtyServer:
             return None
 
     def _run(self) -> None:
+        awake = self.now()  # the last moment the pty was seen empty
         while not self._stop.is_set():
             ready, _, _ = select.select([self.master], [], [], 0.001)
             now = self.now()
             if not ready:
                 self.sim.advance(now)
+                awake = now
                 continue
             try:
                 data = os.read(self.master, 4096)
             except OSError:
                 break
+            if now - awake > STALL_S:
+                # The bytes came at some time in a gap when this thread did not run (a busy machine, or
+                # the interpreter lock held elsewhere): the controller was not silent, so the gap must not
+                # trip a Bus Watchdog.
+                self.stalls.append(now - awake)
+                self.sim.excuse_silence(now)
             self.sim.client_baud = self._client_baud()
             for ready_s, reply in self.sim.receive(data, now):
                 _sleep_until(self._start + ready_s, self.clock)
                 os.write(self.master, reply)
+            awake = self.now()
 
     def stop(self) -> None:
         self._stop.set()

@@ -1,0 +1,37 @@
+"""The SDK's Protocol 2.0 packet handler, with reads that accept only the reply they asked for.
+
+The SDK's `readRx` (used by every group sync read) takes the first valid status packet from the right
+ID. When a request timed out and its reply came late — a busy machine, a slow adapter, the simulator
+starved of CPU — that late reply is the first packet the *next* read sees: a Present Position reply
+was read as Hardware Error Status (garbage bits: a false emergency stop) and the other way round. A
+status packet carries no address, but it does carry its length: a read of N bytes must get LENGTH =
+N + 4 (instruction, error, data, CRC). Any other packet is skipped, and the read goes on waiting for
+its own reply within the same timeout.
+"""
+
+from __future__ import annotations
+
+from dynamixel_sdk import COMM_SUCCESS, DXL_MAKEWORD
+from dynamixel_sdk.protocol2_packet_handler import (
+    PKT_ERROR,
+    PKT_ID,
+    PKT_LENGTH_H,
+    PKT_LENGTH_L,
+    PKT_PARAMETER0,
+    Protocol2PacketHandler,
+)
+
+STATUS_OVERHEAD = 4  # instruction, error and CRC bytes counted in a status packet's LENGTH
+
+
+class CheckedPacketHandler(Protocol2PacketHandler):
+    """Protocol2PacketHandler whose `readRx` skips status packets of another ID or another length."""
+
+    def readRx(self, port, dxl_id: int, length: int) -> tuple[list[int], int, int]:  # noqa: N802 - SDK name
+        while True:
+            rxpacket, result = self.rxPacket(port, False)
+            if result != COMM_SUCCESS:
+                return [], result, 0
+            size = DXL_MAKEWORD(rxpacket[PKT_LENGTH_L], rxpacket[PKT_LENGTH_H]) - STATUS_OVERHEAD
+            if rxpacket[PKT_ID] == dxl_id and size == length:
+                return list(rxpacket[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + length]), result, rxpacket[PKT_ERROR]
