@@ -57,7 +57,7 @@ def run(song, rig, options: PerformOptions) -> dict:
     finally:
         bus.close()
         server.stop()
-    sim = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)
+    sim = analyse_recording(rig, trajectory, plan.beat_times, recorder.arrays(), report, server.started_at)
     fidelity = float(np.mean(list(sim["fidelity_rms_deg"].values())))
     return {**sim.get("beats", {}), "fidelity_rms_deg_mean": round(fidelity, 3),
             "bus_load": sim["bus_load"], "overruns": report.overruns, "jitter_p99_ms": round(report.jitter_p99_ms, 3)}

@@ -1,6 +1,7 @@
 """Performing end to end over the pty, with faults, signals and MIDI output."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -203,15 +204,21 @@ def test_missing_port_is_one_clear_line():
         DynamixelBus.open(RIG, port_name="/dev/does-not-exist")
 
 
-def test_sigterm_ramps_to_rest_and_turns_torque_off(tmp_path):
+@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
+def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
+    # Ctrl-C in a terminal reaches the whole process group — the simulator's process too, which must
+    # keep serving until the robot is at rest.
     song = tmp_path / "long.mid"
     short_midi(30).save(song)
     record, report = tmp_path / "rec.npz", tmp_path / "report.json"
     proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
                              "--no-music", "--quiet", "--record", str(record), "--report", str(report)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     time.sleep(6.0)
-    proc.send_signal(signal.SIGTERM)
+    if how == "SIGTERM":
+        proc.send_signal(signal.SIGTERM)
+    else:
+        os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     data = json.loads(report.read_text())
@@ -285,8 +292,6 @@ def test_no_midi_system_warns_once_and_performs_silently():
 
 
 def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
-    import os
-
     backend = mido.Backend("mido.backends.rtmidi/UNIX_JACK")
     try:
         listener = PolledJackInput("dancer-test-in")

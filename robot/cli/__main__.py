@@ -4,4 +4,5 @@ import sys
 
 from robot.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # not when a child process (the simulator) imports it
+    sys.exit(main())

@@ -14,6 +14,7 @@ from robot.cli.session import (
     add_bus_options,
     bus_session,
     check_sim_options,
+    save_record,
     stall_summary,
     stop_on_signals,
     write_report,
@@ -25,7 +26,6 @@ from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, Scripte
 from robot.perform import PerformOptions
 from robot.perform.music import MidiPortError, input_names, open_output
 from robot.rig import load_rig
-from robot.sim import Recorder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -103,10 +103,10 @@ def run_live_command(args: argparse.Namespace) -> int:
     if args.midi_thru:
         port = open_output(args.midi_thru)
         inbox.thru = DelayedThru(port, options.delay_s) if port is not None else None
-    recorder = Recorder() if args.sim else None
     mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
     try:
-        with bus_session(rig, args.port, args.sim, args.faults, recorder) as (bus, server), stop_on_signals() as stop:
+        with bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record)) as (bus, server), \
+                stop_on_signals() as stop:
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             source = args.midi_in or (args.from_file or "the demo song") + " (played in)"
             print(f"live: {source} → {rig.name} on {where}, {mode}, {rig.control_hz:g} Hz; Ctrl-C stops",
@@ -121,8 +121,7 @@ def run_live_command(args: argparse.Namespace) -> int:
                     print(file=sys.stderr)
     finally:
         inbox.close()
-    if args.record and recorder is not None:
-        recorder.save(args.record)
+    save_record(args.record, server)
     result = {"rig": rig.name, "mode": mode, **report.as_dict()}
     if server is not None:
         result["sim_stalls"] = stall_summary(server)

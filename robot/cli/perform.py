@@ -16,6 +16,7 @@ from robot.cli.session import (
     add_bus_options,
     bus_session,
     check_sim_options,
+    save_record,
     stall_summary,
     stop_on_signals,
     write_report,
@@ -26,7 +27,6 @@ from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
 from robot.retarget import retarget
 from robot.rig import load_rig
-from robot.sim import Recorder
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -72,8 +72,9 @@ def run_perform(args: argparse.Namespace) -> int:
 
             midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
-    recorder = Recorder() if args.sim else None  # the simulator's truth: for the report and --record
-    with bus_session(rig, args.port, args.sim, args.faults, recorder) as (bus, server), stop_on_signals() as stop:
+    # With --sim, the simulator's truth: for the report and --record.
+    with bus_session(rig, args.port, args.sim, args.faults, record=args.sim) as (bus, server), \
+            stop_on_signals() as stop:
         where = server.path + " (simulated)" if server else bus.port.getPortName()
         print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
               f"{plan.duration_s:.1f} s", file=sys.stderr)
@@ -86,10 +87,10 @@ def run_perform(args: argparse.Namespace) -> int:
     result = {"source": song.source, "rig": rig.name, **report.as_dict(),
               "retarget": {"limited_samples": retarget_report.limited_samples,
                            "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
-    if server is not None and recorder is not None:  # the simulator has stopped: its record is complete
-        if args.record:
-            recorder.save(args.record)
-        result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, recorder, report, server.started_at)
+    if server is not None and server.recording is not None:  # the simulator has stopped: its record is complete
+        save_record(args.record, server)
+        result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
+                                                server.started_at)
         result["simulated"]["stalls"] = stall_summary(server)
     _print_report(result)
     write_report(args.report, result)

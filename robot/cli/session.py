@@ -1,5 +1,5 @@
-"""What `perform` and `live` share: their bus options, the bus (real, or the simulator started for
---sim), Ctrl-C, and the JSON report."""
+"""What `perform` and `live` share: their bus options, the bus (real, or the simulator started in a
+process of its own for --sim), Ctrl-C, and the JSON report."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from planner.errors import MidiDancerError
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
 from robot.rig import Rig
-from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+from robot.sim import SimProcess, parse_faults, save_recording
 
 
 def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str) -> None:
@@ -47,17 +47,27 @@ def write_report(path: str | None, result: dict) -> None:
         raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
-def stall_summary(server: PtyServer) -> dict:
+def stall_summary(server: SimProcess) -> dict:
     """How often and how long the simulator itself did not run (a busy machine): its record is less
     exact there, and a Bus Watchdog does not count those gaps against the controller."""
     return {"count": len(server.stalls), "max_ms": round(1000 * max(server.stalls, default=0.0), 1)}
 
 
+def save_record(path: str | None, server: SimProcess | None) -> None:
+    """The simulator's record as NPZ at `path` (with --record), once the simulator has stopped."""
+    if path and server is not None and server.recording is not None:
+        try:
+            save_recording(path, server.recording, server.started_at)
+        except OSError as exc:
+            raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
+
+
 @contextlib.contextmanager
 def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None,
-                recorder: Recorder | None = None) -> Iterator[tuple[DynamixelBus, PtyServer | None]]:
-    """The open bus (on `port`, or on a simulated rig when `sim`), closed (and the simulator stopped) after."""
-    server = PtyServer(simulated_rig(rig, faults=parse_faults(faults), recorder=recorder)).start() if sim else None
+                record: bool = False) -> Iterator[tuple[DynamixelBus, SimProcess | None]]:
+    """The open bus (on `port`, or on a simulated rig when `sim`), closed (and the simulator stopped) after.
+    With `record`, the stopped simulator's `recording` holds its 1 kHz truth."""
+    server = SimProcess(rig, parse_faults(faults), record).start() if sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else port)
     except BaseException:

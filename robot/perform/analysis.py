@@ -66,10 +66,11 @@ def beat_alignment(music_beats: np.ndarray, motion_beats: np.ndarray, sigma_s: f
     }
 
 
-def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.ndarray, recorder, report,
+def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.ndarray, recording: dict, report,
                       sim_started_at: float) -> dict:
-    """Fidelity, bus load and beat alignment of a performance, from the simulator's recorder."""
-    t, angles, names = true_angles(rig, recorder.arrays(), report.performance_start - sim_started_at)
+    """Fidelity, bus load and beat alignment of a performance, from the simulator's recording
+    (`Recorder.arrays()`; `sim_started_at`: the monotonic clock at simulated time 0)."""
+    t, angles, names = true_angles(rig, recording, report.performance_start - sim_started_at)
     seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
     fidelity = fidelity_deg(trajectory, t, angles, names)
     out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity.items()},

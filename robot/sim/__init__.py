@@ -8,11 +8,12 @@ See docs/simulator.md for what is modelled and what is not.
 """
 
 from robot.sim.faults import FaultPlan, parse_faults
-from robot.sim.record import Recorder, load_recording
+from robot.sim.process import SimProcess
+from robot.sim.record import Recorder, load_recording, save_recording
 from robot.sim.server import LoopbackSerial, PtyServer, SimulatedBus
 
-__all__ = ["FaultPlan", "LoopbackSerial", "PtyServer", "Recorder", "SimulatedBus", "load_recording",
-           "parse_faults", "simulated_rig"]
+__all__ = ["FaultPlan", "LoopbackSerial", "PtyServer", "Recorder", "SimProcess", "SimulatedBus", "load_recording",
+           "parse_faults", "save_recording", "simulated_rig"]
 
 
 def simulated_rig(rig, **kwargs) -> SimulatedBus:

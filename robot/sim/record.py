@@ -66,10 +66,15 @@ class Recorder:
     def save(self, path: str | Path, started_at_s: float | None = None) -> Path:
         """Write the NPZ; `started_at_s`: the monotonic clock at simulated time 0 (as `started_at_s`), so
         another process can line the record up with its own times."""
-        out = Path(path)
-        extra = {} if started_at_s is None else {"started_at_s": np.array(started_at_s)}
-        np.savez_compressed(out, **self.arrays(), **extra)
-        return out
+        return save_recording(path, self.arrays(), started_at_s)
+
+
+def save_recording(path: str | Path, arrays: dict[str, np.ndarray], started_at_s: float | None = None) -> Path:
+    """Write a recording's arrays (`Recorder.arrays`) as NPZ, with `started_at_s` when given."""
+    out = Path(path)
+    extra = {} if started_at_s is None else {"started_at_s": np.array(started_at_s)}
+    np.savez_compressed(out, **arrays, **extra)
+    return out
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:

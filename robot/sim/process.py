@@ -1,0 +1,101 @@
+"""The simulated rig in a process of its own, served on a pseudo-terminal.
+
+`perform --sim` and `live --sim` use it: a simulator thread inside the controller's process competes
+with it for the interpreter lock — the live loop's replans took twice as long, and a starved simulator
+answered late — while a real bus runs beside the controller, not inside it. The child serves a
+`PtyServer` exactly as `midi-dancer sim` does; the controller opens the pty by its path. When it stops,
+the child sends back its stalls and (when asked) its 1 kHz record as arrays (`Recorder.arrays`).
+
+The child ignores Ctrl-C (the terminal sends it to the whole process group): the controller must still
+ramp the simulated robot to rest after one. It stops when told, or when the controller is gone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import signal
+from multiprocessing.connection import Connection
+
+import numpy as np
+
+from planner.errors import MidiDancerError
+from robot.rig import Rig
+from robot.sim.faults import FaultPlan
+
+START_TIMEOUT_S = 30.0  # a fresh interpreter importing numpy on a busy machine
+STOP_TIMEOUT_S = 30.0  # a long song's record is large
+
+
+class SimulatorError(MidiDancerError):
+    """The simulator's process did not start or did not answer."""
+
+
+class SimProcess:
+    """A simulated rig served by a child process; `path` is its pty (open it like /dev/ttyUSB0)."""
+
+    def __init__(self, rig: Rig, faults: FaultPlan | None = None, record: bool = False) -> None:
+        self.rig, self.faults, self.record = rig, faults or FaultPlan(), record
+        self.path = ""
+        self.started_at = 0.0  # the monotonic clock (system-wide) at simulated time 0
+        self.stalls: list[float] = []  # seconds the simulator did not run (PtyServer.stalls)
+        self.recording: dict[str, np.ndarray] | None = None  # after stop, when `record`
+
+    def start(self) -> SimProcess:
+        context = multiprocessing.get_context("spawn")  # never fork a process with MIDI threads running
+        self._conn, child = context.Pipe()
+        self._process = context.Process(target=_serve, args=(self.rig, self.faults, self.record, child),
+                                        name="dynamixel-sim", daemon=True)
+        self._process.start()
+        child.close()
+        if not self._conn.poll(START_TIMEOUT_S):
+            self._process.kill()
+            raise SimulatorError(f"the simulator's process did not start within {START_TIMEOUT_S:g} s")
+        try:
+            kind, *rest = self._conn.recv()
+        except EOFError:
+            raise SimulatorError("the simulator's process ended before it started serving") from None
+        if kind != "ready":
+            raise SimulatorError(f"the simulator could not start: {rest[0]}")
+        self.path, self.started_at = rest
+        return self
+
+    def stop(self) -> None:
+        """Stop the simulator; then `stalls` and `recording` hold what it saw."""
+        if not hasattr(self, "_process") or not self._process.is_alive():
+            return
+        try:
+            self._conn.send("stop")
+            if self._conn.poll(STOP_TIMEOUT_S):
+                _, self.stalls, self.recording = self._conn.recv()
+        except (EOFError, OSError):
+            pass  # it is gone already: nothing more to learn from it
+        self._process.join(timeout=5.0)
+        if self._process.is_alive():
+            self._process.kill()
+        self._conn.close()
+
+    def __enter__(self) -> SimProcess:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
+    """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from robot.sim import PtyServer, Recorder, simulated_rig
+
+    try:
+        recorder = Recorder() if record else None
+        server = PtyServer(simulated_rig(rig, faults=faults, recorder=recorder)).start()
+    except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("ready", server.path, server.started_at))
+    with contextlib.suppress(EOFError):
+        conn.recv()
+    server.stop()
+    with contextlib.suppress(BrokenPipeError, OSError):
+        conn.send(("done", server.stalls, recorder.arrays() if recorder is not None else None))
