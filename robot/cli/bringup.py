@@ -65,19 +65,10 @@ def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
 @contextlib.contextmanager
 def rig_bus(rig, args: argparse.Namespace):
     """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
-    from robot.dynamixel.driver import DynamixelBus
-    from robot.sim import PtyServer, simulated_rig
+    from robot.cli.session import bus_session
 
-    server = PtyServer(simulated_rig(rig)).start() if args.sim else None
-    try:
-        bus = DynamixelBus.open(rig, port_name=server.path if server else args.port)
-        try:
-            yield bus
-        finally:
-            bus.close()
-    finally:
-        if server is not None:
-            server.stop()
+    with bus_session(rig, args.port, args.sim) as (bus, _):
+        yield bus
 
 
 def register_check(sub: argparse._SubParsersAction) -> None:
