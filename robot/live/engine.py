@@ -126,15 +126,19 @@ class LiveEngine:
         self.planner.notes.all_off(t_s)
 
     # ---- output -----------------------------------------------------------------------------------------
+    def replan_due(self, t_s: float) -> bool:
+        """For the frame at t_s: new melody notes wait to be planned, or the last replan is `replan_s` old."""
+        return bool(self.waiting_arrivals) or t_s - self._last_replan >= self.options.replan_s
+
     def prepare(self, t_s: float) -> None:
-        """Plan the notes that arrived, now, for the frame at t_s (the next one): call between frames so
-        the next frame reflects them without waiting for its own replan."""
-        if self.waiting_arrivals:
+        """Replan now, when one is due, for the frame at t_s (the next one): call between frames, so that
+        frame needs no replan of its own — it goes out on time and reflects the notes that came before."""
+        if self.replan_due(t_s):
             self._replan(t_s)
 
     def frame(self, t_s: float) -> np.ndarray:
         """The goal (ticks per rig joint) for session time t_s; call once per control period."""
-        if self.waiting_arrivals or t_s - self._last_replan >= self.options.replan_s:
+        if self.replan_due(t_s):  # nobody prepared it (or notes came since): replan here, late
             self._replan(t_s)
         self.reflected, self._planned = self._planned, []
         self.stats.reflect_s.extend(t_s - a for a in self.reflected)

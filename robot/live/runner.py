@@ -221,14 +221,15 @@ def _feed(engine: LiveEngine, inbox: Inbox, start: float) -> None:
 
 def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: float, start: float,
                   budget: deque, now: Callable[[], float]) -> None:
-    """Until the frame's deadline (monotonic s): take what arrives and, when there is time for it before
-    the deadline, plan it at once for that frame — so the frame reflects a note that came just before."""
+    """Until the frame's deadline (monotonic s): take what arrives and, when there is time before the
+    deadline, replan at once for that frame — a note that came just before is reflected in it, and a
+    periodic replan is done early instead of delaying the frame's write."""
     while True:
         remaining = deadline - now()
         if remaining <= SPIN_S:
             return
         _feed(engine, inbox, start)
-        if engine.waiting_arrivals and remaining > statistics.median(budget) * BUDGET_MARGIN:
+        if engine.replan_due(frame_t) and remaining > statistics.median(budget) * BUDGET_MARGIN:
             began = now()
             engine.prepare(frame_t)
             budget.append(now() - began)
