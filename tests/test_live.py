@@ -91,6 +91,31 @@ def test_react_mode_starts_toward_each_note_within_one_period():
     assert reflect.max() <= engine.dt + 1e-9
 
 
+def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatch):
+    # 18 ms before a frame whose periodic replan is due (no new notes), the loop replans at once; the
+    # frame itself then plans nothing (before, every fifth frame replanned first and went out late).
+    from collections import deque
+
+    from robot.live import runner
+
+    engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
+    engine.start(engine.rest, 0.0)
+    for k, note in enumerate((72, 74, 76)):
+        engine.feed(mido.Message("note_on", note=note, velocity=100), 0.1 * k)
+    engine.frame(0.2)
+    t = 0.2 + engine.options.replan_s
+    assert engine.replan_due(t) and not engine.waiting_arrivals
+    fake = {"now": 100.0 + t - 0.018}
+    monkeypatch.setattr(runner.time, "sleep", lambda s: fake.__setitem__("now", fake["now"] + s))
+    inbox = ScriptedInbox([], now=lambda: fake["now"])
+    inbox.begin(100.0)
+    replans = len(engine.stats.replan_cpu_s)
+    runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"])
+    assert len(engine.stats.replan_cpu_s) == replans + 1 and not engine.replan_due(t)
+    engine.frame(t)
+    assert len(engine.stats.replan_cpu_s) == replans + 1
+
+
 def test_without_clock_the_tempo_comes_from_bpm_or_the_onsets():
     schedule = demo_schedule(12.0, clock=False)
     for options, source in ((LiveOptions(bpm=60.0), "bpm"), (LiveOptions(), "onsets")):
