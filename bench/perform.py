@@ -34,7 +34,7 @@ from robot.perform import PerformOptions, perform  # noqa: E402
 from robot.perform.analysis import analyse_recording  # noqa: E402
 from robot.retarget import retarget  # noqa: E402
 from robot.rig import load_rig  # noqa: E402
-from robot.sim import PtyServer, Recorder, simulated_rig  # noqa: E402
+from robot.sim import SimProcess  # noqa: E402
 
 LATENCY_MS = 15.0
 
@@ -49,15 +49,13 @@ def run(song, rig, options: PerformOptions) -> dict:
     plan = plan_motion(melody_of(song))
     trajectory, _ = retarget(plan, rig)
     keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
-    recorder = Recorder()
-    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
-    bus = DynamixelBus.open(rig, port_name=server.path)
-    try:
-        report = perform(bus, trajectory, keys, options)
-    finally:
-        bus.close()
-        server.stop()
-    sim = analyse_recording(rig, trajectory, plan.beat_times, recorder.arrays(), report, server.started_at)
+    with SimProcess(rig, record=True) as server:  # as `perform --sim` runs it: a process of its own
+        bus = DynamixelBus.open(rig, port_name=server.path)
+        try:
+            report = perform(bus, trajectory, keys, options)
+        finally:
+            bus.close()
+    sim = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report, server.started_at)
     fidelity = float(np.mean(list(sim["fidelity_rms_deg"].values())))
     return {**sim.get("beats", {}), "fidelity_rms_deg_mean": round(fidelity, 3),
             "bus_load": sim["bus_load"], "overruns": report.overruns, "jitter_p99_ms": round(report.jitter_p99_ms, 3)}
