@@ -14,14 +14,10 @@ Prints JSON. Run: `.venv/bin/python bench/live.py [--quick]` (a few minutes: son
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import platform
-import signal
 import statistics
-import subprocess
 import sys
-import tempfile
 from datetime import date
 from pathlib import Path
 
@@ -44,7 +40,7 @@ from robot.perform import PerformOptions, perform  # noqa: E402
 from robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
 from robot.retarget import retarget  # noqa: E402
 from robot.rig import load_rig  # noqa: E402
-from robot.sim import load_recording  # noqa: E402
+from robot.sim import SimProcess  # noqa: E402
 
 CLIP_S = 20.0
 DELAY_MS = 1000.0
@@ -56,43 +52,28 @@ def clips(count: int) -> list[tuple[str, mido.MidiFile]]:
     return [("demo", demo_midi()), *real[: count - 1]]
 
 
-@contextlib.contextmanager
-def simulator(rig_name: str, record: Path):
-    """`midi-dancer sim` in a process of its own (a real bus does not share the controller's interpreter
-    lock); yields its port; the record is written when it stops."""
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--rig", rig_name, "--record", str(record)],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        line = proc.stdout.readline()
-        while not line.startswith("port: "):
-            line = proc.stdout.readline()
-        yield line.split(": ", 1)[1].strip()
-    finally:
-        proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
-
-
-def beats_seen(rig, recording: dict, start_s: float, music_beats: np.ndarray, until_s: float) -> dict:
-    """Beat timing of the true right-wrist motion; start_s: the monotonic time of performance time 0."""
-    t, angles, names = true_angles(rig, recording, start_s - float(recording["started_at_s"]))
+def beats_seen(rig, server: SimProcess, start_s: float, music_beats: np.ndarray, until_s: float) -> dict:
+    """Beat timing of the true right-wrist motion in the stopped simulator's record; start_s: the
+    monotonic time of performance time 0."""
+    t, angles, names = true_angles(rig, server.recording, start_s - server.started_at)
     inside = (t >= 0) & (t <= until_s)
     motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
     return {k: round(v, 4) for k, v in beat_alignment(music_beats, motion).items()}
 
 
-def offline(song, rig, record: Path) -> dict:
+def offline(song, rig) -> dict:
     melody = melody_of(song)
     melody = melody.entries(0, int(np.searchsorted(melody.onset_s, CLIP_S)))
     plan = plan_motion(melody)
     trajectory, _ = retarget(plan, rig)
     keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
-    with simulator(rig.name, record) as port:
-        bus = DynamixelBus.open(rig, port_name=port)
+    with SimProcess(rig, record=True) as server:
+        bus = DynamixelBus.open(rig, port_name=server.path)
         try:
             report = perform(bus, trajectory, keys, PerformOptions())
         finally:
             bus.close()
-    return beats_seen(rig, load_recording(record), report.performance_start, plan.beat_times,
+    return beats_seen(rig, server, report.performance_start, plan.beat_times,
                       float(trajectory.times_s[-1]))
 
 
@@ -109,20 +90,20 @@ def melody_on_its_own_channel(midi: mido.MidiFile, song) -> tuple[mido.MidiFile,
     return out, channel
 
 
-def live(midi, song, rig, delay_ms: float, record: Path) -> dict:
+def live(midi, song, rig, delay_ms: float) -> dict:
     midi, channel = melody_on_its_own_channel(midi, song)
     schedule = [(t, m) for t, m in schedule_with_clock(midi) if t < CLIP_S]
     engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
                         split=Split(melody_channels=(channel,)))
-    with simulator(rig.name, record) as port:
-        bus = DynamixelBus.open(rig, port_name=port)
+    with SimProcess(rig, record=True) as server:
+        bus = DynamixelBus.open(rig, port_name=server.path)
         try:
             report = run_live(bus, engine, ScriptedInbox(schedule), PerformOptions())
         finally:
             bus.close()
     melody = melody_of(song)
     heard = melody.onset_s[melody.is_beat & (melody.onset_s < CLIP_S - 0.5)] + delay_ms / 1000.0
-    beats = beats_seen(rig, load_recording(record), report.performance.performance_start, heard,
+    beats = beats_seen(rig, server, report.performance.performance_start, heard,
                        CLIP_S + delay_ms / 1000.0)
     return {"reflect_ms": report.reflect_ms, "replan_ms": report.replan_ms, "overruns": report.performance.overruns,
             "jitter_p99_ms": round(report.performance.jitter_p99_ms, 3), "replans": report.replans,
@@ -135,13 +116,11 @@ def main() -> None:
     args = parser.parse_args()
     rig = load_rig("upper-body-8")
     rows, latencies, replans = [], [], []
-    scratch = Path(tempfile.mkdtemp(prefix="bench-live-"))
-    record = scratch / "truth.npz"
     for name, midi in clips(1 if args.quick else 3):
         song = song_from_midi(midi, name)
-        row = {"song": name, "offline": offline(song, rig, record)}
+        row = {"song": name, "offline": offline(song, rig)}
         for mode, delay in (("react", 0.0), ("delay", DELAY_MS)):
-            result = live(midi, song, rig, delay, record)
+            result = live(midi, song, rig, delay)
             if mode == "react":
                 latencies.extend(result["reflect_ms"])
                 replans.extend(result["replan_ms"])
