@@ -98,9 +98,9 @@ def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
 @pytest.mark.parametrize("retries", [3, 1])
 def test_a_lost_reply_during_start_up_is_asked_again(retries):
     # One reply in 10 lost: the 8 pings and ~64 register writes of verify + configure each get
-    # `read_retries` tries; with one try each, start-up fails on the first lost reply.
+    # `tries` attempts; with one try each, start-up fails on the first lost reply.
     *_, server, bus, _ = setup(faults="drop=0.1,seed=1")
-    bus.read_retries = retries
+    bus.tries = retries
     try:
         if retries == 1:
             with pytest.raises(BusError, match=r"servo \d \(\w+\)"):

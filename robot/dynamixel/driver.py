@@ -52,7 +52,7 @@ class DynamixelBus:
     port: PortHandler
     packets: PacketHandler
     rig: Rig
-    read_retries: int = 3
+    tries: int = 3  # attempts per transaction (read, ping, register write) before a servo counts as silent
     bytes_written: int = 0  # instruction bytes sent by sync writes (for the bus load)
 
     # ---- opening --------------------------------------------------------------------------------
@@ -100,10 +100,10 @@ class DynamixelBus:
                            f"failed ({why})")
 
     def retried(self, instruction: Callable[..., tuple], servo_id: int, *args: int) -> tuple:
-        """One SDK TxRx instruction (ping, register write: safe to repeat) to `servo_id`, sent again up to
-        `read_retries` times while no status packet comes back (a lost or late reply); the SDK's result
+        """One SDK TxRx instruction (ping, register write: safe to repeat) to `servo_id`, sent up to
+        `tries` times while no status packet comes back (a lost or late reply); the SDK's result
         tuple, whose second-last item is the communication result."""
-        for _ in range(self.read_retries):
+        for _ in range(self.tries):
             answer = instruction(self.port, servo_id, *args)
             if answer[-2] == COMM_SUCCESS:
                 break
@@ -178,7 +178,7 @@ class DynamixelBus:
         for joint in joints:
             group.addParam(joint.servo_id)
         last = COMM_SUCCESS
-        for _ in range(self.read_retries):
+        for _ in range(self.tries):
             last = group.txRxPacket()
             if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, address, size) for j in joints):
                 values = {j.servo_id: group.getData(j.servo_id, address, size) for j in joints}
@@ -187,7 +187,7 @@ class DynamixelBus:
         silent = [j for j in joints if self.packets.ping(self.port, j.servo_id)[1] != COMM_SUCCESS] or joints
         names = ", ".join(f"{j.servo_id} ({j.name})" for j in silent[:3])
         raise BusError(f"servo {names} stopped answering ({self.packets.getTxRxResult(last)}, "
-                       f"{self.read_retries} tries)")
+                       f"{self.tries} tries)")
 
     def present_ticks(self) -> np.ndarray:
         values = self.read_items(PRESENT_POSITION, 4, signed=True)

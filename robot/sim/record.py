@@ -2,7 +2,7 @@
 
 Saved as NPZ: `t_s` (k,), `ids` (N,), `position_ticks`, `trajectory_ticks`, `goal_ticks` (k, N) floats,
 `torque` (k, N) bools, the instructions as `instr_t_s`, `instr_raw` (hex strings), `instr_name`, and
-(from `midi-dancer sim --record`) `started_at_s`, the monotonic clock at simulated time 0.
+(with every `--record`) `started_at_s`, the monotonic clock at simulated time 0.
 `load_recording` reads it back; `decode_instructions` parses the raw bytes again.
 """
 
