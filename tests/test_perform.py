@@ -199,6 +199,16 @@ def test_a_rig_that_does_not_match_the_bus_is_refused():
         server.stop()
 
 
+@pytest.mark.parametrize("command", [["perform"], ["live", "--from-file"]])
+def test_a_record_that_cannot_be_written_is_refused_before_the_show(command, tmp_path):
+    record = tmp_path / "no such folder" / "r.npz"
+    run = subprocess.run([sys.executable, "-m", "robot.cli", *command, "--rig", "arm-torso-4", "--sim", "--quiet",
+                          "--record", str(record)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines() == [f"midi-dancer: error: {record}: cannot write (no folder "
+                                               f"{record.parent})"]
+
+
 def test_missing_port_is_one_clear_line():
     with pytest.raises(BusError, match="/dev/does-not-exist: no such port"):
         DynamixelBus.open(RIG, port_name="/dev/does-not-exist")

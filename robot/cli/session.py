@@ -33,8 +33,12 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
 
 
 def check_sim_options(args: argparse.Namespace) -> None:
+    """--faults and --record need --sim; a --record file must be writable where it is asked for (found
+    out before the show, not after it)."""
     if (args.faults or args.record) and not args.sim:
         raise MidiDancerError("--faults and --record need --sim")
+    if args.record and not Path(args.record).resolve().parent.is_dir():
+        raise MidiDancerError(f"{args.record}: cannot write (no folder {Path(args.record).resolve().parent})")
 
 
 def write_report(path: str | None, result: dict) -> None:
