@@ -14,9 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
-from planner.errors import MidiDancerError
+from robot.dynamixel.errors import BusError, SafetyError
 from robot.dynamixel.models import BY_NUMBER, VELOCITY_UNIT_RPM
 from robot.dynamixel.packets import CheckedPacketHandler
+from robot.dynamixel.port import BlockingPort
 from robot.rig import Joint, Rig
 from robot.sim import protocol as wire
 
@@ -31,14 +32,6 @@ WATCHDOG_TRIPPED = 0xFF
 
 HARDWARE_ERRORS = {0x01: "input voltage error", 0x04: "overheating", 0x08: "motor encoder error",
                    0x10: "electrical shock", 0x20: "overload"}
-
-
-class BusError(MidiDancerError):
-    """The bus or a servo failed in a way the user must know about."""
-
-
-class SafetyError(BusError):
-    """A value outside a joint's calibrated limits was about to be written (nothing was sent)."""
 
 
 def describe_hardware_error(bits: int) -> str:
@@ -200,7 +193,7 @@ class DynamixelBus:
 
 def open_port(name: str, baud: int | None = None) -> PortHandler:
     """An open PortHandler (at `baud` when given); a failure is one BusError line saying how to fix it."""
-    port = PortHandler(name)
+    port = BlockingPort(name)
     try:
         opened = port.openPort() and (baud is None or port.setBaudRate(baud))
     except Exception as exc:  # pyserial raises SerialException (an OSError subclass, or wrapping one)
@@ -223,6 +216,7 @@ def explain_open_failure(name: str, exc: Exception) -> str:
     if code == errno.EACCES or "Permission denied" in text:
         return (f"{name}: permission denied (add yourself to the dialout group: `sudo usermod -aG dialout $USER`, "
                 "then log in again)")
-    if code == errno.EBUSY or "busy" in text.lower():
-        return f"{name}: the port is busy (another program has it open: close Dynamixel Wizard, or `fuser {name}`)"
+    if code in (errno.EBUSY, errno.EAGAIN) or "busy" in text.lower() or "exclusively lock" in text:
+        return (f"{name}: port busy: another program is using it (another midi-dancer, Dynamixel Wizard: "
+                f"`fuser {name}`)")
     return f"{name}: cannot open the port ({text})"

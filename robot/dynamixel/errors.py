@@ -1,0 +1,17 @@
+"""The driver's errors: each one line naming the port or the servo."""
+
+from __future__ import annotations
+
+from planner.errors import MidiDancerError
+
+
+class BusError(MidiDancerError):
+    """The bus or a servo failed in a way the user must know about."""
+
+
+class SafetyError(BusError):
+    """A value outside a joint's calibrated limits was about to be written (nothing was sent)."""
+
+
+class LinkLost(BusError):
+    """The serial link to the servos failed while in use (the adapter unplugged, the simulator gone)."""
