@@ -7,13 +7,13 @@ import argparse
 import contextlib
 import json
 import signal
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
 from planner.errors import MidiDancerError
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
+from robot.perform.performer import StopRequest
 from robot.rig import Rig
 from robot.sim import SimProcess, parse_faults, save_recording
 
@@ -88,10 +88,11 @@ def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None
 
 
 @contextlib.contextmanager
-def stop_on_signals() -> Iterator[threading.Event]:
-    """An event set by Ctrl-C or SIGTERM (the loop then stops safely); the old handlers come back after."""
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+def stop_on_signals() -> Iterator[StopRequest]:
+    """A stop request made by Ctrl-C or SIGTERM (the loop then stops safely; a second one during the ramp
+    to rest turns torque off where the robot is); the old handlers come back after."""
+    stop = StopRequest()
+    previous = {sig: signal.signal(sig, lambda *_: stop.request()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield stop
     finally:

@@ -176,11 +176,12 @@ class DynamixelBus:
             if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, address, size) for j in joints):
                 values = {j.servo_id: group.getData(j.servo_id, address, size) for j in joints}
                 return {k: _signed(v, size) for k, v in values.items()} if signed else values
-        # The SDK's group read stops at the first failed reply: ping each servo to name the silent one.
-        silent = [j for j in joints if self.packets.ping(self.port, j.servo_id)[1] != COMM_SUCCESS] or joints
-        names = ", ".join(f"{j.servo_id} ({j.name})" for j in silent[:3])
-        raise BusError(f"servo {names} stopped answering ({self.packets.getTxRxResult(last)}, "
-                       f"{self.tries} tries)")
+        # The SDK's group read takes the replies in order and stops at the first that fails: that servo is
+        # the one to name. (Pinging each servo to find it took ~35 ms a silent servo, long enough for the
+        # others' Bus Watchdog to trip while nothing was written.)
+        silent = next((j for j in joints if not group.data_dict.get(j.servo_id)), joints[0])
+        raise BusError(f"servo {silent.servo_id} ({silent.name}) stopped answering "
+                       f"({self.packets.getTxRxResult(last)}, {self.tries} tries)")
 
     def present_ticks(self) -> np.ndarray:
         values = self.read_items(PRESENT_POSITION, 4, signed=True)

@@ -28,7 +28,9 @@ from robot.live.engine import LiveEngine
 from robot.perform.clock import DeadlineClock
 from robot.perform.performer import (
     PerformanceReport,
+    PerformanceStopped,
     PerformOptions,
+    StopRequest,
     ramp_frames,
     read_telemetry,
     record_timing,
@@ -273,22 +275,40 @@ def run_live(
 ) -> LiveReport:
     """Dance to the inbox until stopped (Ctrl-C), the input vanishes, `duration_s` passes or a script ends
     and the robot is back at rest; raises PerformanceStopped on a safety stop."""
-    rig, stop, options = bus.rig, stop or threading.Event(), options or PerformOptions()
+    stop, options = stop or StopRequest(), options or PerformOptions()
     report = LiveReport(PerformanceReport("live"))
-    dt = 1.0 / rig.control_hz
-    latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
     present = start_safely(bus)
     bus.arm_watchdog(options.watchdog_20ms)
-    with stopping_safely(bus):
+    try:
+        _run_session(bus, engine, inbox, options, stop, duration_s, status, now, report, present)
+    except PerformanceStopped as exc:
+        report.ended = report.performance.ended
+        _summarise(report, engine, bus)
+        exc.report = report
+        raise
+    _summarise(report, engine, bus)
+    return report
+
+
+def _run_session(bus: DynamixelBus, engine: LiveEngine, inbox: Inbox, options: PerformOptions,
+                 stop: threading.Event, duration_s: float | None,
+                 status: Callable[[float, LiveEngine, LiveReport], None] | None, now: Callable[[], float],
+                 report: LiveReport, present: np.ndarray) -> None:
+    """From the ramp to rest to the ramp back: the live loop, under perform's safety."""
+    rig = bus.rig
+    dt = 1.0 / rig.control_hz
+    latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
+    with stopping_safely(bus, report=report.performance, watchdog_20ms=options.watchdog_20ms):
         rest = rest_ticks(rig)
-        run_ramp(bus, ramp_frames(rig, present, rest), dt, DeadlineClock(now(), now))
+        ramp = ramp_frames(rig, present, rest)
+        reached = run_ramp(bus, ramp, dt, DeadlineClock(now(), now), stop)  # stopped early: the loop ends at once
         start = now()
         engine.start(engine.rest, 0.0)
         inbox.begin(start)
         clock = DeadlineClock(start, now)
         telemetry_every = max(1, round(rig.control_hz / options.telemetry_hz))
         health_every = max(1, round(rig.control_hz / options.health_hz))
-        failures, goal, k = 0, rest, 0
+        failures, goal, k = 0, ramp[max(reached - 1, 0)], 0
         budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
         perf = report.performance
         while True:
@@ -325,7 +345,11 @@ def run_live(
         perf.duration_s = clock.elapsed()
         record_timing(perf, clock)
         perf.performance_start = start
-        stop_at_rest(bus, np.asarray(goal), options.hold, now)
+        stop_at_rest(bus, np.asarray(goal), options.hold, stop, now)
+
+
+def _summarise(report: LiveReport, engine: LiveEngine, bus: DynamixelBus) -> None:
+    """The engine's counts into the report."""
     stats = engine.stats
     beat_map = engine.planner.beats.beat_map()
     if beat_map is not None:
@@ -335,4 +359,3 @@ def run_live(
     report.replan_ms = [s * 1000.0 for s in stats.replan_cpu_s]
     report.performance.ended = report.ended
     report.performance.bytes_written = bus.bytes_written
-    return report

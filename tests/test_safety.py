@@ -1,0 +1,88 @@
+"""Safety and data (issue "Safety and data first"): no unnoticed stops, no false stops, no lost reports,
+never the wrong joint. One test (or more) per finding of the audit."""
+
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from robot.perform import PerformanceStopped, perform
+from robot.perform.performer import StopRequest, rest_ticks
+from tests.test_perform import RIG, setup
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+
+
+def at_rest_and_limp(server, rig, tolerance_deg: float = 5.0) -> bool:
+    """Every simulated servo has torque off and stands within `tolerance_deg` of its rest pose."""
+    servos = server.sim.bus.servos
+    rest = dict(zip((j.servo_id for j in rig.joints), rest_ticks(rig), strict=True))
+    return all(not s.torque and abs(s.motor - rest[sid]) * 360 / 4096 <= tolerance_deg for sid, s in servos.items())
+
+
+# 1. A watchdog trip near the end -------------------------------------------------------------------
+def test_a_controller_frozen_near_the_end_is_a_safety_stop_and_the_robot_still_ends_at_rest():
+    # The controller freezes for 0.5 s, 0.4 s before the end: the 200 ms Bus Watchdog stops the servos
+    # (they hold where they are and ignore goals). Before: nothing noticed, the ramp to rest was ignored,
+    # torque went off mid-pose and the run ended "end of song". Now: found before the ramp to rest,
+    # cleared, ramped to rest from where the servos stopped, and reported as a safety stop.
+    plan, trajectory, recorder, server, bus, keys = setup()
+    end = float(trajectory.times_s[-1])
+    frozen: list[float] = []
+
+    def freeze(t, report) -> None:
+        if not frozen and t >= end - 0.4:
+            frozen.append(t)
+            time.sleep(0.5)
+
+    try:
+        with pytest.raises(PerformanceStopped, match=r"bus watchdog tripped") as caught:
+            perform(bus, trajectory, keys, progress=freeze)
+        time.sleep(0.05)
+    finally:
+        bus.close()
+        server.stop()
+    assert frozen and caught.value.exit_code == 3
+    report = caught.value.report
+    assert report is not None and report.ended.startswith("safety stop: servo")
+    assert at_rest_and_limp(server, RIG)
+
+
+def test_a_stop_request_during_the_ramp_to_rest_turns_torque_off_where_the_robot_is():
+    plan, trajectory, recorder, server, bus, keys = setup()
+    stop = StopRequest()
+
+    def stop_twice(t, report) -> None:
+        if t >= 1.0 and stop.count == 0:
+            stop.request()  # the first Ctrl-C: back to rest ...
+            threading_timer(0.3, stop.request)  # ... and a second one during that ramp
+
+    try:
+        with pytest.raises(PerformanceStopped, match=r"stopped again during the ramp to rest"):
+            perform(bus, trajectory, keys, stop=stop, progress=stop_twice)
+        time.sleep(0.05)
+    finally:
+        bus.close()
+        server.stop()
+    assert not any(s.torque for s in server.sim.bus.servos.values())
+
+
+def threading_timer(delay_s: float, action) -> None:
+    import threading
+
+    timer = threading.Timer(delay_s, action)
+    timer.daemon = True
+    timer.start()
+
+
+def test_a_performance_that_ends_normally_is_verified_at_rest():
+    plan, trajectory, recorder, server, bus, keys = setup()
+    try:
+        report = perform(bus, trajectory, keys)
+        time.sleep(0.05)
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of song" and at_rest_and_limp(server, RIG)
+    assert np.isfinite(report.duration_s)
