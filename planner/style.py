@@ -12,6 +12,7 @@ y up, z forward), angles degrees, times beats. A wrong name or an out-of-range v
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import Any
@@ -124,8 +125,8 @@ def _check(f: dataclasses.Field, value: Any) -> None:
     values = value if isinstance(value, tuple) else (value,)
     unit = f" {f.metadata['unit']}" if f.metadata["unit"] else ""
     for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v:
-            raise StyleError(f"{f.name}: must be a number (got {value!r})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise StyleError(f"{f.name}: must be a finite number (got {value!r})")
         if not low <= v <= high:
             raise StyleError(f"{f.name}: {v:g}{unit} is outside {low:g}…{high:g}{unit}")
     if isinstance(f.default, tuple) and (not isinstance(value, tuple) or len(value) != len(f.default)):

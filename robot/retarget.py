@@ -20,12 +20,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.errors import MidiDancerError
 from planner.motion import MotionPlan
 from planner.style import Style
 from robot.feasibility import Limits, make_feasible, stop_warp
 from robot.kinematics import forward, inverse
 from robot.rig import ARM_ROLES, Arm, Joint, Rig
 from robot.trajectory import JointTrajectory
+
+
+class RetargetError(MidiDancerError):
+    """A plan that cannot become joint angles for this rig."""
+
 
 REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of the arm's reach
 MAX_BRAKING_FRACTION = 1.0  # a beat's braking takes at most this share of the curve into it
@@ -107,6 +113,9 @@ def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetRepor
     q = np.array([wanted[j.role] for j in joints])
     limits = joint_limits(joints)
     anchors = np.unique(np.clip(np.rint(beats / dt).astype(np.int64), 0, len(times) - 1))
+    if not np.all(np.isfinite(q)):
+        raise RetargetError(f"{rig.source}: the rig's kinematics give joint angles that are not numbers "
+                            "(NaN or inf): check its arm lengths and shoulder positions")
     feasible, iterations = make_feasible(q, limits, dt, anchors)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T.copy(), rig.control_hz)

@@ -36,7 +36,10 @@ class RigError(MidiDancerError):
 
 
 def angle_to_ticks(zero_tick: np.ndarray | float, direction: np.ndarray | float, angle_rad: np.ndarray) -> np.ndarray:
-    """Servo ticks (int, not clipped) of joint angles, vectorised over joints or samples."""
+    """Servo ticks (int, not clipped) of joint angles, vectorised over joints or samples; a NaN or inf
+    angle raises ValueError (rint would make it INT64_MIN, which clipping turns into a limit)."""
+    if not np.all(np.isfinite(angle_rad)):
+        raise ValueError("a joint angle is not a finite number (NaN or inf)")
     return np.rint(zero_tick + direction * np.asarray(angle_rad) * TICKS_PER_REV / (2 * math.pi)).astype(np.int64)
 
 
@@ -61,9 +64,11 @@ class Joint:
         return math.radians(self.min_deg), math.radians(self.max_deg)
 
     def to_ticks(self, angle_rad: np.ndarray) -> np.ndarray:
-        """Servo ticks (int) of joint angles; refuses anything outside the calibrated limits."""
+        """Servo ticks (int) of joint angles; refuses anything outside the calibrated limits, and NaN or inf."""
         angle = np.asarray(angle_rad, dtype=np.float64)
         lo, hi = self.limits_rad
+        if not np.all(np.isfinite(angle)):
+            raise ValueError(f"joint {self.name}: angle is not a finite number (NaN or inf)")
         if np.any(angle < lo - 1e-9) or np.any(angle > hi + 1e-9):
             raise ValueError(f"joint {self.name}: angle outside its limits {self.min_deg}…{self.max_deg}°")
         return np.clip(angle_to_ticks(self.zero_tick, self.direction, angle), *self.tick_limits())
@@ -174,8 +179,8 @@ class _Section:
                integer: bool = False) -> float:
         value = self.get(key, default)
         kind = int if integer else (int, float)
-        if isinstance(value, bool) or not isinstance(value, kind) or (isinstance(value, float) and value != value):
-            what = "an integer" if integer else "a number"
+        if isinstance(value, bool) or not isinstance(value, kind) or not math.isfinite(value):
+            what = "an integer" if integer else "a finite number"
             raise RigError(f"{self._key(key)}: must be {what}{' in ' + unit if unit else ''} (got {value!r})")
         if not low <= value <= high:
             raise RigError(f"{self._key(key)}: {value:g} {unit} is outside {low:g}…{high:g}".replace("  ", " "))
@@ -192,8 +197,8 @@ class _Section:
     def vector(self, key: str, size: int, unit: str) -> tuple[float, ...]:
         value = self.get(key)
         if not (isinstance(value, list) and len(value) == size
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-            raise RigError(f"{self._key(key)}: must be a list of {size} numbers in {unit} (got {value!r})")
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)):
+            raise RigError(f"{self._key(key)}: must be a list of {size} finite numbers in {unit} (got {value!r})")
         return tuple(float(v) for v in value)
 
 

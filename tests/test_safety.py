@@ -86,3 +86,58 @@ def test_a_performance_that_ends_normally_is_verified_at_rest():
         server.stop()
     assert report.ended == "end of song" and at_rest_and_limp(server, RIG)
     assert np.isfinite(report.duration_s)
+
+
+# 2. NaN and inf in rig and style files ----------------------------------------------------------------
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+@pytest.mark.parametrize("key", ["shoulder_mm", "upper_arm_mm", "max_velocity_dps", "control_hz"])
+def test_a_non_finite_number_in_a_rig_file_is_refused_naming_the_key(key, value):
+    from robot.rig import RigError, resolve_rig_path, rig_from_toml
+
+    text = resolve_rig_path("upper-body-8").read_text()
+    if key == "shoulder_mm":
+        text = text.replace("shoulder_mm = [-95.0, 0.0, 0.0]", f"shoulder_mm = [{value}, 0.0, 0.0]")
+    elif key == "upper_arm_mm":
+        text = text.replace("upper_arm_mm = 110.0", f"upper_arm_mm = {value}", 1)
+    elif key == "max_velocity_dps":
+        text = text.replace("max_velocity_dps = 240.0", f"max_velocity_dps = {value}", 1)
+    else:
+        text = text.replace("control_hz = 50.0", f"control_hz = {value}")
+    with pytest.raises(RigError, match=rf"{key}: must be .*finite"):
+        rig_from_toml(text, "r.toml")
+
+
+@pytest.mark.parametrize("value", ["nan", "inf"])
+def test_a_non_finite_number_in_a_style_file_is_refused(value):
+    from planner.style import StyleError, style_from_toml
+
+    with pytest.raises(StyleError, match=r"swing: must be a finite number"):
+        style_from_toml(f"swing = {value}\n", "s.toml")
+
+
+def test_no_conversion_to_ticks_accepts_a_non_finite_angle():
+    from robot.rig import angle_to_ticks
+
+    joint = RIG.joints[0]
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="not a finite number"):
+            joint.to_ticks(np.array([0.0, bad]))
+        with pytest.raises(ValueError, match="not a finite number"):
+            angle_to_ticks(2048, 1, np.array([bad]))
+
+
+def test_retarget_refuses_a_rig_whose_kinematics_give_nan():
+    # A rig built in code (the loader refuses NaN) with a NaN shoulder: no NaN angle reaches a file or the bus.
+    import dataclasses
+
+    from planner.motion import plan_motion
+    from planner.music import melody_of, song_from_midi
+    from robot.retarget import RetargetError, retarget
+    from robot.rig import load_rig
+    from tests.test_perform import short_midi
+
+    rig = load_rig("upper-body-8")
+    arms = dict(rig.arms, right=dataclasses.replace(rig.arms["right"], shoulder_mm=(np.nan, 0.0, 0.0)))
+    plan = plan_motion(melody_of(song_from_midi(short_midi(), "short.mid")))
+    with pytest.raises(RetargetError, match="not numbers"):
+        retarget(plan, dataclasses.replace(rig, arms=arms))
