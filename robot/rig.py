@@ -30,9 +30,30 @@ STREAMING = ("dense", "profiled")
 CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
 MAX_ID = 252
 
+# What a performance needs of the bus (docs/rig-file.md, "What the bus can carry").
+BITS_PER_BYTE = 10  # 8 data bits, a start and a stop bit
+WATCHDOG_S = 0.200  # the Bus Watchdog perform arms for dense streaming ...
+MIN_CONTROL_HZ = 2 / WATCHDOG_S  # ... so frames come at least twice within it: 10 Hz
+MAX_WIRE_SHARE = 0.5  # a frame's wire time (goal write + position read) may fill half its period
+RAMP_SPEED_FRACTION = 0.3  # ramps move at most this share of each joint's speed limit ...
+RAMP_PEAK = 1.5  # ... at their peak (a smoothstep's peak speed is 1.5× its mean)
+MAX_RAMP_S = 60.0  # a ramp across a joint's whole range must not take longer than this
+
 
 class RigError(MidiDancerError):
     """A rig file that cannot be used: names the file and the key."""
+
+
+def frame_wire_s(servos: int, baud: int) -> float:
+    """Seconds of wire time of one control frame with a telemetry read: a 4-byte Goal Position sync write
+    (14 + 5N bytes) and a Present Position sync read (14 + N bytes out, 15 bytes back per servo), at
+    Return Delay Time 0 (USB adapter latency comes on top)."""
+    return ((14 + 5 * servos) + (14 + servos) + 15 * servos) * BITS_PER_BYTE / baud
+
+
+def ramp_duration_s(max_velocity_dps: float, delta_deg: float) -> float:
+    """How long a ramp of `delta_deg` takes for a joint whose speed limit is `max_velocity_dps`."""
+    return abs(delta_deg) * RAMP_PEAK / (RAMP_SPEED_FRACTION * max_velocity_dps)
 
 
 def angle_to_ticks(zero_tick: np.ndarray | float, direction: np.ndarray | float, angle_rad: np.ndarray) -> np.ndarray:
@@ -227,12 +248,14 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
         raise RigError("joints: must be a list of [[joints]] tables with at least one joint")
     joints = tuple(_joint(j, i) for i, j in enumerate(raw_joints))
     _check_joint_set(joints, arms)
+    control_hz = bus.number("control_hz", "Hz", 50.0, low=MIN_CONTROL_HZ, high=1000)
+    _check_bus_capacity(len(joints), baud, control_hz)
     return Rig(
         name=top.text("name", Path(source).stem),
         source=source,
         port=bus.text("port", "/dev/ttyUSB0"),
         baud=baud,
-        control_hz=bus.number("control_hz", "Hz", 50.0, low=1, high=1000),
+        control_hz=control_hz,
         latency_ms=bus.number("latency_ms", "ms", 0.0, low=0, high=500),
         streaming=bus.text("streaming", "dense", choices=STREAMING),
         joints=joints,
@@ -278,10 +301,26 @@ def _joint(data: Any, index: int) -> Joint:
         if not model.tick_min <= tick <= model.tick_max:
             raise RigError(f"{where}.{key}: {deg:g} deg is tick {tick:.0f}, outside {model.name}'s range "
                            f"{model.tick_min}–{model.tick_max} (zero_tick {joint.zero_tick})")
+    ramp_s = ramp_duration_s(joint.max_velocity_dps, joint.max_deg - joint.min_deg)
+    if ramp_s > MAX_RAMP_S:
+        raise RigError(f"{where}.max_velocity_dps: {joint.max_velocity_dps:g} deg/s makes a ramp across the joint's "
+                       f"range take {ramp_s:.0f} s (at most {MAX_RAMP_S:g} s): raise it")
     if not joint.min_deg <= joint.rest_deg <= joint.max_deg:
         raise RigError(f"{where}.rest_deg: {joint.rest_deg:g} deg is outside its limits "
                        f"{joint.min_deg:g}…{joint.max_deg:g}")
     return joint
+
+
+def _check_bus_capacity(servos: int, baud: int, control_hz: float) -> None:
+    """A frame (goal write + position read) must fit in MAX_WIRE_SHARE of the control period."""
+    wire_s, period_s = frame_wire_s(servos, baud), 1.0 / control_hz
+    if wire_s > MAX_WIRE_SHARE * period_s:
+        highest = MAX_WIRE_SHARE / wire_s
+        fix = (f"lower control_hz to {math.floor(highest)} or less, or raise the baud rate"
+               if highest >= MIN_CONTROL_HZ else "raise the baud rate (1000000 is the servos' usual)")
+        raise RigError(f"bus.control_hz: {control_hz:g} Hz needs {wire_s * 1000:.1f} ms of wire time per frame for "
+                       f"{servos} servos at {baud} baud (a goal write and a position read), more than half of "
+                       f"its {period_s * 1000:.1f} ms period: {fix}")
 
 
 def _check_joint_set(joints: tuple[Joint, ...], arms: dict[str, Arm]) -> None:

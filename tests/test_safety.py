@@ -141,3 +141,49 @@ def test_retarget_refuses_a_rig_whose_kinematics_give_nan():
     plan = plan_motion(melody_of(song_from_midi(short_midi(), "short.mid")))
     with pytest.raises(RetargetError, match="not numbers"):
         retarget(plan, dataclasses.replace(rig, arms=arms))
+
+
+# 4. Rigs that validate but cannot perform -------------------------------------------------------------
+def edited_rig(*edits: tuple[str, str]):
+    from robot.rig import resolve_rig_path, rig_from_toml
+
+    text = resolve_rig_path("upper-body-8").read_text()
+    for old, new in edits:
+        assert old in text
+        text = text.replace(old, new)
+    return rig_from_toml(text, "r.toml")
+
+
+@pytest.mark.parametrize("edits, message", [
+    ((("control_hz = 50.0", "control_hz = 2.0"),), r"bus.control_hz: 2 Hz is outside 10…1000"),
+    ((("control_hz = 50.0", "control_hz = 1000.0"),),
+     r"1000 Hz needs 2.0 ms of wire time per frame for 8 servos at 1000000 baud .* lower control_hz to 255"),
+    ((("baud = 1000000", "baud = 9600"),), r"at 9600 baud .*: raise the baud rate"),
+    ((("max_velocity_dps = 240.0", "max_velocity_dps = 0.001"),),
+     r"joints\[0\] \('r_shoulder_pitch'\).max_velocity_dps: 0.001 deg/s makes a ramp .* take 900000 s"),
+])
+def test_a_rig_the_bus_cannot_carry_is_refused(edits, message):
+    from robot.rig import RigError
+
+    with pytest.raises(RigError, match=message):
+        edited_rig(*edits)
+
+
+def test_the_rigs_that_can_perform_still_load():
+    assert edited_rig(("control_hz = 50.0", "control_hz = 250.0")).control_hz == 250.0
+    assert edited_rig(("baud = 1000000", "baud = 57600"), ("control_hz = 50.0", "control_hz = 14.0")).baud == 57600
+
+
+def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
+    # Before: the start ramp never looked at the stop event (a slow joint's ramp could run for hours).
+    plan, trajectory, recorder, server, bus, keys = setup()
+    stop = StopRequest()
+    threading_timer(0.6, stop.request)
+    try:
+        report = perform(bus, trajectory, keys, stop=stop)
+        time.sleep(0.05)
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "stopped (Ctrl-C / SIGTERM) during the start ramp" and report.frames == 0
+    assert at_rest_and_limp(server, RIG)

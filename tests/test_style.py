@@ -39,7 +39,7 @@ def test_a_file_may_name_a_base_and_change_some_keys():
     ({"smooth": -1}, "mine.toml: smooth: -1 mm is outside 0…400 mm"),
     ({"reflectance": 120}, "reflectance: 120 % is outside 0…100 %"),
     ({"weights": [1, 1, 1]}, "weights: must be a list of 4 numbers"),
-    ({"swing": "lots"}, "swing: must be a number"),
+    ({"swing": "lots"}, "swing: must be a finite number"),
     ({"base": "paper-c"}, "base: unknown preset 'paper-c'"),
     ({"reach_y": [100, -100]}, "reach_y: min must be below max"),
     ({"x_available": 900}, "the sweep must lie inside reach_x"),

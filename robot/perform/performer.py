@@ -39,10 +39,9 @@ from robot.dynamixel.errors import LinkLost
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer
 from robot.perform.profiled import MAX_PIECE_S, profile_commands
-from robot.rig import TICKS_PER_REV, Rig
+from robot.rig import TICKS_PER_REV, Rig, ramp_duration_s
 from robot.trajectory import JointTrajectory
 
-RAMP_SPEED_FRACTION = 0.3  # ramps move at most this share of each joint's speed limit
 MIN_RAMP_S = 1.0
 
 
@@ -120,8 +119,9 @@ class PerformanceReport:
 def ramp_frames(rig: Rig, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Frames (m, J) in ticks from start to end at the rig's control rate, with a smoothstep, slow enough
     for every joint."""
-    speed_ticks_s = np.array([j.max_velocity_dps for j in rig.joints]) * TICKS_PER_REV / 360.0
-    duration = max(MIN_RAMP_S, float(np.max(np.abs(end - start) * 1.5 / (RAMP_SPEED_FRACTION * speed_ticks_s))))
+    degrees = np.abs(np.asarray(end) - np.asarray(start)) * 360.0 / TICKS_PER_REV
+    duration = max(MIN_RAMP_S, max(ramp_duration_s(j.max_velocity_dps, d) for j, d in zip(rig.joints, degrees,
+                                                                                         strict=True)))
     u = np.linspace(0.0, 1.0, max(2, int(round(duration * rig.control_hz)) + 1))[:, None]
     return np.rint(start + (end - start) * (3 * u * u - 2 * u**3)).astype(np.int64)
 
