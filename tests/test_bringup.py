@@ -36,10 +36,10 @@ def test_scan_command(mixed_bus, capsys):
     assert main(["scan", "--port", mixed_bus.path, "--baud", "all", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert sorted(s["servo_id"] for s in data["servos"]) == [1, 2, 7]
-    assert main(["scan", "--port", mixed_bus.path, "--baud", "115200"]) == 1
+    assert main(["scan", "--port", mixed_bus.path, "--baud", "115200"]) == 4  # nobody answered: not ready
     assert "no servo answered" in capsys.readouterr().out
     assert main(["scan", "--port", mixed_bus.path, "--baud", "12345"]) == 2
-    assert main(["scan", "--port", "/dev/does-not-exist"]) == 2
+    assert main(["scan", "--port", "/dev/does-not-exist"]) == 4
     assert "no such port" in capsys.readouterr().err
 
 
@@ -122,9 +122,11 @@ def test_setup_answering_no_changes_nothing(new_servo_bus, monkeypatch, capsys):
     import io
 
     sim, server = new_servo_bus
+    sim.bus.servos[1].set("torque_enable", 1)
     monkeypatch.setattr("sys.stdin", io.StringIO("n\n"))
     assert main(["setup", "--port", server.path, "--id", "9"]) == 0
     assert "nothing changed" in capsys.readouterr().out and sorted(sim.bus.servos) == [1, 5]
+    assert sim.bus.servos[1].get("torque_enable") == 1  # before: torque went off before the question
 
 
 def test_hand_guided_calibration_recovers_offsets_and_directions(tmp_path):

@@ -1,6 +1,7 @@
 """Safety and data (issue "Safety and data first"): no unnoticed stops, no false stops, no lost reports,
 never the wrong joint. One test (or more) per finding of the audit."""
 
+import json
 import sys
 import time
 
@@ -187,3 +188,73 @@ def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
         server.stop()
     assert report.ended == "stopped (Ctrl-C / SIGTERM) during the start ramp" and report.frames == 0
     assert at_rest_and_limp(server, RIG)
+
+
+# 3. Two controllers on one port; a lost link ----------------------------------------------------------
+def test_a_second_controller_on_the_same_port_is_refused():
+    from robot.dynamixel.driver import BusError, DynamixelBus
+    from robot.sim import PtyServer, simulated_rig
+
+    server = PtyServer(simulated_rig(RIG)).start()
+    first = DynamixelBus.open(RIG, port_name=server.path)
+    try:
+        with pytest.raises(BusError, match=r"port busy: another program is using it") as caught:
+            DynamixelBus.open(RIG, port_name=server.path)
+        assert caught.value.exit_code == 4
+        first.verify()  # the first keeps its bus
+    finally:
+        first.close()
+        server.stop()
+
+
+def perform_cli(tmp_path, *extra: str) -> tuple[int, dict]:
+    from robot.cli import main
+
+    report = tmp_path / "report.json"
+    code = main(["perform", "--sim", "--rig", "arm-torso-4", "--no-music", "--quiet", "--report", str(report),
+                 *extra])
+    return code, json.loads(report.read_text())
+
+
+def test_a_lost_link_mid_song_is_a_safety_stop_with_its_report(tmp_path, capsys):
+    # Before: a pyserial traceback, exit 1, no report.
+    code, report = perform_cli(tmp_path, "--faults", "unplug=4")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 3 and report["exit_code"] == 3
+    assert err[-1].startswith("midi-dancer: error: ") and "the link to the servos was lost" in err[-1]
+    assert report["ended"].startswith("safety stop: ") and "link to the servos was lost" in report["ended"]
+    assert 0 < report["frames"] < 24 * 50
+    # A partial show is compared with the part performed only (before: the whole plan, tens of degrees).
+    assert max(report["simulated"]["fidelity_rms_deg"].values()) < 5.0
+
+
+# 5. Reports on every exit path -------------------------------------------------------------------------
+def test_a_safety_stop_writes_the_report(tmp_path):
+    code, report = perform_cli(tmp_path, "--faults", "overheat=2@4")
+    assert code == 3 and "hardware error: overheating" in report["ended"] and report["frames"] > 0
+
+
+def test_a_start_up_failure_writes_the_report_and_is_not_a_user_error(tmp_path, capsys):
+    code, report = perform_cli(tmp_path, "--faults", "silent=3@0")
+    assert code == 4 and report["exit_code"] == 4
+    assert report["ended"].startswith("start-up failed: servo 3 (r_elbow) does not answer")
+
+
+@pytest.mark.parametrize("output, message", [
+    ("missing-folder/r.json", "cannot write (no folder"),
+    ("r.txt", "the output must end in .json"),
+    ("r", "the output must end in .json"),
+    ("SONG", "is an input of this command"),
+])
+def test_a_bad_report_path_is_refused_before_the_show(tmp_path, capsys, output, message):
+    from robot.cli import main
+    from tests.test_perform import short_midi
+
+    song = tmp_path / "song.mid"
+    short_midi().save(song)
+    before = song.read_bytes()
+    output = str(song) if output == "SONG" else str(tmp_path / output)
+    started = time.monotonic()
+    assert main(["perform", str(song), "--sim", "--rig", "arm-torso-4", "--no-music", "--report", output]) == 2
+    assert message in capsys.readouterr().err and time.monotonic() - started < 10  # no show was played
+    assert song.read_bytes() == before

@@ -7,6 +7,7 @@ import contextlib
 
 from planner.errors import MidiDancerError
 from robot.cli.output import format_table, print_json
+from robot.dynamixel.errors import EXIT_NOT_READY
 from robot.dynamixel.scan import ALL_BAUDS, scan
 
 
@@ -46,7 +47,7 @@ def run_scan(args: argparse.Namespace) -> int:
         return 0
     if not found:
         print(f"{args.port}: no servo answered at {', '.join(map(str, bauds))} baud")
-        return 1
+        return EXIT_NOT_READY
     rows = [(s.servo_id, s.model, s.firmware, s.baud, s.position_ticks, s.voltage_v, s.temperature_c, s.errors)
             for s in found]
     print(format_table(("ID", "model", "firmware", "baud", "position", "volts", "°C", "errors"), rows))
@@ -90,7 +91,7 @@ def run_check(args: argparse.Namespace) -> int:
     warnings = sum(f.level == "warning" for f in findings)
     verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
     print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
-    return 1 if fails else 0
+    return EXIT_NOT_READY if fails else 0
 
 
 def register_calibrate(sub: argparse._SubParsersAction) -> None:

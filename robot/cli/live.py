@@ -12,6 +12,7 @@ from planner.music.song import read_midi
 from robot.cli.common import add_style_option, style_from_args
 from robot.cli.session import (
     add_bus_options,
+    attempt,
     bus_session,
     check_sim_options,
     save_record,
@@ -95,7 +96,7 @@ def _inbox(args: argparse.Namespace) -> Inbox:
 
 
 def run_live_command(args: argparse.Namespace) -> int:
-    check_sim_options(args)
+    check_sim_options(args, inputs=(args.from_file, args.rig, args.style))
     rig = load_rig(args.rig)
     options = _options(args)
     engine = LiveEngine(rig, style_from_args(args), options, _split(args))
@@ -104,31 +105,42 @@ def run_live_command(args: argparse.Namespace) -> int:
         port = open_output(args.midi_thru)
         inbox.thru = DelayedThru(port, options.delay_s) if port is not None else None
     mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
-    try:
+    session: dict = {}
+
+    def show() -> LiveReport:
         with bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record)) as (bus, server), \
                 stop_on_signals() as stop:
+            session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             source = args.midi_in or (args.from_file or "the demo song") + " (played in)"
             print(f"live: {source} → {rig.name} on {where}, {mode}, {rig.control_hz:g} Hz; Ctrl-C stops",
                   file=sys.stderr)
             status = None if args.quiet else _status_printer()
             try:
-                report = run_live(bus, engine, inbox, PerformOptions(latency_compensation=not args.no_latency,
-                                                                     hold=args.hold),
-                                  stop=stop, duration_s=args.duration, status=status)
+                return run_live(bus, engine, inbox, PerformOptions(latency_compensation=not args.no_latency,
+                                                                   hold=args.hold),
+                                stop=stop, duration_s=args.duration, status=status)
             finally:
                 if status is not None:
                     print(file=sys.stderr)
+
+    try:
+        report, failure = attempt(show)
     finally:
         inbox.close()
+    if report is not None and failure is None and report.ended == "the MIDI input disappeared":
+        failure = MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
+    server = session.get("server")
     save_record(args.record, server)
-    result = {"rig": rig.name, "mode": mode, **report.as_dict()}
+    result = {"rig": rig.name, "mode": mode, "exit_code": getattr(failure, "exit_code", 0),
+              **(report.as_dict() if report is not None else {"ended": f"start-up failed: {failure}"})}
     if server is not None:
         result["sim_stalls"] = stall_summary(server)
-    print(_summary(report, result))
+    if report is not None:
+        print(_summary(report, result))
     write_report(args.report, result)
-    if report.ended == "the MIDI input disappeared":
-        raise MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
+    if failure is not None:
+        raise failure
     return 0
 
 

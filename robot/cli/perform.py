@@ -14,6 +14,7 @@ from planner.music.demo import demo_midi
 from robot.cli.common import add_song_command, song_from_args, style_from_args
 from robot.cli.session import (
     add_bus_options,
+    attempt,
     bus_session,
     check_sim_options,
     save_record,
@@ -27,6 +28,8 @@ from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
 from robot.retarget import retarget
 from robot.rig import load_rig
+
+NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +58,7 @@ def run_ports(args: argparse.Namespace) -> int:
 
 
 def run_perform(args: argparse.Namespace) -> int:
-    check_sim_options(args)
+    check_sim_options(args, inputs=(args.song, args.rig, args.style))
     rig = load_rig(args.rig)
     song = song_from_args(args)
     track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
@@ -72,28 +75,40 @@ def run_perform(args: argparse.Namespace) -> int:
 
             midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
-    # With --sim, the simulator's truth: for the report and --record.
-    with bus_session(rig, args.port, args.sim, args.faults, record=args.sim) as (bus, server), \
-            stop_on_signals() as stop:
-        where = server.path + " (simulated)" if server else bus.port.getPortName()
-        print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
-              f"{plan.duration_s:.1f} s", file=sys.stderr)
-        progress = None if args.quiet else _progress_printer(plan, song.grid)
-        try:
-            report = perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
-        finally:
-            if progress is not None:
-                print(file=sys.stderr)
-    result = {"source": song.source, "rig": rig.name, **report.as_dict(),
+    session: dict = {}
+
+    def show():
+        # With --sim, the simulator's truth: for the report and --record.
+        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim) as (bus, server), \
+                stop_on_signals() as stop:
+            session["server"] = server
+            where = server.path + " (simulated)" if server else bus.port.getPortName()
+            print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
+                  f"{plan.duration_s:.1f} s", file=sys.stderr)
+            progress = None if args.quiet else _progress_printer(plan, song.grid)
+            try:
+                return perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
+            finally:
+                if progress is not None:
+                    print(file=sys.stderr)
+
+    report, failure = attempt(show)
+    result = {"source": song.source, "rig": rig.name, "exit_code": getattr(failure, "exit_code", 0),
+              **(report.as_dict() if report is not None else {"ended": f"start-up failed: {failure}"}),
               "retarget": {"limited_samples": retarget_report.limited_samples,
                            "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
+    server = session.get("server")
     if server is not None and server.recording is not None:  # the simulator has stopped: its record is complete
         save_record(args.record, server)
-        result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
-                                                server.started_at)
-        result["simulated"]["stalls"] = stall_summary(server)
-    _print_report(result)
+        if report is not None:
+            result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
+                                                    server.started_at)
+        result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}
+    if report is not None:
+        _print_report(result)
     write_report(args.report, result)
+    if failure is not None:
+        raise failure
     return 0
 
 
@@ -104,7 +119,10 @@ def _print_report(result: dict) -> None:
           f"p99 {result['jitter_p99_ms']:.2f} ms, comm errors {result['comm_errors']}, "
           f"max temperature {max(result['max_temperature_c'].values(), default=0)} °C")
     sim = result.get("simulated")
-    if sim:
+    if sim and sim["stalls"]["max_ms"] >= NOTABLE_STALL_MS:
+        print(f"the simulator itself was starved of CPU {sim['stalls']['count']} times (longest "
+              f"{sim['stalls']['max_ms']:.0f} ms): a busy machine, not the servos; its truth is less exact there")
+    if sim and "fidelity_rms_deg" in sim:
         worst = max(sim["fidelity_rms_deg"].items(), key=lambda kv: kv[1])
         print(f"simulated truth: fidelity RMS worst {worst[1]:.2f}° ({worst[0]}), bus load {sim['bus_load']:.1%}")
         if "beats" in sim:

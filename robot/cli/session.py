@@ -7,13 +7,15 @@ import argparse
 import contextlib
 import json
 import signal
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from planner.errors import MidiDancerError
+from robot.cli.paths import check_output
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
-from robot.perform.performer import StopRequest
+from robot.perform.performer import PerformanceStopped, StopRequest
 from robot.rig import Rig
 from robot.sim import SimProcess, parse_faults, save_recording
 
@@ -32,13 +34,25 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
     parser.add_argument("--quiet", action="store_true", help=quiet_help)
 
 
-def check_sim_options(args: argparse.Namespace) -> None:
-    """--faults and --record need --sim; a --record file must be writable where it is asked for (found
-    out before the show, not after it)."""
+def check_sim_options(args: argparse.Namespace, inputs: tuple[str | None, ...] = ()) -> None:
+    """--faults and --record need --sim; the --record and --report files must be writable where they are
+    asked for, with their own extension, and not one of the `inputs` (found out before the show, not
+    after it)."""
     if (args.faults or args.record) and not args.sim:
         raise MidiDancerError("--faults and --record need --sim")
-    if args.record and not Path(args.record).resolve().parent.is_dir():
-        raise MidiDancerError(f"{args.record}: cannot write (no folder {Path(args.record).resolve().parent})")
+    check_output(args.record, (".npz",), inputs)
+    check_output(args.report, (".json",), inputs)
+
+
+def attempt(show: Callable[[], Any]) -> tuple[Any, MidiDancerError | None]:
+    """Run a show: (its report, None); after a safety stop (the report of the part performed, the
+    stop); after a failure before anything moved (None, the error)."""
+    try:
+        return show(), None
+    except PerformanceStopped as stopped:
+        return stopped.report, stopped
+    except MidiDancerError as error:
+        return None, error
 
 
 def write_report(path: str | None, result: dict) -> None:

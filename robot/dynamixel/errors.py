@@ -4,9 +4,14 @@ from __future__ import annotations
 
 from planner.errors import MidiDancerError
 
+EXIT_NOT_READY = 4  # the bus or the robot is not ready (nothing moved): docs/index.md, "Exit codes"
+
 
 class BusError(MidiDancerError):
-    """The bus or a servo failed in a way the user must know about."""
+    """The bus or a servo failed in a way the user must know about (exit code 4 when nothing moved; a
+    performance turns one into a safety stop, exit code 3)."""
+
+    exit_code = EXIT_NOT_READY
 
 
 class SafetyError(BusError):

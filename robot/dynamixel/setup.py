@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 from dynamixel_sdk import COMM_SUCCESS
 
+from planner.errors import MidiDancerError
 from robot.dynamixel.driver import TORQUE_ENABLE, BusError, open_port
 from robot.dynamixel.models import BY_NUMBER
 from robot.dynamixel.packets import CheckedPacketHandler
@@ -20,9 +21,9 @@ def setup_servo(port_name: str, new_id: int, new_baud: int | None = None, from_i
     """Change one servo's ID (and baud rate); returns a summary line. Refuses to give an ID that another
     servo already has (at the old or the new baud rate)."""
     if not 0 <= new_id <= 252:
-        raise BusError(f"ID {new_id} is outside 0–252")
+        raise MidiDancerError(f"--id: {new_id} is outside 0–252")
     if new_baud is not None and new_baud not in BAUD_INDEX:
-        raise BusError(f"baud {new_baud} is not one of {', '.join(map(str, BAUD_INDEX))}")
+        raise MidiDancerError(f"baud {new_baud} is not one of {', '.join(map(str, BAUD_INDEX))}")
     port, packets = open_port(port_name), CheckedPacketHandler()
     try:
         return _setup(port, packets, new_id, new_baud or from_baud, from_id, from_baud, confirm, say)
@@ -47,12 +48,13 @@ def _setup(port, packets, new_id, new_baud, from_id, from_baud, confirm, say) ->
         taken |= set(_ids_at(port, packets, new_baud))
     port.setBaudRate(from_baud)
     if new_id != from_id and new_id in taken:
-        raise BusError(f"ID {new_id} is already used by another servo on this bus: two servos must never share an ID")
-    packets.write1ByteTxRx(port, from_id, TORQUE_ENABLE, 0)  # EEPROM is writable only with torque off
+        raise MidiDancerError(f"ID {new_id} is already used by another servo on this bus: two servos must never "
+                              "share an ID")
     current_id = from_id
     if new_id != from_id:
         if not confirm(f"Change servo {from_id} ({name}) ID {from_id} → {new_id}? [y/N] "):
             return "nothing changed"
+        _torque_off(port, packets, from_id)
         result, error = packets.write1ByteTxRx(port, from_id, ID_ADDRESS, new_id)
         if result != COMM_SUCCESS or error:
             raise BusError(f"servo {from_id}: writing the ID failed ({packets.getTxRxResult(result)})")
@@ -61,6 +63,7 @@ def _setup(port, packets, new_id, new_baud, from_id, from_baud, confirm, say) ->
     if new_baud != from_baud:
         if not confirm(f"Change servo {current_id} ({name}) baud {from_baud} → {new_baud}? [y/N] "):
             return f"servo {current_id} ({name}) at {from_baud} baud (baud not changed)"
+        _torque_off(port, packets, current_id)
         result, _ = packets.write1ByteTxRx(port, current_id, BAUD_ADDRESS, BAUD_INDEX[new_baud])
         if result != COMM_SUCCESS:
             raise BusError(f"servo {current_id}: writing the baud rate failed ({packets.getTxRxResult(result)})")
@@ -69,3 +72,10 @@ def _setup(port, packets, new_id, new_baud, from_id, from_baud, confirm, say) ->
     if result != COMM_SUCCESS:
         raise BusError(f"servo {current_id} does not answer at {new_baud} baud after the change")
     return f"servo {current_id} ({name}) answers at {new_baud} baud"
+
+
+def _torque_off(port, packets, servo_id: int) -> None:
+    """EEPROM is writable only with torque off: turned off only once the user said yes to a write."""
+    result, _ = packets.write1ByteTxRx(port, servo_id, TORQUE_ENABLE, 0)
+    if result != COMM_SUCCESS:
+        raise BusError(f"servo {servo_id}: turning torque off failed ({packets.getTxRxResult(result)})")

@@ -22,9 +22,11 @@ def true_angles(rig: Rig, recording: dict, start_sim_s: float) -> tuple[np.ndarr
     return t, np.stack(columns, axis=1), names
 
 
-def fidelity_deg(trajectory: JointTrajectory, t: np.ndarray, angles: np.ndarray, names: list[str]) -> dict[str, float]:
-    """RMS of true angle − planned angle per joint (degrees), over the song."""
-    inside = (t >= trajectory.times_s[0]) & (t <= trajectory.times_s[-1])
+def fidelity_deg(trajectory: JointTrajectory, t: np.ndarray, angles: np.ndarray, names: list[str],
+                 until_s: float | None = None) -> dict[str, float]:
+    """RMS of true angle − planned angle per joint (degrees), over the song (or its first `until_s` s)."""
+    end = trajectory.times_s[-1] if until_s is None else until_s
+    inside = (t >= trajectory.times_s[0]) & (t <= end)
     out = {}
     for i, name in enumerate(names):
         planned = np.interp(t[inside], trajectory.times_s, trajectory.column(name))
@@ -72,11 +74,15 @@ def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.nd
     (`Recorder.arrays()`; `sim_started_at`: the monotonic clock at simulated time 0)."""
     t, angles, names = true_angles(rig, recording, report.performance_start - sim_started_at)
     seconds = max(report.duration_s + report.start_ramp_s, 1e-9)
-    fidelity = fidelity_deg(trajectory, t, angles, names)
-    out = {"fidelity_rms_deg": {k: round(v, 3) for k, v in fidelity.items()},
-           "bus_load": round(report.bytes_written * 10 / rig.baud / seconds, 4)}
+    performed_s = min(float(trajectory.times_s[-1]), report.duration_s)  # a stopped show: the part performed
+    out: dict = {"bus_load": round(report.bytes_written * 10 / rig.baud / seconds, 4)}
+    if performed_s <= 0:  # stopped before the show began: nothing to compare
+        return out
+    fidelity = fidelity_deg(trajectory, t, angles, names, performed_s)
+    out["fidelity_rms_deg"] = {k: round(v, 3) for k, v in fidelity.items()}
     if "right" in rig.arms:
-        inside = (t >= 0) & (t <= trajectory.times_s[-1])
+        inside = (t >= 0) & (t <= performed_s)
         motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
-        out["beats"] = {k: round(v, 4) for k, v in beat_alignment(beat_times_s, motion).items()}
+        beats = beat_times_s[beat_times_s <= performed_s]
+        out["beats"] = {k: round(v, 4) for k, v in beat_alignment(beats, motion).items()}
     return out

@@ -162,27 +162,29 @@ def perform(
         watchdog = min(127, int(np.ceil(MAX_PIECE_S / 0.020)) + 10)
     bus.arm_watchdog(watchdog)
     clock = DeadlineClock(now() + 0.05, now)
-    with stopping_safely(bus, music, report, watchdog):
-        ramp_in = ramp_frames(rig, present, frames[0])
-        report.start_ramp_s = len(ramp_in) * dt
-        reached = run_ramp(bus, ramp_in, dt, clock, stop)
-        last = ramp_in[max(reached - 1, 0)]
-        offset = report.start_ramp_s
-        report.performance_start = clock.start + offset
-        if reached == len(ramp_in):
-            last = _stream(bus, trajectory, frames, key_times_s, options, stop, music, progress, clock, report,
-                           offset - latency)
-        else:
-            report.ended = "stopped (Ctrl-C / SIGTERM) during the start ramp"
+    try:
+        with stopping_safely(bus, music, report, watchdog):
+            ramp_in = ramp_frames(rig, present, frames[0])
+            report.start_ramp_s = len(ramp_in) * dt
+            reached = run_ramp(bus, ramp_in, dt, clock, stop)
+            last = ramp_in[max(reached - 1, 0)]
+            offset = report.start_ramp_s
+            report.performance_start = clock.start + offset
+            if reached == len(ramp_in):
+                last = _stream(bus, trajectory, frames, key_times_s, options, stop, music, progress, clock, report,
+                               offset - latency)
+            else:
+                report.ended = "stopped (Ctrl-C / SIGTERM) during the start ramp"
+            position = bus.present_ticks() if options.streaming == "profiled" else np.asarray(last)
+            if options.streaming == "profiled":
+                bus.configure(profiled=False)
+                bus.write_goals(position)
+                bus.torque(True)
+            stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
+            if music is not None:  # after the ramp: the song's last messages are out by then
+                music.stop()
+    finally:
         record_timing(report, clock)
-        position = bus.present_ticks() if options.streaming == "profiled" else np.asarray(last)
-        if options.streaming == "profiled":
-            bus.configure(profiled=False)
-            bus.write_goals(position)
-            bus.torque(True)
-        stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
-        if music is not None:  # after the ramp: the song's last messages are out by then
-            music.stop()
     report.bytes_written = bus.bytes_written
     return report
 

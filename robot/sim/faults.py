@@ -4,7 +4,8 @@ A plan comes from a TOML file or a one-line spec (`midi-dancer sim --faults ...`
     drop=0.01,corrupt=0.005,late=0.01,seed=3,silent=2@5.0,overheat=3@10,overload=1@4.5,sag=4@2.0:6.0
 (probabilities per reply — `late`: the reply is held back and goes out only when the next instruction
 arrives, as from a starved machine or a slow adapter; `silent=ID@T`: servo ID stops answering at T s;
-`overheat` / `overload`: that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by VOLTS at T s.)
+`overheat` / `overload`: that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by
+VOLTS at T s; `unplug=T`: the link is cut at T s, as when the adapter is pulled out — the pty closes.)
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class FaultPlan:
     overheat: dict[int, float] = field(default_factory=dict)
     overload: dict[int, float] = field(default_factory=dict)
     sag: dict[int, tuple[float, float]] = field(default_factory=dict)
+    unplug: float | None = None  # s: the link is cut (the served pty closes)
     _done: set = field(default_factory=set, repr=False)
 
     def is_silent(self, servo_id: int, now_s: float) -> bool:
@@ -95,6 +97,8 @@ def parse_faults(spec: str | None) -> FaultPlan:
                 setattr(plan, key, probability)
             elif key == "seed":
                 plan.seed = int(value)
+            elif key == "unplug":
+                plan.unplug = float(value)
             elif key in ("silent", "overheat", "overload"):
                 servo_id, _, at = value.partition("@")
                 getattr(plan, key)[int(servo_id)] = float(at)
@@ -103,7 +107,8 @@ def parse_faults(spec: str | None) -> FaultPlan:
                 at, _, volts = rest.partition(":")
                 plan.sag[int(servo_id)] = (float(at), float(volts))
             else:
-                raise ValueError(f"unknown fault {key!r} (drop, corrupt, late, seed, silent, overheat, overload, sag)")
+                raise ValueError(f"unknown fault {key!r} (drop, corrupt, late, seed, silent, overheat, overload, "
+                                 "sag, unplug)")
         except ValueError as exc:
             raise FaultError(f"fault {part!r}: {exc}") from None
     return plan

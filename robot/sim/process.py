@@ -28,7 +28,9 @@ STOP_TIMEOUT_S = 30.0  # a long song's record is large
 
 
 class SimulatorError(MidiDancerError):
-    """The simulator's process did not start or did not answer."""
+    """The simulator's process did not start or did not answer: the simulated bus is not ready (exit 4)."""
+
+    exit_code = 4
 
 
 class SimProcess:

@@ -171,9 +171,15 @@ class PtyServer:
 
     def _run(self) -> None:
         awake = self.now()  # the last moment the pty was seen empty
+        unplug = self.sim.faults.unplug
         while not self._stop.is_set():
             ready, _, _ = select.select([self.master], [], [], 0.001)
             now = self.now()
+            if unplug is not None and now >= unplug:  # fault `unplug`: the adapter is pulled out
+                master, self.master = self.master, -1  # stop() must not close a reused descriptor
+                with contextlib.suppress(OSError):
+                    os.close(master)
+                break
             if not ready:
                 self.sim.advance(now)
                 awake = now
