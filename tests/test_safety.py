@@ -258,3 +258,50 @@ def test_a_bad_report_path_is_refused_before_the_show(tmp_path, capsys, output, 
     assert main(["perform", str(song), "--sim", "--rig", "arm-torso-4", "--no-music", "--report", output]) == 2
     assert message in capsys.readouterr().err and time.monotonic() - started < 10  # no show was played
     assert song.read_bytes() == before
+
+
+# 8. No command overwrites its input; outputs go exactly where asked ------------------------------------
+@pytest.fixture
+def song_file(tmp_path):
+    from tests.test_perform import short_midi
+
+    song = tmp_path / "song.mid"
+    short_midi().save(song)
+    return song
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["retarget", "SONG", "--rig", "arm-torso-4", "-o", "SONG"], "is an input of this command"),
+    (["animate", "SONG", "-o", "SONG"], "is an input of this command"),
+    (["animate", "SONG", "--preview", "SONG"], "is an input of this command"),
+    (["plot", "SONG", "-o", "NAME"], "the output must end in .png or .svg or .pdf"),
+    (["retarget", "SONG", "--rig", "arm-torso-4", "-o", "NAME.mid"], "the output must end in .csv or .npz"),
+    (["animate", "SONG", "-o", "NAME.txt"], "the output must end in .bvh"),
+    (["demo-song", "-o", "NAME"], "the output must end in .mid or .midi"),
+    (["perform", "SONG", "--sim", "--record", "NAME"], "the output must end in .npz"),
+    (["sim", "--record", "NAME"], "the output must end in .npz"),
+])
+def test_outputs_never_destroy_an_input_and_keep_the_name_given(tmp_path, song_file, capsys, argv, message):
+    from robot.cli import main
+
+    before = song_file.read_bytes()
+    argv = [str(song_file) if a == "SONG" else str(tmp_path / a) if a.startswith("NAME") else a for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert song_file.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["song.mid"]  # nothing else was written
+
+
+def test_sim_keeps_its_record_on_sigterm(tmp_path):
+    import signal
+    import subprocess
+
+    record = tmp_path / "sim.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--record", str(record)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().startswith("simulating") and proc.stdout.readline().startswith("port: ")
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "recorded" in out and record.is_file()

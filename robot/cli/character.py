@@ -9,6 +9,7 @@ from planner.character import animate, to_bvh
 from planner.errors import MidiDancerError
 from robot.cli.common import add_song_command
 from robot.cli.motion import plan_from_args
+from robot.cli.paths import checked_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +26,8 @@ def run_animate(args: argparse.Namespace) -> int:
         raise MidiDancerError("animate: give -o OUT.bvh and/or --preview OUT.gif")
     if not 1 <= args.fps <= 240:
         raise MidiDancerError(f"--fps: {args.fps:g} is outside 1…240")
+    checked_output(args, args.output, (".bvh",))
+    checked_output(args, args.preview, (".gif", ".mp4"))
     source, plan = plan_from_args(args)
     animation = animate(plan, fps=args.fps)
     if args.output:

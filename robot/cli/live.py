@@ -96,7 +96,7 @@ def _inbox(args: argparse.Namespace) -> Inbox:
 
 
 def run_live_command(args: argparse.Namespace) -> int:
-    check_sim_options(args, inputs=(args.from_file, args.rig, args.style))
+    check_sim_options(args)
     rig = load_rig(args.rig)
     options = _options(args)
     engine = LiveEngine(rig, style_from_args(args), options, _split(args))

@@ -12,6 +12,7 @@ from planner.music import extract_melody, pick_tracks
 from planner.style import Style
 from robot.cli.common import add_song_command, song_from_args, style_from_args
 from robot.cli.output import format_table, print_json
+from robot.cli.paths import checked_output
 
 SUMMARY_HZ = 100.0  # sampling rate of the plan summary's ranges and speeds
 
@@ -70,9 +71,13 @@ def run_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+PICTURE_SUFFIXES = (".png", ".svg", ".pdf")
+
+
 def run_plot(args: argparse.Namespace) -> int:
     from robot.plots import plot_plan
 
+    checked_output(args, args.output, PICTURE_SUFFIXES)
     source, plan = plan_from_args(args)
     out = plot_plan(plan, args.output, args.segments, title=f"{source} — style {args.style}")
     print(f"wrote {out}")

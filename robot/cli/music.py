@@ -12,6 +12,7 @@ from planner.music.melody import extract_melody
 from planner.music.pitch import note_name
 from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
+from robot.cli.paths import checked_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -154,7 +155,7 @@ def run_melody(args: argparse.Namespace) -> int:
 def run_demo_song(args: argparse.Namespace) -> int:
     from planner.music.demo import demo_midi
 
-    out = Path(args.output)
+    out = Path(checked_output(args, args.output, (".mid", ".midi")))
     try:
         demo_midi().save(out)
     except OSError as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 from pathlib import Path
 
@@ -30,3 +31,17 @@ def _same_file(a: Path, b: Path) -> bool:
     if a.exists() and b.exists():
         return os.path.samefile(a, b)
     return a.resolve() == b.resolve()
+
+
+INPUT_OPTIONS = ("song", "rig", "style", "from_file", "faults")  # the arguments that name files a command reads
+
+
+def command_inputs(args: argparse.Namespace) -> tuple[str | None, ...]:
+    """The files a command reads, by its arguments (those it has)."""
+    return tuple(value for name in INPUT_OPTIONS if isinstance(value := getattr(args, name, None), str))
+
+
+def checked_output(args: argparse.Namespace, path: str | None, suffixes: tuple[str, ...]) -> str | None:
+    """`path` after `check_output` against the command's own inputs."""
+    check_output(path, suffixes, command_inputs(args))
+    return path

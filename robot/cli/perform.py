@@ -58,7 +58,7 @@ def run_ports(args: argparse.Namespace) -> int:
 
 
 def run_perform(args: argparse.Namespace) -> int:
-    check_sim_options(args, inputs=(args.song, args.rig, args.style))
+    check_sim_options(args)
     rig = load_rig(args.rig)
     song = song_from_args(args)
     track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)

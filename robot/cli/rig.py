@@ -7,6 +7,7 @@ import argparse
 from robot.cli.common import add_song_command
 from robot.cli.motion import plan_from_args
 from robot.cli.output import format_table, print_json
+from robot.cli.paths import checked_output
 from robot.retarget import RetargetReport, retarget
 from robot.rig import load_rig
 
@@ -37,6 +38,7 @@ def format_report(report: RetargetReport) -> str:
 
 
 def run_retarget(args: argparse.Namespace) -> int:
+    checked_output(args, args.output, (".csv", ".npz"))
     rig = load_rig(args.rig)
     source, plan = plan_from_args(args)
     trajectory, report = retarget(plan, rig)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from planner.errors import MidiDancerError
-from robot.cli.paths import check_output
+from robot.cli.paths import checked_output
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
 from robot.perform.performer import PerformanceStopped, StopRequest
@@ -34,14 +34,14 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
     parser.add_argument("--quiet", action="store_true", help=quiet_help)
 
 
-def check_sim_options(args: argparse.Namespace, inputs: tuple[str | None, ...] = ()) -> None:
+def check_sim_options(args: argparse.Namespace) -> None:
     """--faults and --record need --sim; the --record and --report files must be writable where they are
-    asked for, with their own extension, and not one of the `inputs` (found out before the show, not
-    after it)."""
+    asked for, with their own extension, and not one of the command's inputs (found out before the show,
+    not after it)."""
     if (args.faults or args.record) and not args.sim:
         raise MidiDancerError("--faults and --record need --sim")
-    check_output(args.record, (".npz",), inputs)
-    check_output(args.report, (".json",), inputs)
+    checked_output(args, args.record, (".npz",))
+    checked_output(args, args.report, (".json",))
 
 
 def attempt(show: Callable[[], Any]) -> tuple[Any, MidiDancerError | None]:

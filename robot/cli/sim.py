@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
+from robot.cli.paths import checked_output
 from robot.cli.rig import add_rig_option
+from robot.cli.session import stop_on_signals
 from robot.rig import load_rig
 from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
 
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_sim(args: argparse.Namespace) -> int:
+    checked_output(args, args.record, (".npz",))
     rig = load_rig(args.rig)
     recorder = Recorder() if args.record else None
     sim = simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder, wire_time=not args.no_wire_time)
@@ -33,11 +35,8 @@ def run_sim(args: argparse.Namespace) -> int:
     print(f"port: {server.path}", flush=True)
     print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
     try:
-        end = None if args.duration is None else time.monotonic() + args.duration
-        while end is None or time.monotonic() < end:
-            time.sleep(0.05)
-    except KeyboardInterrupt:
-        pass
+        with stop_on_signals() as stop:  # Ctrl-C or SIGTERM: stop serving, keep the record
+            stop.wait(args.duration)
     finally:
         server.stop()
         if recorder is not None:
