@@ -305,3 +305,50 @@ def test_sim_keeps_its_record_on_sigterm(tmp_path):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert "recorded" in out and record.is_file()
+
+
+# 6. check and scan read through the checked handler, with retries --------------------------------------
+def test_check_reads_right_when_every_reply_comes_late():
+    # Every reply is held back until the next instruction: the SDK's readTxRx took the previous read's
+    # reply (an IndexError in read4ByteTxRx, or "at tick 0, outside its limits" → a false NOT READY).
+    from robot.dynamixel.check import check_rig
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.sim import PtyServer, parse_faults, simulated_rig
+
+    findings = {}
+    for faults in ("", "late=1.0"):
+        server = PtyServer(simulated_rig(RIG, faults=parse_faults(faults))).start()
+        bus = DynamixelBus.open(RIG, port_name=server.path)
+        try:
+            findings[faults] = [(f.level, f.subject, f.text) for f in check_rig(bus)]
+        finally:
+            bus.close()
+            server.stop()
+    assert findings["late=1.0"] == findings[""]
+    assert not any(level == "fail" for level, *_ in findings[""])
+
+
+def test_an_unreadable_value_is_a_failing_line_never_none(monkeypatch, capsys):
+    from robot.cli import main
+    from robot.dynamixel.check import EEPROM_BLOCK
+    from robot.dynamixel.driver import DynamixelBus
+
+    real = DynamixelBus.read_block
+
+    def read_block(self, joint, address, length):
+        return None if joint.servo_id == 2 and address == EEPROM_BLOCK[0] else real(self, joint, address, length)
+
+    monkeypatch.setattr(DynamixelBus, "read_block", read_block)
+    assert main(["check", "--sim", "--rig", "arm-torso-4"]) == 4
+    out = capsys.readouterr().out
+    assert "None" not in out and "FAIL     servo 2 (r_shoulder_roll): cannot read temperature limit, max voltage" in out
+    assert "verdict: NOT READY" in out
+
+
+def test_check_json(capsys):
+    from robot.cli import main
+
+    assert main(["check", "--sim", "--rig", "arm-torso-4", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["verdict"] == "READY" and data["servos"] == 4 and data["failing"] == 0
+    assert {f["level"] for f in data["findings"]} <= {"ok", "warning"}

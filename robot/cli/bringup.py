@@ -75,6 +75,7 @@ def rig_bus(rig, args: argparse.Namespace):
 def register_check(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
     _add_rig_bus_options(parser)
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.set_defaults(handler=run_check)
 
 
@@ -85,12 +86,17 @@ def run_check(args: argparse.Namespace) -> int:
     rig = load_rig(args.rig)
     with rig_bus(rig, args) as bus:
         findings = check_rig(bus)
-    for f in findings:
-        print(f"{f.level.upper():8s} {f.subject}: {f.text}")
     fails = sum(f.level == "fail" for f in findings)
     warnings = sum(f.level == "warning" for f in findings)
     verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
-    print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
+    if args.json:
+        print_json({"rig": rig.name, "source": rig.source, "verdict": "NOT READY" if fails else "READY",
+                    "failing": fails, "warnings": warnings, "servos": len(rig.joints),
+                    "findings": [f.as_dict() for f in findings]})
+    else:
+        for f in findings:
+            print(f"{f.level.upper():8s} {f.subject}: {f.text}")
+        print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
     return EXIT_NOT_READY if fails else 0
 
 

@@ -19,6 +19,35 @@ from robot.dynamixel.models import BY_NUMBER
 
 PRESENT_VOLTAGE, TEMPERATURE_LIMIT, MAX_VOLTAGE, MIN_VOLTAGE = 144, 31, 32, 34
 WARM_MARGIN_C = 10  # a servo within this of its temperature limit is a warning
+ITEMS = {"temperature_limit": (TEMPERATURE_LIMIT, 1), "max_voltage": (MAX_VOLTAGE, 2), "min_voltage": (MIN_VOLTAGE, 2),
+         "max_position": (MAX_POSITION, 4), "min_position": (MIN_POSITION, 4),
+         "hardware_error": (HARDWARE_ERROR, 1), "position": (PRESENT_POSITION, 4), "voltage": (PRESENT_VOLTAGE, 2),
+         "temperature": (PRESENT_TEMPERATURE, 1)}  # what check reads of each servo: address, size
+# ... read as two blocks of different lengths (EEPROM 31–55, RAM 70–146): a late reply to one can never be
+# taken for the other, as one item's could for another item of the same size.
+EEPROM_BLOCK = (TEMPERATURE_LIMIT, MIN_POSITION + 4 - TEMPERATURE_LIMIT)
+RAM_BLOCK = (HARDWARE_ERROR, PRESENT_TEMPERATURE + 1 - HARDWARE_ERROR)
+BLOCKS = (EEPROM_BLOCK, RAM_BLOCK)
+
+
+def read_items_of(bus: DynamixelBus, joint) -> tuple[dict[str, int], list[str]]:
+    """Every ITEMS value of one joint's servo, and the names of the items that could not be read."""
+    values: dict[str, int] = {}
+    unreadable: list[str] = []
+    for start, length in BLOCKS:
+        block = bus.read_block(joint, start, length)
+        inside = [name for name, (address, _) in ITEMS.items() if start <= address < start + length]
+        if block is None:
+            unreadable += [name.replace("_", " ") for name in inside]
+        else:
+            values.update(decode_block(block, start, inside))
+    return values, unreadable
+
+
+def decode_block(block: bytes, start: int, names: list[str]) -> dict[str, int]:
+    """The named ITEMS out of a block of the control table read from address `start`."""
+    return {name: int.from_bytes(block[ITEMS[name][0] - start : ITEMS[name][0] - start + ITEMS[name][1]], "little",
+                                 signed=name == "position") for name in names}
 
 
 @dataclass(frozen=True)
@@ -26,6 +55,9 @@ class Finding:
     level: str  # "ok", "warning" or "fail"
     subject: str
     text: str
+
+    def as_dict(self) -> dict:
+        return {"level": self.level, "subject": self.subject, "text": self.text}
 
 
 def check_rig(bus: DynamixelBus) -> list[Finding]:
@@ -45,31 +77,30 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
             out.append(Finding("fail", subject, f"is a {found}, the rig says {joint.model.name}"))
             continue
 
-        def read(address: int, size: int, joint=joint) -> int | None:
-            reader = {1: bus.packets.read1ByteTxRx, 2: bus.packets.read2ByteTxRx, 4: bus.packets.read4ByteTxRx}[size]
-            value, res, _ = reader(bus.port, joint.servo_id, address)
-            return value if res == COMM_SUCCESS else None
-
-        errors = read(HARDWARE_ERROR, 1)
+        values, unreadable = read_items_of(bus, joint)
+        if unreadable:
+            out.append(Finding("fail", subject, f"cannot read {', '.join(unreadable)} (no valid reply in "
+                                                f"{bus.tries} tries)"))
+            continue
+        errors, position = values["hardware_error"], values["position"]
         if errors:
             out.append(Finding("fail", subject, f"hardware error: {describe_hardware_error(errors)} (reboot it)"))
         low, high = joint.tick_limits()
-        limits = (read(MIN_POSITION, 4), read(MAX_POSITION, 4))
+        limits = (values["min_position"], values["max_position"])
         if limits != (low, high):
             out.append(Finding("warning", subject, f"position limits in the servo are {limits[0]}–{limits[1]}, "
                                                    f"the rig's {low}–{high} (perform writes them)"))
-        position = read(PRESENT_POSITION, 4)
-        if position is not None and not low <= position <= high:
+        if not low <= position <= high:
             out.append(Finding("fail", subject, f"is at tick {position}, outside its limits {low}–{high}: "
                                                 "move it inside by hand"))
-        temperature, limit = read(PRESENT_TEMPERATURE, 1), read(TEMPERATURE_LIMIT, 1)
-        if temperature is not None and limit is not None and temperature >= limit - WARM_MARGIN_C:
+        temperature, limit = values["temperature"], values["temperature_limit"]
+        if temperature >= limit - WARM_MARGIN_C:
             out.append(Finding("warning", subject, f"is warm: {temperature} °C (limit {limit} °C)"))
-        voltage, v_max, v_min = read(PRESENT_VOLTAGE, 2), read(MAX_VOLTAGE, 2), read(MIN_VOLTAGE, 2)
-        if None not in (voltage, v_max, v_min) and not v_min <= voltage <= v_max:
+        voltage, v_max, v_min = values["voltage"], values["max_voltage"], values["min_voltage"]
+        if not v_min <= voltage <= v_max:
             out.append(Finding("fail", subject, f"supply {voltage / 10:.1f} V is outside {v_min / 10:.1f}–"
                                                 f"{v_max / 10:.1f} V"))
         if not any(f.subject == subject for f in out):
             out.append(Finding("ok", subject, f"{joint.model.name}, tick {position}, {temperature} °C, "
-                                              f"{(voltage or 0) / 10:.1f} V"))
+                                              f"{voltage / 10:.1f} V"))
     return out

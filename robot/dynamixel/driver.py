@@ -16,7 +16,7 @@ from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHan
 
 from robot.dynamixel.errors import BusError, SafetyError
 from robot.dynamixel.models import BY_NUMBER, VELOCITY_UNIT_RPM
-from robot.dynamixel.packets import CheckedPacketHandler
+from robot.dynamixel.packets import CheckedPacketHandler, read_bytes
 from robot.dynamixel.port import BlockingPort
 from robot.rig import Joint, Rig
 from robot.sim import protocol as wire
@@ -101,6 +101,10 @@ class DynamixelBus:
             if answer[-2] == COMM_SUCCESS:
                 break
         return answer
+
+    def read_block(self, joint: Joint, address: int, length: int) -> bytes | None:
+        """`length` bytes from `address` of one joint's servo (checked reply, `tries` attempts), or None."""
+        return read_bytes(self.packets, self.port, joint.servo_id, address, length, self.tries)
 
     def arm_watchdog(self, units_20ms: int) -> None:
         """Bus Watchdog on every servo (0 disarms): it stops a servo that hears nothing for that long."""

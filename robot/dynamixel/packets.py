@@ -7,6 +7,10 @@ was read as Hardware Error Status (garbage bits: a false emergency stop) and the
 status packet carries no address, but it does carry its length: a read of N bytes must get LENGTH =
 N + 4 (instruction, error, data, CRC). Any other packet is skipped, and the read goes on waiting for
 its own reply within the same timeout.
+
+Single reads (`readTxRx`, and so `read1ByteTxRx` …: check, scan, setup, calibrate, latency) go the same
+way: the SDK's version takes any status packet from that ID, and sliced a short one as a longer item
+(an IndexError in `read4ByteTxRx`, or a false "at tick 0"). `read_bytes` adds retries.
 """
 
 from __future__ import annotations
@@ -35,3 +39,22 @@ class CheckedPacketHandler(Protocol2PacketHandler):
             size = DXL_MAKEWORD(rxpacket[PKT_LENGTH_L], rxpacket[PKT_LENGTH_H]) - STATUS_OVERHEAD
             if rxpacket[PKT_ID] == dxl_id and size == length:
                 return list(rxpacket[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + length]), result, rxpacket[PKT_ERROR]
+
+    def readTxRx(self, port, dxl_id: int, address: int, length: int) -> tuple[list[int], int, int]:  # noqa: N802
+        result = self.readTx(port, dxl_id, address, length)
+        if result != COMM_SUCCESS:
+            return [], result, 0
+        return self.readRx(port, dxl_id, length)
+
+
+def read_bytes(packets: Protocol2PacketHandler, port, servo_id: int, address: int, length: int,
+               tries: int = 3) -> bytes | None:
+    """`length` bytes of one servo's control table from `address`, asked up to `tries` times; None when no
+    valid reply came. (A late reply is told from the right one only by its length: a caller reading
+    several items reads them as blocks of different lengths — see check.py.)"""
+    for _ in range(tries):
+        data, result, _ = packets.readTxRx(port, servo_id, address, length)
+        if result == COMM_SUCCESS and len(data) == length:
+            return bytes(data)
+    return None
+

@@ -6,16 +6,14 @@ from dataclasses import asdict, dataclass
 
 from dynamixel_sdk import COMM_SUCCESS
 
+from robot.dynamixel.check import RAM_BLOCK, decode_block
 from robot.dynamixel.driver import (
-    HARDWARE_ERROR,
-    PRESENT_POSITION,
-    PRESENT_TEMPERATURE,
     BusError,
     describe_hardware_error,
     open_port,
 )
 from robot.dynamixel.models import BY_NUMBER
-from robot.dynamixel.packets import CheckedPacketHandler
+from robot.dynamixel.packets import CheckedPacketHandler, read_bytes
 
 PRESENT_VOLTAGE = 144
 ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
@@ -56,16 +54,14 @@ def scan(port_name: str, bauds: tuple[int, ...] = ALL_BAUDS) -> list[FoundServo]
 
 
 def _state(port, packets, servo_id: int, model_number: int, firmware: int, baud: int) -> FoundServo:
-    def read(address: int, size: int):
-        reader = {1: packets.read1ByteTxRx, 2: packets.read2ByteTxRx, 4: packets.read4ByteTxRx}[size]
-        value, result, _ = reader(port, servo_id, address)
-        return value if result == COMM_SUCCESS else None
-
-    position = read(PRESENT_POSITION, 4)
-    if position is not None and position >= 2**31:
-        position -= 2**32
-    voltage = read(PRESENT_VOLTAGE, 2)
-    errors = read(HARDWARE_ERROR, 1)
+    """What a found servo reports, from one read of its RAM block (checked, retried)."""
+    start, length = RAM_BLOCK
+    block = read_bytes(packets, port, servo_id, start, length)
+    names = ["position", "voltage", "hardware_error", "temperature"]
+    values: dict = decode_block(block, start, names) if block is not None else dict.fromkeys(names)
+    errors = values["hardware_error"]
     model = BY_NUMBER[model_number].name if model_number in BY_NUMBER else f"model {model_number}"
-    return FoundServo(servo_id, model, firmware, baud, position, None if voltage is None else voltage / 10,
-                      read(PRESENT_TEMPERATURE, 1), describe_hardware_error(errors) if errors else "")
+    state = describe_hardware_error(errors) if errors else ("" if errors == 0 else "unreadable")
+    voltage = values["voltage"]
+    return FoundServo(servo_id, model, firmware, baud, values["position"], None if voltage is None else voltage / 10,
+                      values["temperature"], state)
