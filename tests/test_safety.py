@@ -352,3 +352,80 @@ def test_check_json(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["verdict"] == "READY" and data["servos"] == 4 and data["failing"] == 0
     assert {f["level"] for f in data["findings"]} <= {"ok", "warning"}
+
+
+# 7. calibrate writes the right joint, keeps the file, never a default rig --------------------------------
+def arm_torso_text() -> str:
+    from robot.rig import CALIBRATION_DIR
+
+    return (CALIBRATION_DIR / "arm-torso-4.toml").read_text()
+
+
+ELBOW = '[[joints]]\nname = "r_elbow"\n'
+
+
+@pytest.mark.parametrize("layout", ["header comment", "indented", "literal string", "name comment", "crlf"])
+def test_calibration_is_written_into_the_named_joint_whatever_the_layout(tmp_path, layout):
+    # Before: the writer split the file on lines that are exactly `[[joints]]`: with a comment on that
+    # line, calibrating r_elbow wrote into r_shoulder_pitch; the other layouts gave up after the hand steps.
+    from robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from robot.rig import load_rig
+
+    text = arm_torso_text()
+    assert ELBOW in text
+    if layout == "header comment":
+        text = text.replace("[[joints]]\n", "[[joints]]  # a joint\n")
+    elif layout == "indented":
+        text = text.replace(ELBOW, '[[joints]]\n    name = "r_elbow"\n').replace("\nzero_tick", "\n    zero_tick")
+    elif layout == "literal string":
+        text = text.replace('name = "r_elbow"', "name = 'r_elbow'")
+    elif layout == "name comment":
+        text = text.replace('name = "r_elbow"', 'name = "r_elbow"   # the right elbow')
+    path = tmp_path / "mine.toml"
+    path.write_bytes((text.replace("\n", "\r\n") if layout == "crlf" else text).encode())
+    before = load_rig(path)
+    write_calibration(path, JointCalibration("r_elbow", 2100, -1, 5.0, 120.0))
+    after = load_rig(path)
+    for old, new in zip(before.joints, after.joints, strict=True):
+        if new.name == "r_elbow":
+            assert (new.zero_tick, new.direction, new.min_deg, new.max_deg) == (2100, -1, 5.0, 120.0)
+        else:
+            assert new == old  # no other joint touched
+    written = path.read_bytes().decode()
+    assert written.count("\r\n") == (written.count("\n") if layout == "crlf" else 0)  # line endings kept
+    assert "# Rig file reference: docs/rig-file.md" in written
+    assert path.with_name("mine.toml.bak").read_bytes() == (text.replace("\n", "\r\n") if layout == "crlf"
+                                                            else text).encode()
+
+
+def test_a_calibration_that_would_not_load_is_refused_and_the_file_unchanged(tmp_path):
+    from robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from robot.rig import RigError
+
+    path = tmp_path / "mine.toml"
+    path.write_text(arm_torso_text())
+    before = path.read_bytes()
+    with pytest.raises(RigError, match=r"joints\[2\] \('r_elbow'\)\.max_deg: 300 deg is tick"):
+        write_calibration(path, JointCalibration("r_elbow", 2048, 1, 0.0, 300.0))
+    assert path.read_bytes() == before and not path.with_name("mine.toml.bak").exists()
+
+
+def test_write_latency_writes_what_it_says(tmp_path):
+    from robot.dynamixel.latency import write_latency
+    from robot.rig import load_rig
+
+    path = tmp_path / "mine.toml"
+    path.write_text(arm_torso_text().replace("latency_ms = 0.0", "latency_ms = 1_0.0"))
+    write_latency(path, 7.26)
+    assert load_rig(path).latency_ms == 7.3 and "latency_ms = 7.3" in path.read_text()
+
+
+@pytest.mark.parametrize("argv", [["calibrate", "--sim", "--latency"], ["calibrate", "--sim"]])
+def test_calibrate_never_writes_a_default_rig(argv, capsys):
+    from robot.cli import main
+    from robot.rig import CALIBRATION_DIR
+
+    shipped = {p: p.read_bytes() for p in CALIBRATION_DIR.glob("*.toml")}
+    assert main([*argv, "--rig", "arm-torso-4"]) == 2
+    assert "is a default rig: copy it to your own file first" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in CALIBRATION_DIR.glob("*.toml")} == shipped

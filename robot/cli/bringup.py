@@ -110,9 +110,11 @@ def register_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     from robot.rig import load_rig, resolve_rig_path
+    from robot.rig_file import refuse_default_rig
 
     rig = load_rig(args.rig)
     path = resolve_rig_path(args.rig)
+    refuse_default_rig(path)  # before any hand step: a default rig is never written
     with rig_bus(rig, args) as bus:
         if args.latency:
             _calibrate_latency(bus, path)
@@ -136,10 +138,7 @@ def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:
     import threading
 
     from robot.dynamixel.calibrate import calibrate_joint, write_calibration
-    from robot.rig import CALIBRATION_DIR
 
-    if path.resolve().parent == CALIBRATION_DIR.resolve():
-        raise MidiDancerError(f"{path} is a default rig: copy it to your own file and calibrate that")
     joints = [j for j in rig.joints if only is None or j.name == only]
     if not joints:
         raise MidiDancerError(f"no joint named {only!r} in {path}")

@@ -1,5 +1,5 @@
 """Hand-guided calibration: with torque off the user moves each joint; zero, direction and limits are
-read from the servo and written back into the rig file (keeping the rest of it and its comments).
+read from the servo and written back into the rig file (robot.rig_file: the rest of it and its comments kept).
 
 For each joint: (1) hold it at its zero pose → zero_tick; (2) move it a little in the positive
 direction of its role (docs/rig-file.md) → direction; (3) to the end of its safe range on one side,
@@ -8,14 +8,14 @@ direction of its role (docs/rig-file.md) → direction; (3) to the end of its sa
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from robot.dynamixel.driver import PRESENT_POSITION, BusError, DynamixelBus
 from robot.dynamixel.models import TICKS_PER_REV
-from robot.rig import Joint
+from robot.rig import Joint, Rig
+from robot.rig_file import edit_rig_file, set_joint_values
 
 MIN_DIRECTION_TICKS = 20  # the "a little in the positive direction" move must be at least this
 
@@ -66,18 +66,9 @@ def _inward(value: float, up: bool) -> float:
     return (int(half) + (1 if up and half > int(half) else 0) - (1 if not up and half < int(half) else 0)) / 2
 
 
-def write_calibration(path: Path, calibration: JointCalibration) -> None:
-    """Update the joint's table in the rig file in place (other lines and comments untouched)."""
-    text = path.read_text(encoding="utf-8")
-    blocks = re.split(r"(?m)^(?=\[\[joints\]\]\s*$)", text)
-    for k, block in enumerate(blocks):
-        if re.search(rf'(?m)^name\s*=\s*"{re.escape(calibration.name)}"\s*$', block):
-            for key, value in (("zero_tick", str(calibration.zero_tick)), ("direction", str(calibration.direction)),
-                               ("min_deg", f"{calibration.min_deg:.1f}"), ("max_deg", f"{calibration.max_deg:.1f}")):
-                block, n = re.subn(rf"(?m)^{key}\s*=\s*[^#\n]*?(\s*(#.*)?)$", rf"{key} = {value}\1", block, count=1)
-                if n == 0:
-                    block = block.rstrip("\n") + f"\n{key} = {value}\n"
-            blocks[k] = block
-            path.write_text("".join(blocks), encoding="utf-8")
-            return
-    raise BusError(f"{path}: no [[joints]] table named {calibration.name!r}")
+def write_calibration(path: Path, calibration: JointCalibration) -> Rig:
+    """Write the joint's zero, direction and limits into its [[joints]] table of the rig file (found by
+    name; comments and layout kept; validated; atomic, the old file kept as .bak). Returns the new rig."""
+    values = {"zero_tick": calibration.zero_tick, "direction": calibration.direction,
+              "min_deg": float(calibration.min_deg), "max_deg": float(calibration.max_deg)}
+    return edit_rig_file(path, lambda doc: set_joint_values(doc, calibration.name, values, str(path)))

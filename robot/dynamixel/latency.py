@@ -9,13 +9,13 @@ from the write's return to the first read showing the joint ≥ `MOVED_TICKS` aw
 from __future__ import annotations
 
 import contextlib
-import re
 import statistics
 import time
 from pathlib import Path
 
 from robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus
-from robot.rig import CALIBRATION_DIR
+from robot.rig import RigError
+from robot.rig_file import edit_rig_file, set_values
 
 STEP_DEG = 3.0
 MOVED_TICKS = 2
@@ -67,20 +67,14 @@ def rig_latency_ms(results: dict[str, list[float]]) -> float:
 
 
 def write_latency(rig_path: Path, latency_ms: float) -> Path:
-    """Set `latency_ms` in the rig file's [bus] table, keeping the rest of the file and its comments.
-    A default rig (shipped with the package) is copied to ./calibration/ first."""
-    text = rig_path.read_text(encoding="utf-8")
-    target = rig_path
-    packaged = rig_path.resolve().parent == CALIBRATION_DIR.resolve()
-    if packaged and Path("calibration").resolve() != CALIBRATION_DIR.resolve():
-        target = Path("calibration") / rig_path.name
-        target.parent.mkdir(exist_ok=True)
-    line = f"latency_ms = {latency_ms:.1f}"
-    if re.search(r"(?m)^latency_ms\s*=.*$", text):
-        text = re.sub(r"(?m)^latency_ms\s*=\s*[0-9.eE+-]+", line, text, count=1)
-    else:
-        text = re.sub(r"(?m)^\[bus\]\s*$", "[bus]\n" + line, text, count=1)
-    target.write_text(text, encoding="utf-8")
-    return target
+    """Set `latency_ms` in the rig file's [bus] table (robot.rig_file: comments kept, validated, atomic).
+    A default rig is refused: copy it first."""
+    def edit(document) -> None:
+        if "bus" not in document:
+            raise RigError(f"{rig_path}: no [bus] table")
+        set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
 
-
+    rig = edit_rig_file(rig_path, edit)
+    if abs(rig.latency_ms - round(latency_ms, 1)) > 1e-9:  # read back: the file says what we printed
+        raise RigError(f"{rig_path}: latency_ms reads back as {rig.latency_ms:g}, not {latency_ms:.1f}")
+    return rig_path
