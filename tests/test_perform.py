@@ -24,7 +24,7 @@ from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
 from robot.sim import protocol as p
 from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
 
-pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+pytestmark = [pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS"), pytest.mark.realtime]
 
 RIG = load_rig("arm-torso-4")
 

@@ -23,6 +23,7 @@ def at_rest_and_limp(server, rig, tolerance_deg: float = 5.0) -> bool:
 
 
 # 1. A watchdog trip near the end -------------------------------------------------------------------
+@pytest.mark.realtime
 def test_a_controller_frozen_near_the_end_is_a_safety_stop_and_the_robot_still_ends_at_rest():
     # The controller freezes for 0.5 s, 0.4 s before the end: the 200 ms Bus Watchdog stops the servos
     # (they hold where they are and ignore goals). Before: nothing noticed, the ramp to rest was ignored,
@@ -50,6 +51,7 @@ def test_a_controller_frozen_near_the_end_is_a_safety_stop_and_the_robot_still_e
     assert at_rest_and_limp(server, RIG)
 
 
+@pytest.mark.realtime
 def test_a_stop_request_during_the_ramp_to_rest_turns_torque_off_where_the_robot_is():
     plan, trajectory, recorder, server, bus, keys = setup()
     stop = StopRequest()
@@ -77,6 +79,7 @@ def threading_timer(delay_s: float, action) -> None:
     timer.start()
 
 
+@pytest.mark.realtime
 def test_a_performance_that_ends_normally_is_verified_at_rest():
     plan, trajectory, recorder, server, bus, keys = setup()
     try:
@@ -175,6 +178,7 @@ def test_the_rigs_that_can_perform_still_load():
     assert edited_rig(("baud = 1000000", "baud = 57600"), ("control_hz = 50.0", "control_hz = 14.0")).baud == 57600
 
 
+@pytest.mark.realtime
 def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
     # Before: the start ramp never looked at the stop event (a slow joint's ramp could run for hours).
     plan, trajectory, recorder, server, bus, keys = setup()
@@ -216,6 +220,7 @@ def perform_cli(tmp_path, *extra: str) -> tuple[int, dict]:
     return code, json.loads(report.read_text())
 
 
+@pytest.mark.realtime
 def test_a_lost_link_mid_song_is_a_safety_stop_with_its_report(tmp_path, capsys):
     # Before: a pyserial traceback, exit 1, no report.
     code, report = perform_cli(tmp_path, "--faults", "unplug=4")
@@ -229,11 +234,13 @@ def test_a_lost_link_mid_song_is_a_safety_stop_with_its_report(tmp_path, capsys)
 
 
 # 5. Reports on every exit path -------------------------------------------------------------------------
+@pytest.mark.realtime
 def test_a_safety_stop_writes_the_report(tmp_path):
     code, report = perform_cli(tmp_path, "--faults", "overheat=2@4")
     assert code == 3 and "hardware error: overheating" in report["ended"] and report["frames"] > 0
 
 
+@pytest.mark.realtime
 def test_a_start_up_failure_writes_the_report_and_is_not_a_user_error(tmp_path, capsys):
     code, report = perform_cli(tmp_path, "--faults", "silent=3@0")
     assert code == 4 and report["exit_code"] == 4
@@ -293,6 +300,7 @@ def test_outputs_never_destroy_an_input_and_keep_the_name_given(tmp_path, song_f
     assert sorted(p.name for p in tmp_path.iterdir()) == ["song.mid"]  # nothing else was written
 
 
+@pytest.mark.realtime
 def test_sim_keeps_its_record_on_sigterm(tmp_path):
     import signal
     import subprocess
