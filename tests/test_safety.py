@@ -437,3 +437,24 @@ def test_calibrate_never_writes_a_default_rig(argv, capsys):
     assert main([*argv, "--rig", "arm-torso-4"]) == 2
     assert "is a default rig: copy it to your own file first" in capsys.readouterr().err
     assert {p: p.read_bytes() for p in CALIBRATION_DIR.glob("*.toml")} == shipped
+
+
+def test_a_failed_group_read_names_the_silent_servo_without_pinging_each():
+    # Before: the driver pinged every servo one by one (~35 ms per silent one, ~310 ms for 8) to name
+    # the silent one, while no goal was written: the others' 200 ms Bus Watchdog tripped.
+    from robot.dynamixel.driver import PRESENT_POSITION, BusError, DynamixelBus
+    from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+    from robot.sim import protocol as p
+
+    recorder = Recorder()
+    server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"), recorder=recorder)).start()
+    bus = DynamixelBus.open(RIG, port_name=server.path)
+    try:
+        with pytest.raises(BusError, match=r"servo 3 \(r_elbow\) stopped answering"):
+            bus.read_items(PRESENT_POSITION, 4, signed=True)
+    finally:
+        bus.close()
+        server.stop()
+    parser = p.PacketParser()
+    sent = [packet.instruction for raw in recorder.instructions for packet in parser.feed(bytes.fromhex(raw[1]), 0.0)]
+    assert sent == [p.SYNC_READ] * bus.tries  # the three tries, and no ping
