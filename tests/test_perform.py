@@ -214,10 +214,11 @@ def test_missing_port_is_one_clear_line():
         DynamixelBus.open(RIG, port_name="/dev/does-not-exist")
 
 
-@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
+@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C", "SIGTERM to the group"])
 def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
-    # Ctrl-C in a terminal reaches the whole process group — the simulator's process too, which must
-    # keep serving until the robot is at rest.
+    # Ctrl-C in a terminal (or `kill -- -PGID`) reaches the whole process group — the simulator's
+    # process too, which must keep serving until the robot is at rest (before: SIGTERM killed it: a
+    # traceback, exit 1, no report).
     song = tmp_path / "long.mid"
     short_midi(30).save(song)
     record, report = tmp_path / "rec.npz", tmp_path / "report.json"
@@ -228,7 +229,7 @@ def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
     if how == "SIGTERM":
         proc.send_signal(signal.SIGTERM)
     else:
-        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT if how == "Ctrl-C" else signal.SIGTERM)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     data = json.loads(report.read_text())

@@ -6,8 +6,9 @@ answered late — while a real bus runs beside the controller, not inside it. Th
 `PtyServer` exactly as `midi-dancer sim` does; the controller opens the pty by its path. When it stops,
 the child sends back its stalls and (when asked) its 1 kHz record as arrays (`Recorder.arrays`).
 
-The child ignores Ctrl-C (the terminal sends it to the whole process group): the controller must still
-ramp the simulated robot to rest after one. It stops when told, or when the controller is gone.
+The child ignores Ctrl-C and SIGTERM (a terminal, or `kill -- -PGID`, sends them to the whole process
+group): the controller must still ramp the simulated robot to rest after one. It stops when told, or
+when the controller is gone (its pipe closes).
 """
 
 from __future__ import annotations
@@ -87,6 +88,7 @@ class SimProcess:
 def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
     from robot.sim import PtyServer, Recorder, simulated_rig
 
     try:
