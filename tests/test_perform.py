@@ -16,11 +16,12 @@ from planner.motion import plan_motion
 from planner.music import melody_of, song_from_midi
 from robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus, SafetyError
 from robot.perform import PerformanceStopped, PerformOptions, perform
+from robot.perform.analysis import fidelity_deg, true_angles
 from robot.perform.clock import DeadlineClock
 from robot.perform.music import MidiPlayer, midi_schedule
 from robot.retarget import retarget
 from robot.rig import load_rig
-from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+from robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
 from robot.sim import protocol as p
 from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
 
@@ -48,10 +49,15 @@ def setup(midi=None, faults=None, rig=RIG):
 
 def written_goals(recorder) -> dict[int, list[int]]:
     """Every Goal Position the controller sent, by servo ID (decoded from the simulator's log)."""
+    return recorded_goals([raw[1] for raw in recorder.instructions])
+
+
+def recorded_goals(instructions_hex) -> dict[int, list[int]]:
+    """Every Goal Position in a list of recorded instruction packets (hex), by servo ID."""
     goals: dict[int, list[int]] = {}
     parser = p.PacketParser()
-    for raw in recorder.instructions:
-        for packet in parser.feed(bytes.fromhex(raw[1]), 0.0):
+    for raw in instructions_hex:
+        for packet in parser.feed(bytes.fromhex(str(raw)), 0.0):
             params = packet.params
             if packet.instruction == p.SYNC_WRITE:
                 address, size = params[0] | params[1] << 8, params[2] | params[3] << 8
@@ -73,26 +79,30 @@ def check_never_outside_limits(recorder, rig) -> None:
 
 @pytest.mark.parametrize("streaming", ["dense", "profiled"])
 def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
-    plan, trajectory, recorder, server, bus, keys = setup()
-    try:
-        report = perform(bus, trajectory, keys, PerformOptions(streaming=streaming))
-    finally:
-        bus.close()
-        server.stop()
+    # The simulator in a process of its own, as `perform --sim` runs it: a simulator thread in the test's
+    # process competed with the controller for the interpreter lock, and under load the shafts lagged.
+    plan = plan_motion(melody_of(song_from_midi(short_midi(), "short.mid")))
+    trajectory, _ = retarget(plan, RIG)
+    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    with SimProcess(RIG, record=True) as server:
+        bus = DynamixelBus.open(RIG, port_name=server.path)
+        try:
+            report = perform(bus, trajectory, keys, PerformOptions(streaming=streaming))
+        finally:
+            bus.close()
     assert report.ended == "end of song" and report.comm_errors == 0
-    check_never_outside_limits(recorder, RIG)
-    t = np.array(recorder.times) - (report.performance_start - server.started_at)
-    ids = recorder.ids
-    truth = np.array([[row[ids.index(j.servo_id)][0] for j in RIG.joints] for row in recorder.rows])
-    planned = trajectory.to_ticks(RIG)
-    inside = (t >= 0.2) & (t <= trajectory.times_s[-1])
-    for k, joint in enumerate(RIG.joints):
-        expected = np.interp(t[inside], trajectory.times_s, planned[:, k])
-        rms_deg = np.sqrt(np.mean((truth[inside, k] - expected) ** 2)) * 360 / 4096
-        assert rms_deg < (8.0 if streaming == "profiled" else 3.0), (joint.name, rms_deg)
-    # Torque off at the end, everywhere (the servos' final state: the 1 kHz record can end in the same
-    # millisecond step as the torque-off instruction, before it was handled).
-    assert not any(servo.torque for servo in server.sim.bus.servos.values())
+    recording = server.recording
+    goals = recorded_goals(recording["instr_raw"])
+    for joint in RIG.joints:
+        low, high = joint.tick_limits()
+        assert min(goals[joint.servo_id]) >= low and max(goals[joint.servo_id]) <= high, joint.name
+    t, angles, names = true_angles(RIG, recording, report.performance_start - server.started_at)
+    late = t >= 0.2
+    fidelity = fidelity_deg(trajectory, t[late], angles[late], names)
+    for name, rms_deg in fidelity.items():
+        assert rms_deg < (8.0 if streaming == "profiled" else 3.0), (name, rms_deg)
+    # Torque off at the end, everywhere (read back by the performer before it returned).
+    assert not recording["torque"][-1].any()
 
 
 @pytest.mark.parametrize("retries", [3, 1])

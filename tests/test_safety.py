@@ -238,6 +238,21 @@ def test_a_lost_link_mid_song_is_a_safety_stop_with_its_report(tmp_path, capsys)
 def test_a_safety_stop_writes_the_report(tmp_path):
     code, report = perform_cli(tmp_path, "--faults", "overheat=2@4")
     assert code == 3 and "hardware error: overheating" in report["ended"] and report["frames"] > 0
+    last = report["last_telemetry"]  # the last good state: where the robot was
+    assert 0 < last["t_s"] <= report["duration_s"] + 0.1 and len(last["ticks"]) == 4
+
+
+@pytest.mark.realtime
+def test_a_live_safety_stop_writes_the_report(tmp_path, capsys):
+    from robot.cli import main
+
+    path = tmp_path / "live.json"
+    code = main(["live", "--sim", "--rig", "arm-torso-4", "--from-file", "", "--duration", "10", "--quiet",
+                 "--faults", "overheat=2@4", "--report", str(path)])
+    report = json.loads(path.read_text())
+    assert code == 3 and report["exit_code"] == 3
+    assert report["ended"].startswith("safety stop: servo 2 (r_shoulder_roll): hardware error: overheating")
+    assert "hardware error: overheating" in capsys.readouterr().err
 
 
 @pytest.mark.realtime

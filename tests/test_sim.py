@@ -430,3 +430,43 @@ def test_fast_bulk_read_and_clear_by_raw_packets():
     assert p.crc16(reply[:14]) == int.from_bytes(reply[14:16], "little")
     clear = p.build_packet(1, p.CLEAR, bytes([0x01, 0x44, 0x58, 0x4C, 0x22]))
     assert sim.receive(clear, 0.1)[0][1][8] == 0
+
+
+def test_a_simulator_starved_while_answering_does_not_trip_the_watchdog_of_a_controller_that_kept_writing(
+        monkeypatch):
+    # The simulator's thread is held 300 ms just before it writes a reply (a busy machine), while the
+    # controller goes on writing goals every 20 ms. Before: that stall was not seen (it was measured only
+    # between two looks at an empty pty), the waiting goals were then handled as if they had come 300 ms
+    # late, and a 100 ms watchdog tripped — a false "controller fell silent" (seen under load).
+    import robot.sim.server as server_module
+
+    real_sleep_until = server_module._sleep_until
+    held = {"once": False}
+
+    def starved_sleep_until(deadline, clock):
+        real_sleep_until(deadline, clock)
+        if held["once"]:
+            held["once"] = False
+            time.sleep(0.3)
+
+    monkeypatch.setattr(server_module, "_sleep_until", starved_sleep_until)
+    sim = SimulatedBus.from_servos(CHAIN)
+    server = PtyServer(sim).start()
+    port = PortHandler(server.path)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(2.0)
+    try:
+        ph.write1ByteTxRx(port, 1, TORQUE, 1)
+        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+        held["once"] = True
+        ph.read1ByteTxRx(port, 1, LED)  # its reply is held: this read times out
+        for k in range(15):  # 300 ms of goals, one every 20 ms
+            ph.write4ByteTxOnly(port, 1, GOAL, 2100 + k)
+            time.sleep(0.02)
+        time.sleep(0.05)
+        assert wait_for(lambda: ph.read1ByteTxRx(port, 1, WATCHDOG)[1] == COMM_SUCCESS)
+        assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5  # not tripped
+        assert max(server.stalls, default=0.0) >= 0.25
+    finally:
+        port.closePort()
+        server.stop()

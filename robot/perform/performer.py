@@ -113,7 +113,12 @@ class PerformanceReport:
     performance_start: float = 0.0  # monotonic time of trajectory time 0
 
     def as_dict(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
+        """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
+        when (s of the performance) — after a safety stop, where the robot was."""
+        out = {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
+        out["last_telemetry"] = ({"t_s": round(self.telemetry_t_s[-1], 3), "ticks": self.telemetry_ticks[-1]}
+                                 if self.telemetry_t_s else None)
+        return out
 
 
 def ramp_frames(rig: Rig, start: np.ndarray, end: np.ndarray) -> np.ndarray:

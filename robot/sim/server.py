@@ -170,7 +170,7 @@ class PtyServer:
             return None
 
     def _run(self) -> None:
-        awake = self.now()  # the last moment the pty was seen empty
+        awake = self.now()  # the last moment the pty was looked at (or the replies were due out)
         unplug = self.sim.faults.unplug
         while not self._stop.is_set():
             ready, _, _ = select.select([self.master], [], [], 0.001)
@@ -195,10 +195,14 @@ class PtyServer:
                 self.stalls.append(now - awake)
                 self.sim.excuse_silence(now)
             self.sim.client_baud = self._client_baud()
+            awake = now
             for ready_s, reply in self.sim.receive(data, now):
                 _sleep_until(self._start + ready_s, self.clock)
                 os.write(self.master, reply)
-            awake = self.now()
+                awake = max(awake, ready_s)
+            # `awake`: when the replies were due to be out. If this thread was starved while answering, the
+            # time past that is a stall too (before, it was not seen: the next frames then tripped the
+            # watchdog of a controller that had kept writing).
 
     def stop(self) -> None:
         self._stop.set()
