@@ -470,3 +470,41 @@ def test_a_simulator_starved_while_answering_does_not_trip_the_watchdog_of_a_con
     finally:
         port.closePort()
         server.stop()
+
+
+def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watchdog(monkeypatch):
+    # The thread finds the pty empty, then is starved 300 ms before it steps its servos, while the
+    # controller goes on writing. Before: the 300 ms were stepped as silence and a 100 ms watchdog tripped.
+    import select as real_select
+
+    import robot.sim.server as server_module
+
+    held = {"once": False}
+
+    class StarvedSelect:
+        @staticmethod
+        def select(r, w, x, timeout=None):
+            if held["once"] and timeout:
+                held["once"] = False
+                time.sleep(0.3)
+                return [], [], []
+            return real_select.select(r, w, x, timeout)
+
+    monkeypatch.setattr(server_module, "select", StarvedSelect)
+    sim = SimulatedBus.from_servos(CHAIN)
+    server = PtyServer(sim).start()
+    port = PortHandler(server.path)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(2.0)
+    try:
+        ph.write1ByteTxRx(port, 1, TORQUE, 1)
+        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+        held["once"] = True
+        for k in range(15):  # 300 ms of goals, one every 20 ms
+            ph.write4ByteTxOnly(port, 1, GOAL, 2100 + k)
+            time.sleep(0.02)
+        time.sleep(0.05)
+        assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5  # not tripped
+    finally:
+        port.closePort()
+        server.stop()

@@ -175,6 +175,8 @@ class PtyServer:
         while not self._stop.is_set():
             ready, _, _ = select.select([self.master], [], [], 0.001)
             now = self.now()
+            if not ready and now - awake > STALL_S:  # this thread was away: bytes may have come meanwhile,
+                ready, _, _ = select.select([self.master], [], [], 0)  # look again before calling it silence
             if unplug is not None and now >= unplug:  # fault `unplug`: the adapter is pulled out
                 master, self.master = self.master, -1  # stop() must not close a reused descriptor
                 with contextlib.suppress(OSError):
