@@ -450,26 +450,8 @@ def test_a_simulator_starved_while_answering_does_not_trip_the_watchdog_of_a_con
             time.sleep(0.3)
 
     monkeypatch.setattr(server_module, "_sleep_until", starved_sleep_until)
-    sim = SimulatedBus.from_servos(CHAIN)
-    server = PtyServer(sim).start()
-    port = PortHandler(server.path)
-    assert port.openPort() and port.setBaudRate(1_000_000)
-    ph = PacketHandler(2.0)
-    try:
-        ph.write1ByteTxRx(port, 1, TORQUE, 1)
-        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
-        held["once"] = True
-        ph.read1ByteTxRx(port, 1, LED)  # its reply is held: this read times out
-        for k in range(15):  # 300 ms of goals, one every 20 ms
-            ph.write4ByteTxOnly(port, 1, GOAL, 2100 + k)
-            time.sleep(0.02)
-        time.sleep(0.05)
-        assert wait_for(lambda: ph.read1ByteTxRx(port, 1, WATCHDOG)[1] == COMM_SUCCESS)
-        assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5  # not tripped
-        assert max(server.stalls, default=0.0) >= 0.25
-    finally:
-        port.closePort()
-        server.stop()
+    server = keep_writing_goals(held, read_first=True)
+    assert max(server.stalls, default=0.0) >= 0.25
 
 
 def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watchdog(monkeypatch):
@@ -491,6 +473,12 @@ def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watch
             return real_select.select(r, w, x, timeout)
 
     monkeypatch.setattr(server_module, "select", StarvedSelect)
+    keep_writing_goals(held, read_first=False)
+
+
+def keep_writing_goals(held: dict, read_first: bool) -> PtyServer:
+    """A 100 ms Bus Watchdog armed, `held["once"]` set (the stall), then (after a read, with `read_first`)
+    300 ms of goals one every 20 ms: the watchdog must not trip. Returns the stopped server."""
     sim = SimulatedBus.from_servos(CHAIN)
     server = PtyServer(sim).start()
     port = PortHandler(server.path)
@@ -500,11 +488,15 @@ def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watch
         ph.write1ByteTxRx(port, 1, TORQUE, 1)
         assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
         held["once"] = True
-        for k in range(15):  # 300 ms of goals, one every 20 ms
+        if read_first:
+            ph.read1ByteTxRx(port, 1, LED)  # its reply is held: this read times out
+        for k in range(15):
             ph.write4ByteTxOnly(port, 1, GOAL, 2100 + k)
             time.sleep(0.02)
         time.sleep(0.05)
+        assert wait_for(lambda: ph.read1ByteTxRx(port, 1, WATCHDOG)[1] == COMM_SUCCESS)
         assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5  # not tripped
     finally:
         port.closePort()
         server.stop()
+    return server
