@@ -1,5 +1,6 @@
 """The simulated bus, driven by the real dynamixel-sdk over a pseudo-terminal."""
 
+import contextlib
 import math
 import os
 import sys
@@ -195,14 +196,7 @@ def test_a_stalled_simulator_does_not_trip_the_watchdog_of_a_controller_that_spo
     # The simulator's thread is held for 300 ms (as a busy machine or the interpreter lock would); a
     # goal the controller wrote meanwhile counts from the stall's start, so a 100 ms watchdog holds —
     # but it still trips when the controller really said nothing.
-    sim = SimulatedBus.from_servos(CHAIN)
-    server = PtyServer(sim).start()
-    port = PortHandler(server.path)
-    assert port.openPort() and port.setBaudRate(1_000_000)
-    ph = PacketHandler(2.0)
-    try:
-        ph.write1ByteTxRx(port, 1, TORQUE, 1)
-        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+    with watchdog_armed() as (sim, server, port, ph):
         with sim.lock:
             time.sleep(0.05)
             if controller_speaks:
@@ -211,9 +205,6 @@ def test_a_stalled_simulator_does_not_trip_the_watchdog_of_a_controller_that_spo
         time.sleep(0.02)
         assert (ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 0xFF) is not controller_speaks
         assert max(server.stalls, default=0.0) >= (0.25 if controller_speaks else 0.0)
-    finally:
-        port.closePort()
-        server.stop()
 
 
 @pytest.mark.parametrize("bus", [{"faults": parse_faults("overload=2@0.0")}], indirect=True)
@@ -479,14 +470,7 @@ def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watch
 def keep_writing_goals(held: dict, read_first: bool) -> PtyServer:
     """A 100 ms Bus Watchdog armed, `held["once"]` set (the stall), then (after a read, with `read_first`)
     300 ms of goals one every 20 ms: the watchdog must not trip. Returns the stopped server."""
-    sim = SimulatedBus.from_servos(CHAIN)
-    server = PtyServer(sim).start()
-    port = PortHandler(server.path)
-    assert port.openPort() and port.setBaudRate(1_000_000)
-    ph = PacketHandler(2.0)
-    try:
-        ph.write1ByteTxRx(port, 1, TORQUE, 1)
-        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+    with watchdog_armed() as (_, server, port, ph):
         held["once"] = True
         if read_first:
             ph.read1ByteTxRx(port, 1, LED)  # its reply is held: this read times out
@@ -496,7 +480,21 @@ def keep_writing_goals(held: dict, read_first: bool) -> PtyServer:
         time.sleep(0.05)
         assert wait_for(lambda: ph.read1ByteTxRx(port, 1, WATCHDOG)[1] == COMM_SUCCESS)
         assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5  # not tripped
+    return server
+
+
+@contextlib.contextmanager
+def watchdog_armed():
+    """CHAIN served on a pty, servo 1 torque on with a 100 ms Bus Watchdog: (sim, server, port, handler)."""
+    sim = SimulatedBus.from_servos(CHAIN)
+    server = PtyServer(sim).start()
+    port = PortHandler(server.path)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(2.0)
+    try:
+        ph.write1ByteTxRx(port, 1, TORQUE, 1)
+        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+        yield sim, server, port, ph
     finally:
         port.closePort()
         server.stop()
-    return server

@@ -15,6 +15,7 @@ from robot.cli.session import (
     attempt,
     bus_session,
     check_sim_options,
+    outcome,
     save_record,
     stall_summary,
     stop_on_signals,
@@ -132,8 +133,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         failure = MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
     server = session.get("server")
     save_record(args.record, server)
-    result = {"rig": rig.name, "mode": mode, "exit_code": getattr(failure, "exit_code", 0),
-              **(report.as_dict() if report is not None else {"ended": f"start-up failed: {failure}"})}
+    result = {"rig": rig.name, "mode": mode, **outcome(report, failure)}
     if server is not None:
         result["sim_stalls"] = stall_summary(server)
     if report is not None:

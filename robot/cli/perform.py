@@ -17,6 +17,7 @@ from robot.cli.session import (
     attempt,
     bus_session,
     check_sim_options,
+    outcome,
     save_record,
     stall_summary,
     stop_on_signals,
@@ -93,8 +94,7 @@ def run_perform(args: argparse.Namespace) -> int:
                     print(file=sys.stderr)
 
     report, failure = attempt(show)
-    result = {"source": song.source, "rig": rig.name, "exit_code": getattr(failure, "exit_code", 0),
-              **(report.as_dict() if report is not None else {"ended": f"start-up failed: {failure}"}),
+    result = {"source": song.source, "rig": rig.name, **outcome(report, failure),
               "retarget": {"limited_samples": retarget_report.limited_samples,
                            "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
     server = session.get("server")

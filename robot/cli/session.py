@@ -55,6 +55,13 @@ def attempt(show: Callable[[], Any]) -> tuple[Any, MidiDancerError | None]:
         return None, error
 
 
+def outcome(report: Any, failure: MidiDancerError | None) -> dict:
+    """How a show ended, for its JSON report: `exit_code` and the report's figures (or, when it failed
+    before anything moved, `ended: start-up failed: …`)."""
+    return {"exit_code": getattr(failure, "exit_code", 0),
+            **(report.as_dict() if report is not None else {"ended": f"start-up failed: {failure}"})}
+
+
 def write_report(path: str | None, result: dict) -> None:
     """The report as JSON at `path` (when given)."""
     if not path:

@@ -57,4 +57,3 @@ def read_bytes(packets: Protocol2PacketHandler, port, servo_id: int, address: in
         if result == COMM_SUCCESS and len(data) == length:
             return bytes(data)
     return None
-

@@ -15,7 +15,6 @@ from robot.dynamixel.driver import (
 from robot.dynamixel.models import BY_NUMBER
 from robot.dynamixel.packets import CheckedPacketHandler, read_bytes
 
-PRESENT_VOLTAGE = 144
 ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
 
 

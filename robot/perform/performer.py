@@ -402,7 +402,7 @@ def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: Deadline
                     report.max_temperature_c[sid] = max(temp, report.max_temperature_c.get(sid, 0))
         return 0
     except BusError as exc:
-        if isinstance(exc, (PerformanceStopped, LinkLost)):
+        if isinstance(exc, LinkLost):  # the link is gone: no retry
             raise
         report.comm_errors += 1
         if failures + 1 >= options.max_failures:
