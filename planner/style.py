@@ -13,18 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Any
 
 import tomli_w
 
 from planner.errors import MidiDancerError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from planner.inputs import parse_toml, printable
 
 
 class StyleError(MidiDancerError):
@@ -92,6 +87,8 @@ class Style:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             _check(f, getattr(self, f.name))
+        if sum(self.weights) <= 0:
+            raise StyleError("weights: at least one of w1–w4 must be above 0")
         if self.max_segment_notes not in (0,) and self.max_segment_notes < 3:
             raise StyleError("max_segment_notes: must be 0 (no limit) or >= 3")
         for name in ("reach_x", "reach_y"):
@@ -131,6 +128,8 @@ def _check(f: dataclasses.Field, value: Any) -> None:
             raise StyleError(f"{f.name}: {v:g}{unit} is outside {low:g}…{high:g}{unit}")
     if isinstance(f.default, tuple) and (not isinstance(value, tuple) or len(value) != len(f.default)):
         raise StyleError(f"{f.name}: must be a list of {len(f.default)} numbers (got {value!r})")
+    if isinstance(f.default, int) and not isinstance(value, int):
+        raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
 PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
@@ -151,6 +150,8 @@ def style_from_mapping(data: dict[str, Any], source: str | None = None) -> Style
     where = f"{source}: " if source else ""
     data = dict(data)
     base = data.pop("base", "default")
+    if not isinstance(base, str):
+        raise StyleError(f"{where}base: must be a preset name ({', '.join(PRESETS)}), got {base!r}")
     known = {f.name: f for f in dataclasses.fields(Style)}
     try:
         values = dict(PRESETS[base]) if base in PRESETS else None
@@ -158,7 +159,7 @@ def style_from_mapping(data: dict[str, Any], source: str | None = None) -> Style
             raise StyleError(f"base: unknown preset {base!r} (choose from {', '.join(PRESETS)})")
         for key, value in data.items():
             if key not in known:
-                raise StyleError(f"unknown style key {key!r}")
+                raise StyleError(f"unknown style key {printable(key)!r}")
             values[key] = tuple(value) if isinstance(value, list) else value
         return Style(**values)
     except StyleError as exc:
@@ -167,11 +168,7 @@ def style_from_mapping(data: dict[str, Any], source: str | None = None) -> Style
 
 def style_from_toml(text: str, source: str | None = None) -> Style:
     """A style from the text of a TOML style file (`source` names it in errors)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise StyleError(f"{source or '<style>'}: not valid TOML ({exc})") from None
-    return style_from_mapping(data, source)
+    return style_from_mapping(parse_toml(text, source or "<style>", StyleError), source)
 
 
 def style_to_toml(style: Style) -> str:

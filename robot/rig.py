@@ -7,7 +7,7 @@ the file are degrees; `Joint` converts between joint angles (radians) and servo 
 from __future__ import annotations
 
 import math
-import sys
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,12 +15,8 @@ from typing import Any
 import numpy as np
 
 from planner.errors import MidiDancerError
+from planner.inputs import parse_toml, printable, read_text_file
 from robot.dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")
@@ -29,6 +25,8 @@ BAUD_RATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 STREAMING = ("dense", "profiled")
 CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
 MAX_ID = 252
+MAX_NAME_CHARS = 64
+JOINT_NAME = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{MAX_NAME_CHARS - 1}}}")  # names CSV columns and log lines
 
 # What a performance needs of the bus (docs/rig-file.md, "What the bus can carry").
 BITS_PER_BYTE = 10  # 8 data bits, a start and a stop bit
@@ -145,17 +143,13 @@ class Rig:
 def load_rig(name_or_path: str | Path) -> Rig:
     """A rig file by path, or a default rig by name (e.g. `upper-body-8`)."""
     path = resolve_rig_path(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RigError(f"{path}: cannot read ({exc})") from None
-    return rig_from_toml(text, str(path))
+    return rig_from_toml(read_text_file(path, RigError), str(path))
 
 
 def resolve_rig_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
-    if path.is_file():
-        return path
+    if path.exists() and (not path.is_dir() or path.suffix == ".toml"):
+        return path  # read_text_file says what is wrong with a FIFO, a device or a folder
     for folder in (Path("calibration"), CALIBRATION_DIR):
         candidate = folder / (path.name if path.suffix == ".toml" else f"{path.name}.toml")
         if candidate.is_file():
@@ -165,10 +159,7 @@ def resolve_rig_path(name_or_path: str | Path) -> Path:
 
 
 def rig_from_toml(text: str, source: str = "<rig>") -> Rig:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise RigError(f"{source}: not valid TOML ({exc})") from None
+    data = parse_toml(text, source, RigError)
     try:
         return _rig_from_mapping(data, source)
     except RigError as exc:
@@ -211,6 +202,9 @@ class _Section:
         value = self.get(key, default)
         if not isinstance(value, str):
             raise RigError(f"{self._key(key)}: must be a string (got {value!r})")
+        if not value.isprintable():
+            raise RigError(f"{self._key(key)}: must be printable text, without control characters "
+                           f"(got {printable(value)!r})")
         if choices and value not in choices:
             raise RigError(f"{self._key(key)}: {value!r} is not one of {', '.join(choices)}")
         return value
@@ -281,8 +275,12 @@ def _joint(data: Any, index: int) -> Joint:
     direction = int(j.number("direction", "", 1, integer=True))
     if direction not in (1, -1):
         raise RigError(f"{where}.direction: must be 1 or -1 (got {direction})")
+    name = j.text("name")
+    if not JOINT_NAME.fullmatch(name):
+        raise RigError(f"{where}.name: {name!r} must be 1–{MAX_NAME_CHARS} letters, digits, '_', '-' or '.', "
+                       "starting with a letter or digit")
     joint = Joint(
-        name=j.text("name"),
+        name=name,
         role=j.text("role", choices=ROLES),
         servo_id=int(j.number("id", "", integer=True, low=0, high=MAX_ID)),
         model=model,

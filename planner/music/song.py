@@ -6,19 +6,28 @@ Damaged or unusable files raise `SongError` naming the file and the problem.
 
 from __future__ import annotations
 
+import contextlib
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
 
 import mido
+import mido.midifiles.meta as mido_meta
+import mido.midifiles.midifiles as mido_reader
 import numpy as np
 
 from planner.errors import SongError
+from planner.inputs import printable, regular_file_problem
 from planner.music.timing import MAX_BPM, MIN_BPM, BeatGrid, MeterMap, TempoMap, TimeSignature
 
 DRUM_CHANNEL = 9  # MIDI channel 10, counted from 0
 BEAT_CARRYING_DRUMS = (35, 36, 38, 40)  # GM kick (acoustic, bass drum 1) and snare (acoustic, electric)
 MAX_SONG_SECONDS = 6 * 3600.0  # longer than this is a broken file, not a song
+MAX_MIDI_FILE_BYTES = 8 << 20  # 8 MiB: mido keeps ~0.2 kB per event, so this stays near 0.5 GB at worst
+MAX_NOTES = 500_000  # a four-hour orchestral file has ~100k; the planner keeps a few arrays per note
+MAX_DENOMINATOR = 64  # time signatures x/128 and beyond are broken events (a beat would be a 128th note)
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,7 @@ class Song:
     duration_s: float
     duration_beats: float
     time_signatures: tuple[TimeSignature, ...] = field(default=())
+    warnings: tuple[str, ...] = field(default=())  # what was skipped while reading (broken meta events)
 
     @property
     def note_tracks(self) -> tuple[Track, ...]:
@@ -120,22 +130,56 @@ class Song:
 
 
 def load_song(path: str | PathLike[str]) -> Song:
-    """Read a MIDI file into a `Song`. Raises `SongError` for anything unusable."""
-    return song_from_midi(read_midi(path), str(path))
+    """Read a MIDI file into a `Song`. Raises `SongError` for anything unusable; what was skipped is in
+    `Song.warnings`."""
+    warnings: list[str] = []
+    return song_from_midi(read_midi(path, warnings), str(path), warnings)
 
 
-def read_midi(path: str | PathLike[str]) -> mido.MidiFile:
-    """Read a MIDI file with mido. Raises `SongError` naming the file when it cannot be read."""
+def read_midi(path: str | PathLike[str], warnings: list[str] | None = None) -> mido.MidiFile:
+    """Read a MIDI file with mido. Raises `SongError` naming the file when it cannot be read; a broken
+    meta event (a key signature with 20 sharps, a time signature cut short) is skipped and described in
+    `warnings` — the notes still load."""
     source = str(path)
-    if not Path(path).exists():
-        raise SongError(source, "no such file")
-    if Path(path).is_dir():
-        raise SongError(source, "is a directory, not a MIDI file")
+    problem = regular_file_problem(path)
+    if problem is None and Path(path).stat().st_size > MAX_MIDI_FILE_BYTES:
+        problem = (f"is {Path(path).stat().st_size / 2**20:.0f} MiB; MIDI files above "
+                   f"{MAX_MIDI_FILE_BYTES >> 20} MiB are not read (docs/music.md)")
+    if problem:
+        raise SongError(source, problem)
     try:
-        midi = mido.MidiFile(path, clip=True)
+        with lenient_meta_events(warnings if warnings is not None else []):
+            midi = mido.MidiFile(path, clip=True)
     except Exception as exc:  # mido raises many types for damaged files (see docs/music.md)
         raise SongError(source, f"not a readable MIDI file ({_describe(exc)})") from exc
     return midi
+
+
+_MIDO_READER_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def lenient_meta_events(warnings: list[str]):
+    """Meanwhile, mido's reader keeps a meta event it cannot decode as an unknown one (and says so in
+    `warnings`) instead of refusing the whole file. mido has no option for it: its reader's
+    `build_meta_message` is wrapped for the duration (one reader at a time)."""
+    original = mido_reader.build_meta_message
+
+    def build(meta_type: int, data: bytes, delta: int = 0) -> mido.MetaMessage:
+        try:
+            return original(meta_type, data, delta)
+        except Exception as exc:  # noqa: BLE001 - KeySignatureError, IndexError for short data, ...
+            spec = mido_meta._META_SPECS.get(meta_type)
+            kind = spec.type.replace("_", " ") if spec else f"meta event 0x{meta_type:02x}"
+            warnings.append(f"a broken {kind} event was skipped ({_describe(exc)})")
+            return mido_meta.UnknownMetaMessage(meta_type, data, time=delta)
+
+    with _MIDO_READER_LOCK:
+        mido_reader.build_meta_message = build
+        try:
+            yield
+        finally:
+            mido_reader.build_meta_message = original
 
 
 def _describe(exc: Exception) -> str:
@@ -145,8 +189,9 @@ def _describe(exc: Exception) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def song_from_midi(midi: mido.MidiFile, source: str = "<midi>") -> Song:
-    """Build a `Song` from an in-memory `mido.MidiFile`; `source` names it in errors."""
+def song_from_midi(midi: mido.MidiFile, source: str = "<midi>", warnings: Sequence[str] = ()) -> Song:
+    """Build a `Song` from an in-memory `mido.MidiFile`; `source` names it in errors; `warnings` (from
+    reading it) are kept, with what is skipped here added."""
     if midi.type not in (0, 1):
         kind = "type 2 (independent sequences)" if midi.type == 2 else f"unknown type {midi.type}"
         raise SongError(source, f"MIDI file of {kind} is not supported; use type 0 or 1")
@@ -157,11 +202,15 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>") -> Song:
     tempo_changes: list[tuple[int, int]] = []
     signatures: list[TimeSignature] = []
     raw_tracks: list[tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]] = []
-    end_tick = 0
+    warnings = list(warnings)
+    end_tick = notes_read = 0
     for track in midi.tracks:
-        name, notes, programs, last_tick = _read_track(track, tempo_changes, signatures, source)
+        name, notes, programs, last_tick = _read_track(track, tempo_changes, signatures, warnings)
         raw_tracks.append((name, notes, programs, last_tick))
         end_tick = max(end_tick, last_tick)
+        notes_read += len(notes["pitch"])
+        if notes_read > MAX_NOTES:
+            raise SongError(source, f"more than {MAX_NOTES} notes; the planner does not take songs this dense")
 
     for _tick, tempo in tempo_changes:
         bpm = 60e6 / tempo if tempo > 0 else float("inf")
@@ -183,6 +232,8 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>") -> Song:
     )
     if not any(t.note_count for t in tracks):
         raise SongError(source, "the file has no notes")
+    if end_tick <= 0:
+        raise SongError(source, "the song has no length: every note starts and ends at tick 0")
     return Song(
         source=source,
         midi_type=midi.type,
@@ -195,6 +246,7 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>") -> Song:
         duration_s=duration_s,
         duration_beats=float(meter.beats(end_tick)),
         time_signatures=meter.signatures,
+        warnings=tuple(warnings),
     )
 
 
@@ -202,7 +254,7 @@ def _read_track(
     track: mido.MidiTrack,
     tempo_changes: list[tuple[int, int]],
     signatures: list[TimeSignature],
-    source: str,
+    warnings: list[str],
 ) -> tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]:
     """One pass over a track: its notes (as columns), program changes, and global tempo/meter events."""
     name = ""
@@ -235,11 +287,14 @@ def _read_track(
         elif kind == "set_tempo":
             tempo_changes.append((tick, msg.tempo))
         elif kind == "time_signature":
-            if msg.numerator <= 0 or msg.denominator <= 0:
-                raise SongError(source, f"bad time signature {msg.numerator}/{msg.denominator} at tick {tick}")
-            signatures.append(TimeSignature(tick, msg.numerator, msg.denominator))
+            if msg.numerator > 0 and 0 < msg.denominator <= MAX_DENOMINATOR:
+                signatures.append(TimeSignature(tick, msg.numerator, msg.denominator))
+            else:
+                shown = msg.denominator if msg.denominator < 2**20 else f"2^{msg.denominator.bit_length() - 1}"
+                warnings.append(f"time signature {msg.numerator}/{shown} at tick {tick} was skipped "
+                                f"(the numerator must be ≥ 1 and the denominator at most {MAX_DENOMINATOR})")
         elif kind == "track_name" and not name:
-            name = str(msg.name).strip()
+            name = printable(str(msg.name).strip())  # it reaches terminals: no escape sequences
     for key in list(sounding):  # notes never released end with the track
         while key in sounding:
             close(key, tick)

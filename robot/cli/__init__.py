@@ -7,18 +7,21 @@ takes the parsed arguments and returns the exit code.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
 from robot.cli import bringup, character, demo, live, motion, music, perform, rig, segment, sim
+from robot.cli.common import OneLineParser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
 COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, rig, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="midi-dancer",
         description="Make a Dynamixel robot (or a character) perform music from MIDI.",
     )
@@ -41,5 +44,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("midi-dancer: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `midi-dancer melody song.mid | head`
+        _detach_stdout()
         return EXIT_OK
+    except OSError as error:  # a full disk, a vanished folder, `> /dev/full`: the machine's, not a bug
+        where = f"{error.filename}: " if error.filename else "input/output failed: "
+        print(f"midi-dancer: error: {where}{error.strerror or error}", file=sys.stderr)
+        _detach_stdout()
+        return EXIT_USER_ERROR
+
+
+def _detach_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit does not fail a second time
+    (the Python docs' advice for SIGPIPE)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 

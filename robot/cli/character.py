@@ -7,7 +7,8 @@ from pathlib import Path
 
 from planner.character import animate, to_bvh
 from planner.errors import MidiDancerError
-from robot.cli.common import add_song_command
+from planner.music.song import MAX_SONG_SECONDS
+from robot.cli.common import add_song_command, number
 from robot.cli.motion import plan_from_args
 from robot.cli.paths import checked_output
 
@@ -16,16 +17,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser = add_song_command(sub, "animate", "the performance as a character: BVH (Blender, MotionBuilder…) "
                               "and a preview", run_animate, style=True, json=False)
     parser.add_argument("-o", "--output", metavar="OUT.bvh", help="write the BVH file")
-    parser.add_argument("--fps", type=float, default=60.0, help="BVH frame rate (default 60)")
+    parser.add_argument("--fps", type=number(1, 240, "frames/s"), default=60.0, help="BVH frame rate (default 60)")
     parser.add_argument("--preview", metavar="OUT.gif|OUT.mp4", help="write a stick-figure preview")
-    parser.add_argument("--seconds", type=float, metavar="S", help="preview only the first S seconds")
+    parser.add_argument("--seconds", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
+                        help="preview only the first S seconds")
 
 
 def run_animate(args: argparse.Namespace) -> int:
     if not args.output and not args.preview:
         raise MidiDancerError("animate: give -o OUT.bvh and/or --preview OUT.gif")
-    if not 1 <= args.fps <= 240:
-        raise MidiDancerError(f"--fps: {args.fps:g} is outside 1…240")
     checked_output(args, args.output, (".bvh",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     source, plan = plan_from_args(args)

@@ -3,13 +3,40 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from planner.inputs import printable, read_text_file
 from planner.music import GRID, Song, load_song, song_from_midi
 from planner.music.demo import demo_midi
 from planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a wrong argument is one line (the usage stays in --help), exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {printable(message)} (see {self.prog} --help)\n")
+
+
+def number(low: float, high: float, unit: str = "", integer: bool = False) -> Callable[[str], float]:
+    """An argparse `type`: a finite number (a whole one if `integer`) in low…high, else one line saying so."""
+    kind = "a whole number" if integer else "a number"
+    where = f"{kind} in {low:g}…{high:g}{' ' + unit if unit else ''}"
+
+    def parse(text: str) -> float:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {where}") from None
+        if not low <= value <= high:  # also refuses nan
+            raise argparse.ArgumentTypeError(f"{text} is not {where}")
+        return value
+
+    return parse
 
 
 def add_song_argument(parser: argparse.ArgumentParser) -> None:
@@ -32,10 +59,19 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
 
 
 def song_from_args(args: argparse.Namespace) -> Song:
-    """The song the command names, or the bundled demo song."""
+    """The song the command names, or the bundled demo song; what was skipped reading it is one warning
+    line each on stderr."""
     if args.song is None:
         return song_from_midi(demo_midi(), DEMO_SOURCE)
-    return load_song(args.song)
+    song = load_song(args.song)
+    warn_skipped(song.source, song.warnings)
+    return song
+
+
+def warn_skipped(source: str, warnings: Sequence[str]) -> None:
+    """One `midi-dancer: warning:` line per thing skipped while reading `source`."""
+    for text in warnings:
+        print(f"midi-dancer: warning: {source}: {text}", file=sys.stderr)
 
 
 def add_style_option(parser: argparse.ArgumentParser) -> None:
@@ -49,13 +85,9 @@ def style_from_args(args: argparse.Namespace) -> Style:
     if name in PRESETS:
         return preset(name)
     path = Path(name)
-    if not path.is_file():
+    if not path.exists():
         raise StyleError(f"{path}: no such style file (presets: {', '.join(PRESETS)})")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise StyleError(f"{path}: cannot read ({exc})") from None
-    return style_from_toml(text, str(path))
+    return style_from_toml(read_text_file(path, StyleError), str(path))
 
 
 def add_song_command(

@@ -8,8 +8,9 @@ import sys
 from planner.errors import MidiDancerError
 from planner.music.demo import demo_midi
 from planner.music.pitch import note_number
-from planner.music.song import read_midi
-from robot.cli.common import add_style_option, style_from_args
+from planner.music.song import MAX_SONG_SECONDS, read_midi
+from planner.music.timing import MAX_BPM, MIN_BPM
+from robot.cli.common import add_style_option, number, style_from_args, warn_skipped
 from robot.cli.session import (
     add_bus_options,
     attempt,
@@ -40,17 +41,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--lookahead", type=float, choices=(0.0,), metavar="0",
                       help="react now: each note is reached --reaction ms after it arrives (the default)")
-    mode.add_argument("--delay", type=float, metavar="MS",
+    mode.add_argument("--delay", type=number(0, 10_000, "ms"), metavar="MS",
                       help="delay everything (motion and --midi-thru music) by MS: the planner sees MS ahead")
-    parser.add_argument("--reaction", type=float, default=150.0, metavar="MS",
+    parser.add_argument("--reaction", type=number(0, 10_000, "ms"), default=150.0, metavar="MS",
                         help="react mode: how long the wrist takes to reach each new note (default 150)")
     parser.add_argument("--midi-thru", metavar="NAME", help="forward the input to this output (a synth), delayed")
-    parser.add_argument("--bpm", type=float, help="tempo when no MIDI clock comes (default: from the onsets)")
+    parser.add_argument("--bpm", type=number(MIN_BPM, MAX_BPM, "bpm"),
+                        help="tempo when no MIDI clock comes (default: from the onsets)")
     split = parser.add_mutually_exclusive_group()
     split.add_argument("--split", default="C4", metavar="NOTE", help="notes at or above are melody (default C4)")
     split.add_argument("--melody-channels", metavar="1,2", help="melody channels (1–16); the others are rhythm")
-    parser.add_argument("--idle", type=float, default=4.0, metavar="S", help="silence this long: back to rest")
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    parser.add_argument("--idle", type=number(0.1, 3600, "s"), default=4.0, metavar="S",
+                        help="silence this long: back to rest")
+    parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S", help="stop after S seconds")
     add_style_option(parser)
     parser.set_defaults(handler=run_live_command)
 
@@ -85,7 +88,9 @@ def _inbox(args: argparse.Namespace) -> Inbox:
     if args.midi_in is None and args.from_file is None:
         raise MidiDancerError("give --midi-in NAME (see `midi-dancer ports`) or --from-file SONG")
     if args.from_file is not None:
-        midi = demo_midi() if args.from_file == "" else read_midi(args.from_file)
+        warnings: list[str] = []
+        midi = demo_midi() if args.from_file == "" else read_midi(args.from_file, warnings)
+        warn_skipped(args.from_file, warnings)
         return ScriptedInbox(schedule_with_clock(midi))
     try:
         names = input_names()

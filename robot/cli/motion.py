@@ -10,7 +10,7 @@ import numpy as np
 from planner.motion import MotionPlan, plan_motion
 from planner.music import extract_melody, pick_tracks
 from planner.style import Style
-from robot.cli.common import add_song_command, song_from_args, style_from_args
+from robot.cli.common import add_song_command, number, song_from_args, style_from_args
 from robot.cli.output import format_table, print_json
 from robot.cli.paths import checked_output
 
@@ -24,7 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     plot = add_song_command(sub, "plot", "draw the wrist paths and the channels of a song's plan (PNG)",
                             run_plot, style=True, json=False)
     plot.add_argument("-o", "--output", required=True, metavar="FILE.png", help="picture to write")
-    plot.add_argument("--segments", type=int, default=4, metavar="N", help="segments to draw (default 4)")
+    plot.add_argument("--segments", type=number(1, 10_000, integer=True), default=4, metavar="N",
+                      help="segments to draw (default 4)")
 
 
 def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:

@@ -11,7 +11,8 @@ from planner.errors import MidiDancerError
 from planner.motion import plan_motion
 from planner.music import extract_melody, pick_tracks
 from planner.music.demo import demo_midi
-from robot.cli.common import add_song_command, song_from_args, style_from_args
+from planner.music.song import read_midi
+from robot.cli.common import add_song_command, number, song_from_args, style_from_args
 from robot.cli.session import (
     add_bus_options,
     attempt,
@@ -41,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
     parser.add_argument("--midi-out", metavar="NAME", help="MIDI output for the music (`midi-dancer ports`)")
     parser.add_argument("--no-music", action="store_true", help="perform silently")
-    parser.add_argument("--audio-offset", type=float, default=0.0, metavar="MS", help="shift the music (ms)")
+    parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
+                        help="shift the music (ms)")
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports")
     ports.set_defaults(handler=run_ports)
@@ -72,9 +74,7 @@ def run_perform(args: argparse.Namespace) -> int:
     if not args.no_music:
         port = open_output(args.midi_out)
         if port is not None:
-            import mido
-
-            midi = demo_midi() if args.song is None else mido.MidiFile(args.song)
+            midi = demo_midi() if args.song is None else read_midi(args.song)  # its warnings were said
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
     session: dict = {}
 

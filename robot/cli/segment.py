@@ -11,6 +11,7 @@ from planner.errors import MidiDancerError
 from planner.music import Melody, extract_melody, pick_tracks
 from planner.music.pitch import note_name
 from planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
+from planner.style import Style, StyleError
 from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
 
@@ -44,12 +45,14 @@ def parse_weights(text: str) -> tuple[float, float, float, float]:
 
 
 def objective_from_args(args: argparse.Namespace) -> tuple[Objective, SegmentLimits]:
+    """The objective and limits the options name, within the style's ranges (docs/motion.md)."""
     try:
-        objective = Objective(parse_weights(args.weights), args.v)
-        limits = SegmentLimits(max_notes=args.max_notes or None, max_beats=args.max_beats or None)
-    except ValueError as exc:
-        raise MidiDancerError(f"segment options: {exc}") from exc
-    return objective, limits
+        style = Style(weights=parse_weights(args.weights), v=args.v, max_segment_notes=args.max_notes,
+                      max_segment_beats=args.max_beats)
+    except StyleError as exc:
+        raise MidiDancerError(f"segment options: {exc}") from None
+    limits = SegmentLimits(max_notes=style.max_segment_notes or None, max_beats=style.max_segment_beats or None)
+    return Objective(style.weights, style.v), limits
 
 
 def segmentation_rows(melody: Melody, segmentation: Segmentation) -> list[dict[str, Any]]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from planner.music.song import MAX_SONG_SECONDS
+from robot.cli.common import number
 from robot.cli.paths import checked_output
 from robot.cli.rig import add_rig_option
 from robot.cli.session import stop_on_signals
@@ -20,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                              "(see docs/simulator.md)")
     parser.add_argument("--record", metavar="FILE.npz", help="record every instruction and 1 kHz positions")
     parser.add_argument("--no-wire-time", action="store_true", help="answer at once (no baud-rate timing)")
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
+                        help="stop after S seconds (default: Ctrl-C)")
     parser.set_defaults(handler=run_sim)
 
 

@@ -48,6 +48,7 @@ MIN_RAMP_S = 1.0
 REST_TOLERANCE_DEG = 5.0  # the end is "at rest" when every joint is this close to its rest angle
 SETTLE_S = 0.5  # ... within this long after the last ramp frame
 STATE_CHECK_HZ = 5.0  # servo state (errors, watchdog) reads per second during ramps
+STATE_READ_ATTEMPTS = 3  # a state read that fails is made again this often before it is a stop (a busy machine)
 
 
 class PerformanceStopped(MidiDancerError):
@@ -307,11 +308,19 @@ def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic)
     rest = rest_ticks(bus.rig)
     tolerance = np.array([REST_TOLERANCE_DEG * TICKS_PER_REV / 360.0] * len(rest))
     deadline = now() + SETTLE_S
+    off, failure = None, None
     while True:
-        off = np.abs(bus.present_ticks() - rest)
-        if np.all(off <= tolerance) or now() >= deadline:
+        try:
+            off = np.abs(bus.present_ticks() - rest)
+        except LinkLost:
+            raise
+        except BusError as exc:  # a lost reply: read again until the deadline
+            failure = exc
+        if (off is not None and np.all(off <= tolerance)) or now() >= deadline:
             break
         time.sleep(0.02)
+    if off is None:
+        raise failure or BusError("no position could be read")
     if np.any(off > tolerance):
         worst = int(np.argmax(off))
         joint = bus.rig.joints[worst]
@@ -320,11 +329,22 @@ def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic)
                                  "the robot did not reach rest")
 
 
-def check_servo_state(bus: DynamixelBus) -> None:
+def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS) -> None:
     """Read every servo's Hardware Error Status and Bus Watchdog; raise PerformanceStopped for an error
-    and WatchdogTripped for a tripped watchdog."""
-    _raise_for_errors(bus, bus.hardware_errors())
-    _raise_for_watchdog(bus, bus.read_items(BUS_WATCHDOG, 1))
+    and WatchdogTripped for a tripped watchdog. A read that fails after the driver's own tries is made
+    again, up to `attempts` times (each read is an instruction, so the servos' watchdog stays fed): a
+    reply lost or late on a busy machine is not a stop, a servo silent through all of them is (BusError)."""
+    for attempt in range(attempts):
+        try:
+            errors, watchdog = bus.hardware_errors(), bus.read_items(BUS_WATCHDOG, 1)
+            break
+        except LinkLost:
+            raise
+        except BusError:
+            if attempt == attempts - 1:
+                raise
+    _raise_for_errors(bus, errors)
+    _raise_for_watchdog(bus, watchdog)
 
 
 def _raise_for_errors(bus: DynamixelBus, errors: dict[int, int]) -> None:

@@ -11,18 +11,14 @@ VOLTS at T s; `unplug=T`: the link is cut at T s, as when the adapter is pulled 
 from __future__ import annotations
 
 import random
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from planner.errors import MidiDancerError
+from planner.inputs import parse_toml, printable, read_text_file
 from robot.sim.bus import SimBus
+from robot.sim.protocol import MAX_ID
 from robot.sim.servo import OVERHEATING, OVERLOAD
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 
 class FaultError(MidiDancerError):
@@ -73,16 +69,17 @@ class FaultPlan:
         return bool(self.late) and rng.random() < self.late
 
 
+MAX_FAULT_TIME_S = 6 * 3600.0  # the longest song (planner.music.song.MAX_SONG_SECONDS)
+MAX_SAG_VOLTS = 12.0  # more than an X-series supply has
+
+
 def parse_faults(spec: str | None) -> FaultPlan:
     """A plan from a spec string or a TOML file path (None: no faults)."""
     if not spec:
         return FaultPlan()
     path = Path(spec)
     if path.suffix == ".toml" or path.is_file():
-        try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise FaultError(f"{path}: cannot read the fault plan ({exc})") from None
+        data = parse_toml(read_text_file(path, FaultError), str(path), FaultError)
         items = [f"{k}={v}" for k, v in data.items() if not isinstance(v, list)]
         items += [f"{k}={v}" for k, values in data.items() if isinstance(values, list) for v in values]
         spec = ",".join(items)
@@ -90,25 +87,44 @@ def parse_faults(spec: str | None) -> FaultPlan:
     for part in filter(None, (s.strip() for s in spec.split(","))):
         key, _, value = part.partition("=")
         try:
-            if key in ("drop", "corrupt", "late"):
-                probability = float(value)
-                if not 0 <= probability <= 1:
-                    raise ValueError("a probability must be in 0…1")
-                setattr(plan, key, probability)
-            elif key == "seed":
-                plan.seed = int(value)
-            elif key == "unplug":
-                plan.unplug = float(value)
-            elif key in ("silent", "overheat", "overload"):
-                servo_id, _, at = value.partition("@")
-                getattr(plan, key)[int(servo_id)] = float(at)
-            elif key == "sag":
-                servo_id, _, rest = value.partition("@")
-                at, _, volts = rest.partition(":")
-                plan.sag[int(servo_id)] = (float(at), float(volts))
-            else:
-                raise ValueError(f"unknown fault {key!r} (drop, corrupt, late, seed, silent, overheat, overload, "
-                                 "sag, unplug)")
+            _add_fault(plan, key, value)
         except ValueError as exc:
-            raise FaultError(f"fault {part!r}: {exc}") from None
+            raise FaultError(f"fault {printable(part)!r}: {exc}") from None
     return plan
+
+
+def _add_fault(plan: FaultPlan, key: str, value: str) -> None:
+    if key in ("drop", "corrupt", "late"):
+        setattr(plan, key, _number(value, "a probability", 0.0, 1.0))
+    elif key == "seed":
+        plan.seed = int(value)
+    elif key == "unplug":
+        plan.unplug = _time(value)
+    elif key in ("silent", "overheat", "overload"):
+        servo_id, _, at = value.partition("@")
+        getattr(plan, key)[_servo(servo_id)] = _time(at)
+    elif key == "sag":
+        servo_id, _, rest = value.partition("@")
+        at, _, volts = rest.partition(":")
+        plan.sag[_servo(servo_id)] = (_time(at), _number(volts, "a voltage drop (V)", 0.0, MAX_SAG_VOLTS))
+    else:
+        raise ValueError(f"unknown fault {printable(key)!r} (drop, corrupt, late, seed, silent, overheat, overload, "
+                         "sag, unplug)")
+
+
+def _number(text: str, what: str, low: float, high: float) -> float:
+    value = float(text)
+    if not low <= value <= high:  # also refuses nan
+        raise ValueError(f"{what} must be in {low:g}…{high:g} (got {text})")
+    return value
+
+
+def _time(text: str) -> float:
+    return _number(text, "a time (s)", 0.0, MAX_FAULT_TIME_S)
+
+
+def _servo(text: str) -> int:
+    servo_id = int(text)
+    if not 0 <= servo_id <= MAX_ID:
+        raise ValueError(f"a servo ID must be in 0…{MAX_ID} (got {text})")
+    return servo_id

@@ -1,0 +1,121 @@
+"""The one way text inputs (rig, style and fault-plan files) are read and checked, and the one way text
+that came from a file is made safe to print.
+
+Every problem raises the caller's own error type (RigError, StyleError, ...) with one line naming the
+file. The bounds protect the machine, not taste: a real rig or style file is a few kilobytes, nested two
+levels deep, with short names.
+"""
+
+from __future__ import annotations
+
+import stat
+import sys
+from collections.abc import Callable
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+MAX_TEXT_FILE_BYTES = 1 << 20  # 1 MiB: the largest rig, style or fault-plan file read
+MAX_NESTING = 8  # tables and arrays inside each other (a rig file uses 3)
+MAX_STRING_CHARS = 1000  # any one string value or key
+MAX_ITEMS = 10_000  # values in all arrays and tables together
+
+ErrorType = Callable[[str], Exception]
+
+
+def regular_file_problem(path: str | PathLike[str]) -> str | None:
+    """Why `path` cannot be read as an input file (missing, a directory, a FIFO, a device...), or None.
+    Never opens it: opening a FIFO would block until someone writes to it."""
+    try:
+        mode = Path(path).stat().st_mode
+    except FileNotFoundError:
+        return "no such file"
+    except OSError as exc:
+        return f"cannot read ({exc.strerror or exc})"
+    if stat.S_ISDIR(mode):
+        return "is a directory, not a file"
+    if not stat.S_ISREG(mode):
+        kind = "a named pipe (FIFO)" if stat.S_ISFIFO(mode) else "a device or socket"
+        return f"is {kind}, not a regular file"
+    return None
+
+
+def read_text_file(path: str | PathLike[str], error: ErrorType, max_bytes: int = MAX_TEXT_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most `max_bytes`; anything else raises `error` naming it."""
+    problem = regular_file_problem(path)
+    if problem is None:
+        try:
+            with open(path, "rb") as handle:
+                data = handle.read(max_bytes + 1)
+        except OSError as exc:
+            problem = f"cannot read ({exc.strerror or exc})"
+        else:
+            if len(data) > max_bytes:
+                problem = f"is larger than {max_bytes // 1024} KiB; this is not a settings file"
+            else:
+                try:
+                    return data.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    problem = f"is not UTF-8 text (byte {exc.start})"
+    raise error(f"{path}: {problem}")
+
+
+def parse_toml(text: str, source: str, error: ErrorType) -> dict[str, Any]:
+    """TOML text → a dict, within the bounds above; `source` names the file in the one-line error."""
+    if len(text) > MAX_TEXT_FILE_BYTES:
+        raise error(f"{source}: is larger than {MAX_TEXT_FILE_BYTES // 1024} KiB; this is not a settings file")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{source}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise error(f"{source}: nested more than {MAX_NESTING} levels deep") from None
+    problem = _size_problem(data)
+    if problem:
+        raise error(f"{source}: {problem}")
+    return data
+
+
+def _size_problem(data: Any) -> str | None:
+    """The first bound the parsed document breaks, or None (walked without recursion)."""
+    stack: list[tuple[Any, int]] = [(data, 0)]
+    items = 0
+    while stack:
+        value, depth = stack.pop()
+        if depth > MAX_NESTING:
+            return f"nested more than {MAX_NESTING} levels deep"
+        if isinstance(value, str) and len(value) > MAX_STRING_CHARS:
+            return f"a string of {len(value)} characters (at most {MAX_STRING_CHARS})"
+        children = list(value.items()) if isinstance(value, dict) else value if isinstance(value, list) else ()
+        items += len(children)
+        if items > MAX_ITEMS:
+            return f"more than {MAX_ITEMS} values; this is not a settings file"
+        for child in children:
+            if isinstance(child, tuple):  # (key, value) of a table
+                key, child = child
+                if len(key) > MAX_STRING_CHARS:
+                    return f"a key of {len(key)} characters (at most {MAX_STRING_CHARS})"
+            stack.append((child, depth + 1))
+    return None
+
+
+def printable(text: str) -> str:
+    """`text` with control characters (terminal escape sequences, carriage returns, ...) escaped as
+    Python would write them, so that a name from a file cannot drive the terminal."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+FORMULA_LEADERS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(text: str) -> str:
+    """A text for a CSV cell that a spreadsheet will not run as a formula (OWASP: prefix a quote)."""
+    text = printable(text)
+    return "'" + text if text.startswith(FORMULA_LEADERS) else text
