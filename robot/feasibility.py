@@ -56,25 +56,33 @@ def make_feasible(
     bounds = bounds[(bounds >= 0) & (bounds < target.shape[1])]
     stretches = [(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b - a >= 2]
     extra = np.ones((target.shape[0], len(stretches)))  # further shrinking where the exact pass lagged
+    counts = np.zeros(len(stretches), dtype=np.int64)
+    x, path = target.copy(), np.empty_like(target)
+    redo = list(range(len(stretches)))  # the stretches to (re)shape this round
+    first = 0  # the exact pass is the same as last round's before this sample
+    stop_samples = max(2, round(STOP_WINDOW_S / dt))
     for _ in range(MAX_LAG_ROUNDS):
-        x, scaled = target.copy(), 0
-        for n, (a, b) in enumerate(stretches):
+        for n in redo:
+            a, b = stretches[n]
             entry = initial_step if a == 0 else None  # the first stretch may begin in motion
-            x[:, a : b + 1], count = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
-            scaled += count
-        result = _clamp(limit_path(x, limits, dt, initial_step), limits)
-        lagged = False
-        stop_samples = max(2, round(STOP_WINDOW_S / dt))
+            x[:, a : b + 1], counts[n] = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
+        if first == 0:
+            path[:] = limit_path(x, limits, dt, initial_step)
+        else:  # carry on from where the unchanged part left the joints (position and step)
+            path[:, first - 1 :] = limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
+                                              start=path[:, first - 1])
+        result = _clamp(path, limits)
+        redo = []
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
-            lag = np.abs(result[:, c : b + 1] - x[:, c : b + 1]).max(axis=1)
-            worse = lag > LAG_TOLERANCE_RAD
+            worse = np.abs(result[:, c : b + 1] - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD
             if worse.any():
                 extra[worse, n] *= LAG_SHRINK
-                lagged = True
-        if not lagged:
+                redo.append(n)
+        if not redo:
             break
-    return result, scaled
+        first = max(stretches[redo[0]][0], 2)
+    return result, int(counts.sum())
 
 
 def _clamp(x: np.ndarray, limits: Limits) -> np.ndarray:
@@ -130,27 +138,36 @@ def within_limits(q: np.ndarray, limits: Limits, dt: float, initial_step: np.nda
                 and np.all(np.abs(np.diff(steps, axis=1)) <= (limits.acceleration * dt * dt)[:, None]))
 
 
-def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None) -> np.ndarray:
-    """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] at rest
-    (or moving by `initial_step` rad per sample), never so fast toward a position limit that it could not
-    brake before it."""
+def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None,
+               start: np.ndarray | None = None) -> np.ndarray:
+    """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] (or
+    `start`) at rest (or moving by `initial_step` rad per sample), never so fast toward a position limit
+    that it could not brake before it."""
     out = np.empty_like(q)
-    out[:, 0] = q[:, 0]
+    out[:, 0] = q[:, 0] if start is None else start
     step = np.zeros(q.shape[0]) if initial_step is None else np.asarray(initial_step, dtype=np.float64)
-    for k in range(1, q.shape[1]):
-        step = limited_step(out[:, k - 1], step, q[:, k], limits, dt)
-        out[:, k] = out[:, k - 1] + step
+    v, a = limits.speed * dt, limits.acceleration * dt * dt  # per sample, worked out once
+    position = out[:, 0].copy()
+    for k in range(1, q.shape[1]):  # retargeting's hot loop
+        step = _step(position, step, q[:, k], v, a, limits.low, limits.high)
+        position += step
+        out[:, k] = position
     return out
 
 
 def limited_step(position: np.ndarray, step: np.ndarray, target: np.ndarray, limits: Limits, dt: float) -> np.ndarray:
     """The next step (rad per sample) from `position`, moving by `step`, toward `target`, within the speed
     and acceleration limits and leaving room to brake before a position limit."""
-    v, a = limits.speed * dt, limits.acceleration * dt * dt
+    return _step(position, step, target, limits.speed * dt, limits.acceleration * dt * dt, limits.low, limits.high)
+
+
+def _step(position: np.ndarray, step: np.ndarray, target: np.ndarray, v: np.ndarray, a: np.ndarray,
+          low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """`limited_step` with the limits per sample: speed `v`, acceleration `a` (rad per sample, per sample²)."""
     # A step s still lets the joint brake (s − a, s − 2a, …, at most s²/2a more) before a limit d
     # away while s + s²/2a ≤ d.
-    room_up = a * (np.sqrt(1 + 2 * np.maximum(limits.high - position, 0.0) / a) - 1)
-    room_down = a * (np.sqrt(1 + 2 * np.maximum(position - limits.low, 0.0) / a) - 1)
+    room_up = a * (np.sqrt(1 + 2 * np.maximum(high - position, 0.0) / a) - 1)
+    room_down = a * (np.sqrt(1 + 2 * np.maximum(position - low, 0.0) / a) - 1)
     wanted = np.minimum(np.maximum(target - position, -room_down), room_up)
     return np.minimum(np.maximum(np.minimum(np.maximum(wanted, step - a), step + a), -v), v)
 
@@ -163,11 +180,14 @@ def stop_warp(times: np.ndarray, beats: np.ndarray, braking_s: np.ndarray) -> np
     g(0) = 0, g'(0) = 1 (no jump in speed), g(1) = 1, g'(1) = 0 (at rest on the beat), and the braking
     is −4·v/τ at the end. The path is not changed, only how fast it is followed near each beat.
     """
-    warped = np.asarray(times, dtype=np.float64).copy()
-    for beat, tau in zip(beats, braking_s, strict=True):
-        if tau <= 0:
+    times = np.asarray(times, dtype=np.float64)
+    warped = times.copy()
+    beats, braking_s = np.asarray(beats, dtype=np.float64), np.asarray(braking_s, dtype=np.float64)
+    first = np.searchsorted(times, beats - braking_s, side="right")  # times > beat − τ (times ascending)
+    last = np.searchsorted(times, beats, side="left")  # times < beat
+    for beat, tau, a, b in zip(beats, braking_s, first, last, strict=True):
+        if tau <= 0 or b <= a:
             continue
-        inside = (times > beat - tau) & (times < beat)
-        x = (times[inside] - (beat - tau)) / tau
-        warped[inside] = beat - tau + tau * (x + x * x - x**3)
+        x = (times[a:b] - (beat - tau)) / tau
+        warped[a:b] = beat - tau + tau * (x + x * x - x**3)
     return warped

@@ -9,8 +9,19 @@ import numpy as np
 
 from planner.errors import MidiDancerError
 from planner.motion import MotionPlan
+from robot.output_file import replacing
 
 SAMPLE_HZ = 200.0
+
+
+def save_figure(fig, path: str | Path, dpi: int) -> Path:
+    """Write a matplotlib figure (the format by the suffix), all or nothing, and close it."""
+    try:
+        with replacing(path) as temporary:
+            fig.savefig(temporary, dpi=dpi)
+    finally:
+        _pyplot().close(fig)
+    return Path(path)
 
 
 def _pyplot():
@@ -77,14 +88,7 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
         a.set_xlabel("time (s); red lines: beat keys")
         if len(series) > 1:
             a.legend(fontsize=8)
-    out = Path(path)
-    try:
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from exc
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, path, dpi=110)
 
 
 def plot_parameter_effects(
@@ -110,10 +114,7 @@ def plot_parameter_effects(
         ax.set_title(name, fontsize=10)
     for ax in list(axes.flat)[len(variations):]:
         ax.axis("off")
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path, dpi=90)
 
 
 def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: float = 8.0) -> Path:
@@ -154,10 +155,7 @@ def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: 
         ax.set_xlabel("time (s); red: beat keys; dotted: joint limits")
         ax.set_ylabel("joint angle (deg)")
         ax.legend(fontsize=8, ncol=3)
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path, dpi=90)
 
 
 def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps: float = 15.0,
@@ -205,11 +203,10 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     movie = mpl_animation.FuncAnimation(fig, draw, frames=frames, interval=1000 / fps, blit=False)
     out = Path(path)
     try:
-        if out.suffix == ".mp4":
-            movie.save(out, writer=mpl_animation.FFMpegWriter(fps=fps))
-        else:
-            movie.save(out, writer=mpl_animation.PillowWriter(fps=fps))
-    except (OSError, FileNotFoundError, RuntimeError) as exc:
+        with replacing(out) as temporary:
+            writer = mpl_animation.FFMpegWriter if out.suffix == ".mp4" else mpl_animation.PillowWriter
+            movie.save(temporary, writer=writer(fps=fps))
+    except RuntimeError as exc:  # no ffmpeg, ...
         raise MidiDancerError(f"{out}: cannot write the preview ({exc})") from exc
     finally:
         plt.close(fig)

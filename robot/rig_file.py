@@ -10,8 +10,6 @@ project's calibration/ folder) is never written: the user is told to copy it fir
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -20,6 +18,7 @@ import tomlkit
 from tomlkit.exceptions import TOMLKitError
 from tomlkit.items import Table
 
+from robot.output_file import replacing
 from robot.rig import CALIBRATION_DIR, Rig, RigError, rig_from_toml
 
 
@@ -81,20 +80,10 @@ def set_values(table: Table, values: Mapping[str, Any]) -> None:
 
 
 def _replace_atomically(path: Path, data: bytes, previous: bytes) -> None:
-    """Write `data` to a temporary file beside `path`, keep `previous` as PATH.bak, rename over `path`."""
-    folder = path.resolve().parent
-    try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=folder)
-        try:
-            with os.fdopen(handle, "wb") as out:
-                out.write(data)
-                out.flush()
-                os.fsync(out.fileno())
-            shutil.copymode(path, temporary)
-            path.with_name(path.name + ".bak").write_bytes(previous)
-            os.replace(temporary, path)
-        finally:
-            if os.path.exists(temporary):
-                os.unlink(temporary)
-    except OSError as exc:
-        raise RigError(f"{path}: cannot write ({exc.strerror or exc}); the file was not changed") from None
+    """Write `data` beside `path`, keep `previous` as PATH.bak, then replace `path` in one step."""
+    with replacing(path, RigError) as temporary:
+        with temporary.open("wb") as out:
+            out.write(data)
+            out.flush()
+            os.fsync(out.fileno())
+        path.with_name(path.name + ".bak").write_bytes(previous)

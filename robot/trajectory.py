@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import MidiDancerError
+from planner.inputs import csv_cell
+from robot.output_file import replacing
 from robot.rig import Rig
 
 
@@ -43,18 +45,16 @@ class JointTrajectory:
     def save(self, path: str | Path) -> Path:
         """Write CSV (t_s, then one `<joint>_rad` column per joint) or NPZ, by the file's suffix."""
         out = Path(path)
-        try:
+        with replacing(out, TrajectoryError) as temporary:
             if out.suffix == ".npz":
-                np.savez_compressed(out, times_s=self.times_s, angles_rad=self.angles_rad,
+                np.savez_compressed(temporary, times_s=self.times_s, angles_rad=self.angles_rad,
                                     names=np.array(self.names), rate_hz=self.rate_hz)
             else:
-                with out.open("w", newline="") as f:
+                with temporary.open("w", newline="") as f:
                     writer = csv.writer(f)
-                    writer.writerow(["t_s"] + [f"{n}_rad" for n in self.names])
+                    writer.writerow(["t_s"] + [csv_cell(f"{n}_rad") for n in self.names])
                     for t, row in zip(self.times_s, self.angles_rad, strict=True):
                         writer.writerow([f"{t:.6f}"] + [f"{v:.9f}" for v in row])
-        except OSError as exc:
-            raise TrajectoryError(f"{out}: cannot write ({exc.strerror or exc})") from exc
         return out
 
 

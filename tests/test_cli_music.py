@@ -104,8 +104,9 @@ def test_segment_options_change_the_result(capsys):
 
 @pytest.mark.parametrize("argv, message", [
     (["segment", "--weights", "1,x,1,1"], "--weights: expected four numbers"),
-    (["segment", "--weights", "0,0,0,0"], "weights must be four numbers >= 0, not all 0"),
-    (["segment", "--max-notes", "2"], "max_notes must be >= 3"),
+    (["segment", "--weights", "0,0,0,0"], "weights: at least one of w1–w4 must be above 0"),
+    (["segment", "--weights", "1e308,1,1,1"], "weights: 1e+308 is outside 0…100"),
+    (["segment", "--max-notes", "2"], "max_segment_notes: must be 0 (no limit) or >= 3"),
 ])
 def test_segment_bad_options(argv, message, capsys):
     assert main(argv) == 2

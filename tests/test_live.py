@@ -212,7 +212,7 @@ def cli(*args, env=None, timeout=120):
 @pytest.mark.parametrize("args, message", [
     ((), "give --midi-in NAME"),
     (("--split", "H9", "--from-file"), "--split 'H9'"),
-    (("--delay", "-5", "--from-file"), "--delay -5"),
+    (("--delay", "-5", "--from-file"), "--delay: -5 is not a number in 0…10000 ms"),
     (("--from-file", "missing.mid"), "missing.mid: no such file"),
     (("--record", "x.npz", "--from-file"), "--faults and --record need --sim"),
 ])

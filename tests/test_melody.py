@@ -3,7 +3,7 @@
 import mido
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from planner.music import GRID, SongError, melody_of, song_from_midi
@@ -106,6 +106,7 @@ notes_strategy = st.lists(
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(notes=notes_strategy, bpm=st.integers(30, 240), drums=st.booleans(), channel=st.sampled_from([0, 5]))
 def test_random_songs_keep_the_melody_invariants(tmp_path_factory, notes, bpm, drums, channel):
+    assume(drums or any(onset + length > 0 for _, onset, length, _ in notes))  # else the song has no length
     track = mido.MidiTrack()
     events = []
     for pitch, onset, length, velocity in notes:

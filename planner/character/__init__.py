@@ -5,7 +5,7 @@
 """
 
 from planner.character.animation import Animation, animate, world_positions
-from planner.character.bvh import to_bvh
+from planner.character.bvh import bvh_chunks, to_bvh
 from planner.character.skeleton import loa1_skeleton
 
-__all__ = ["Animation", "animate", "loa1_skeleton", "to_bvh", "world_positions"]
+__all__ = ["Animation", "animate", "bvh_chunks", "loa1_skeleton", "to_bvh", "world_positions"]

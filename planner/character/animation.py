@@ -55,8 +55,8 @@ def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0) -> A
         times = np.array([0.0])
     frames = plan.sample(times)
     k = len(times)
-    identity = np.broadcast_to(np.eye(3), (k, 3, 3)).copy()
-    rotations = {j.name: identity.copy() for j in skeleton}
+    identity = np.broadcast_to(np.eye(3), (k, 3, 3))  # one read-only view for every joint at rest
+    rotations = {j.name: identity for j in skeleton}
     rotations["vl5"] = rotation_y(np.radians(frames.waist_yaw))
     rotations["skullbase"] = rotation_x(np.radians(frames.head_pitch))
     centre = shoulder_centre(skeleton)

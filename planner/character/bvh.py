@@ -6,6 +6,8 @@ Yrotation` a joint's local rotation is Rz · Rx · Ry; the root also has its pos
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from planner.character.animation import Animation
@@ -21,8 +23,17 @@ def euler_zxy_deg(rotations: np.ndarray) -> np.ndarray:
     return np.degrees(np.stack([z, x, y], axis=1))
 
 
+FRAMES_PER_CHUNK = 2048  # MOTION rows formatted at a time: the text is never whole in memory
+
+
 def to_bvh(animation: Animation) -> str:
     """The animation as the text of a BVH file."""
+    return "".join(bvh_chunks(animation))
+
+
+def bvh_chunks(animation: Animation) -> Iterator[str]:
+    """The text of the BVH file in pieces (the hierarchy, then FRAMES_PER_CHUNK motion rows at a time),
+    to write a long animation without holding its text."""
     children: dict[str | None, list] = {}
     for joint in animation.skeleton:
         children.setdefault(joint.parent, []).append(joint)
@@ -53,12 +64,11 @@ def to_bvh(animation: Animation) -> str:
 
     for root in children[None]:
         emit(root, 0)
-    columns = []
-    root = children[None][0]
-    columns.append(np.broadcast_to(np.array(root.offset_mm) / MM_PER_UNIT, (animation.frames, 3)))
-    for name in order:
-        columns.append(euler_zxy_deg(animation.rotations[name]))
-    motion = np.concatenate(columns, axis=1)
     lines += ["MOTION", f"Frames: {animation.frames}", f"Frame Time: {1.0 / animation.fps:.6f}"]
-    lines += [" ".join(f"{v:.4f}" for v in row) for row in motion]
-    return "\n".join(lines) + "\n"
+    yield "\n".join(lines) + "\n"
+    root_position = np.array(children[None][0].offset_mm) / MM_PER_UNIT
+    for start in range(0, animation.frames, FRAMES_PER_CHUNK):
+        rows = slice(start, start + FRAMES_PER_CHUNK)
+        columns = [euler_zxy_deg(animation.rotations[name][rows]) for name in order]
+        motion = np.concatenate([np.broadcast_to(root_position, (len(columns[0]), 3)), *columns], axis=1)
+        yield "".join(" ".join(f"{v:.4f}" for v in row) + "\n" for row in motion)

@@ -21,6 +21,21 @@ ARC_SAMPLES = 129  # Bézier parameter samples per curve for the arc-length tabl
 ARC_GRID = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, ARC_SAMPLES))
 
 
+ARC_BASIS = np.stack([(1 - ARC_GRID) ** 3, 3 * (1 - ARC_GRID) ** 2 * ARC_GRID, 3 * (1 - ARC_GRID) * ARC_GRID**2,
+                      ARC_GRID**3], axis=1)  # (ARC_SAMPLES, 4): the Bernstein weights at the grid
+ARC_CHUNK = 4096  # curves per block while building the tables (bounds the temporary arrays)
+SAMPLE_CHUNK = 16384  # times per block while sampling (likewise)
+
+
+def _arc_tables(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length (k, ARC_SAMPLES) of each curve at the ARC_GRID parameters."""
+    arc = np.zeros((len(points), ARC_SAMPLES))
+    for start in range(0, len(points), ARC_CHUNK):
+        block = np.einsum("sj,kjd->ksd", ARC_BASIS, points[start : start + ARC_CHUNK])
+        np.cumsum(np.linalg.norm(np.diff(block, axis=1), axis=2), axis=1, out=arc[start : start + ARC_CHUNK, 1:])
+    return arc
+
+
 def bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Points of cubic Béziers: points (k, 4, D), parameters s (k,) → (k, D)."""
     s = s[:, None]
@@ -39,22 +54,33 @@ class Curves:
     easings: EasingSet
 
     def __post_init__(self) -> None:
-        k = len(self.t0)
-        samples = bezier(np.repeat(self.points, ARC_SAMPLES, axis=0), np.tile(ARC_GRID, k)).reshape(k, ARC_SAMPLES, -1)
-        steps = np.linalg.norm(np.diff(samples, axis=1), axis=2)
-        arc = np.concatenate([np.zeros((k, 1)), np.cumsum(steps, axis=1)], axis=1)
-        object.__setattr__(self, "_arc", arc)
+        arc = _arc_tables(self.points)
+        lengths = arc[:, -1].copy()
+        # All tables in one ascending array: row i shifted by the lengths of the rows before it (+1 each),
+        # so one searchsorted inverts any row without gathering a table per sample (memory per sample:
+        # O(1); per curve: one table of ARC_SAMPLES floats).
+        widths = lengths + 1.0
+        shift = np.cumsum(widths) - widths
+        arc += shift[:, None]
+        object.__setattr__(self, "_lengths", lengths)
+        object.__setattr__(self, "_shift", shift)
+        object.__setattr__(self, "_flat", arc.ravel())
 
     @property
     def lengths(self) -> np.ndarray:
         """Arc length of each curve."""
-        return self._arc[:, -1]
+        return self._lengths
 
     def sample(self, t: np.ndarray) -> np.ndarray:
-        """Positions (len(t), D) at times t (seconds)."""
+        """Positions (len(t), D) at times t (seconds), SAMPLE_CHUNK times at a time (the temporaries of
+        a long song's sampling stay a few MB)."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        i, s = self._parameters(t)
-        return bezier(self.points[i], s)
+        out = np.empty((len(t), self.points.shape[2]))
+        for start in range(0, len(t), SAMPLE_CHUNK):
+            block = t[start : start + SAMPLE_CHUNK]
+            i, s = self._parameters(block)
+            out[start : start + SAMPLE_CHUNK] = bezier(self.points[i], s)
+        return out
 
     def velocity(self, t: np.ndarray, dt: float = 1e-4) -> np.ndarray:
         """Velocity (len(t), D) per second by a central difference inside each curve."""
@@ -80,12 +106,13 @@ class Curves:
         span = self.t1[i] - self.t0[i]
         tau = np.clip((t - self.t0[i]) / span, 0.0, 1.0)
         progress = self.easings.progress(self.kinds[i], tau)
-        arc = self._arc[i]
-        target = progress * arc[:, -1]
-        # Invert the (monotone) arc-length table of each curve by linear interpolation.
-        j = _rowwise_search(arc, target)
-        rows = np.arange(len(i))
-        a, b = arc[rows, j], arc[rows, j + 1]
+        target = progress * self._lengths[i]
+        # Invert the (monotone) arc-length table of each curve by linear interpolation: j is the last
+        # table entry at or below the target (clipped to the row's last step).
+        first = i * ARC_SAMPLES
+        j = np.searchsorted(self._flat, self._shift[i] + target, side="right") - 1 - first
+        j = np.clip(j, 0, ARC_SAMPLES - 2)
+        a, b = self._flat[first + j] - self._shift[i], self._flat[first + j + 1] - self._shift[i]
         frac = np.where(b > a, (target - a) / np.where(b > a, b - a, 1.0), 0.0)
         return ARC_GRID[j] + np.clip(frac, 0.0, 1.0) * (ARC_GRID[j + 1] - ARC_GRID[j])
 
@@ -100,8 +127,3 @@ class Curves:
             easings=pieces[0].easings,
         )
 
-
-def _rowwise_search(table: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """For each row, the index j with table[j] <= value < table[j + 1] (clipped), vectorised."""
-    j = (table[:, 1:-1] <= values[:, None]).sum(axis=1)
-    return np.clip(j, 0, table.shape[1] - 2)

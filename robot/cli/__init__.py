@@ -34,7 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; a user error prints one line on stderr and returns 2."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help, or a wrong argument (its one line is printed)
+        return done.code if isinstance(done.code, int) else EXIT_USER_ERROR
     try:
         return int(args.handler(args) or EXIT_OK)
     except MidiDancerError as error:

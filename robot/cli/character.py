@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planner.character import animate, to_bvh
+from planner.character import animate, bvh_chunks
 from planner.errors import MidiDancerError
 from planner.music.song import MAX_SONG_SECONDS
 from robot.cli.common import add_song_command, number
 from robot.cli.motion import plan_from_args
 from robot.cli.paths import checked_output
+from robot.output_file import replacing
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,10 +33,9 @@ def run_animate(args: argparse.Namespace) -> int:
     animation = animate(plan, fps=args.fps)
     if args.output:
         out = Path(args.output)
-        try:
-            out.write_text(to_bvh(animation))
-        except OSError as exc:
-            raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from None
+        with replacing(out) as temporary, temporary.open("w") as handle:
+            for chunk in bvh_chunks(animation):
+                handle.write(chunk)
         print(f"wrote {out}: {animation.frames} frames at {args.fps:g} fps "
               f"(wrist targets out of reach: {sum(animation.out_of_reach.values())})")
     if args.preview:

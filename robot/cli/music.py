@@ -6,13 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from planner.errors import MidiDancerError
 from planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
 from planner.music.melody import extract_melody
 from planner.music.pitch import note_name
 from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
 from robot.cli.paths import checked_output
+from robot.output_file import replacing
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -156,9 +156,7 @@ def run_demo_song(args: argparse.Namespace) -> int:
     from planner.music.demo import demo_midi
 
     out = Path(checked_output(args, args.output, (".mid", ".midi")))
-    try:
-        demo_midi().save(out)
-    except OSError as exc:
-        raise MidiDancerError(f"{out}: cannot write ({exc.strerror or exc})") from exc
+    with replacing(out) as temporary:
+        demo_midi().save(temporary)
     print(f"wrote {out}")
     return 0

@@ -8,13 +8,13 @@ import contextlib
 import json
 import signal
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
 from planner.errors import MidiDancerError
 from robot.cli.paths import checked_output
 from robot.cli.rig import add_rig_option
 from robot.dynamixel.driver import DynamixelBus
+from robot.output_file import replacing
 from robot.perform.performer import PerformanceStopped, StopRequest
 from robot.rig import Rig
 from robot.sim import SimProcess, parse_faults, save_recording
@@ -66,10 +66,8 @@ def write_report(path: str | None, result: dict) -> None:
     """The report as JSON at `path` (when given)."""
     if not path:
         return
-    try:
-        Path(path).write_text(json.dumps(result, indent=2, default=float))
-    except OSError as exc:
-        raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    with replacing(path) as temporary:
+        temporary.write_text(json.dumps(result, indent=2, default=float))
 
 
 def stall_summary(server: SimProcess) -> dict:

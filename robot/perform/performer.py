@@ -20,8 +20,9 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -162,6 +163,7 @@ def perform(
     dt = 1.0 / rig.control_hz
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
 
+    schedule = command_schedule(trajectory, frames, key_times_s, options.streaming == "profiled")
     present = start_safely(bus, profiled=options.streaming == "profiled")
     watchdog = options.watchdog_20ms
     if options.streaming == "profiled":  # commands come at most MAX_PIECE_S apart
@@ -177,7 +179,7 @@ def perform(
             offset = report.start_ramp_s
             report.performance_start = clock.start + offset
             if reached == len(ramp_in):
-                last = _stream(bus, trajectory, frames, key_times_s, options, stop, music, progress, clock, report,
+                last = _stream(bus, trajectory, frames, schedule, options, stop, music, progress, clock, report,
                                offset - latency)
             else:
                 report.ended = "stopped (Ctrl-C / SIGTERM) during the start ramp"
@@ -195,7 +197,16 @@ def perform(
     return report
 
 
-def _stream(bus: DynamixelBus, trajectory: JointTrajectory, frames: np.ndarray, key_times_s: np.ndarray,
+def command_schedule(trajectory: JointTrajectory, frames: np.ndarray, key_times_s: np.ndarray,
+                     profiled: bool) -> Iterable[tuple[float, Any]]:
+    """(trajectory time s, what to write) in order: every frame (lazily: nothing per frame is built
+    ahead), or the profiled commands (planned here, before the watchdog is armed)."""
+    if profiled:
+        return [(c.t_s, c) for c in profile_commands(trajectory.times_s, frames, key_times_s)]
+    return ((float(trajectory.times_s[k]), frames[k]) for k in range(len(frames)))
+
+
+def _stream(bus: DynamixelBus, trajectory: JointTrajectory, frames: np.ndarray, schedule: Iterable[tuple[float, Any]],
             options: PerformOptions, stop: threading.Event, music: MidiPlayer | None,
             progress: Callable[[float, PerformanceReport], None] | None, clock: DeadlineClock,
             report: PerformanceReport, lead_s: float) -> np.ndarray:
@@ -214,10 +225,6 @@ def _stream(bus: DynamixelBus, trajectory: JointTrajectory, frames: np.ndarray, 
     health_every = max(1, round(rig.control_hz / options.health_hz))
     failures = 0
     profiled = options.streaming == "profiled"
-    if profiled:
-        schedule = [(c.t_s, c) for c in profile_commands(trajectory.times_s, frames, key_times_s)]
-    else:
-        schedule = [(float(t), frames[k]) for k, t in enumerate(trajectory.times_s)]
     for n, (t, item) in enumerate(schedule):
         if stop.is_set():
             report.ended = "stopped (Ctrl-C / SIGTERM)"

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robot.output_file import replacing
 from robot.sim import protocol as p
 from robot.sim.bus import SimBus
 
@@ -73,7 +74,8 @@ def save_recording(path: str | Path, arrays: dict[str, np.ndarray], started_at_s
     """Write a recording's arrays (`Recorder.arrays`) as NPZ, with `started_at_s` when given."""
     out = Path(path)
     extra = {} if started_at_s is None else {"started_at_s": np.array(started_at_s)}
-    np.savez_compressed(out, **arrays, **extra)
+    with replacing(out) as temporary:
+        np.savez_compressed(temporary, **arrays, **extra)
     return out
 
 
