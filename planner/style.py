@@ -119,6 +119,9 @@ class Style:
 
 def _check(f: dataclasses.Field, value: Any) -> None:
     low, high = f.metadata["range"]
+    if isinstance(value, tuple) != isinstance(f.default, tuple):
+        what = f"a list of {len(f.default)} numbers" if isinstance(f.default, tuple) else "one number"
+        raise StyleError(f"{f.name}: must be {what} (got {printable(repr(value))})")
     values = value if isinstance(value, tuple) else (value,)
     unit = f" {f.metadata['unit']}" if f.metadata["unit"] else ""
     for v in values:

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from planner.errors import MidiDancerError
+from planner.inputs import printable
 from robot.cli import bringup, character, demo, live, motion, music, perform, rig, segment, sim
 from robot.cli.common import OneLineParser
 
@@ -41,7 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args) or EXIT_OK)
     except MidiDancerError as error:
-        print(f"midi-dancer: error: {error}", file=sys.stderr)
+        print(f"midi-dancer: error: {printable(str(error))}", file=sys.stderr)
         return getattr(error, "exit_code", EXIT_USER_ERROR)
     except KeyboardInterrupt:
         print("midi-dancer: interrupted", file=sys.stderr)
@@ -51,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
     except OSError as error:  # a full disk, a vanished folder, `> /dev/full`: the machine's, not a bug
         where = f"{error.filename}: " if error.filename else "input/output failed: "
-        print(f"midi-dancer: error: {where}{error.strerror or error}", file=sys.stderr)
+        print(f"midi-dancer: error: {printable(where + str(error.strerror or error))}", file=sys.stderr)
         _detach_stdout()
         return EXIT_USER_ERROR
 

@@ -71,7 +71,7 @@ def song_from_args(args: argparse.Namespace) -> Song:
 def warn_skipped(source: str, warnings: Sequence[str]) -> None:
     """One `midi-dancer: warning:` line per thing skipped while reading `source`."""
     for text in warnings:
-        print(f"midi-dancer: warning: {source}: {text}", file=sys.stderr)
+        print(f"midi-dancer: warning: {printable(f'{source}: {text}')}", file=sys.stderr)
 
 
 def add_style_option(parser: argparse.ArgumentParser) -> None:
