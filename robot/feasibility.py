@@ -71,22 +71,21 @@ def make_feasible(
         else:  # carry on from where the unchanged part left the joints (position and step)
             path[:, first - 1 :] = limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
                                               start=path[:, first - 1])
-        result = _clamp(path, limits)
-        redo = []
+        redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
-            worse = np.abs(result[:, c : b + 1] - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD
+            worse = np.abs(_clamp(path[:, c : b + 1], limits) - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD
             if worse.any():
                 extra[worse, n] *= LAG_SHRINK
                 redo.append(n)
         if not redo:
             break
         first = max(stretches[redo[0]][0], 2)
-    return result, int(counts.sum())
+    return _clamp(path, limits, out=path), int(counts.sum())
 
 
-def _clamp(x: np.ndarray, limits: Limits) -> np.ndarray:
-    return np.clip(x, limits.low[:, None], limits.high[:, None])
+def _clamp(x: np.ndarray, limits: Limits, out: np.ndarray | None = None) -> np.ndarray:
+    return np.clip(x, limits.low[:, None], limits.high[:, None], out=out)
 
 
 def _shrink_stretch(

@@ -118,7 +118,7 @@ def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetRepor
                             "(NaN or inf): check its arm lengths and shoulder positions")
     feasible, iterations = make_feasible(q, limits, dt, anchors)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
-    trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T.copy(), rig.control_hz)
+    trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
     return trajectory, report
 

@@ -4,10 +4,13 @@ a terminal or a CSV, and leniency where a user wants it. The fuzz corpus is test
 
 from __future__ import annotations
 
+import json
 import os
+import signal
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import mido
@@ -245,3 +248,30 @@ def test_a_broken_key_signature_is_skipped_with_one_warning_and_the_notes_load(t
     assert captured.err.strip() == (f"midi-dancer: warning: {song}: a broken key signature event was skipped "
                                     "(KeySignatureError: Could not decode key with 20 sharps and mode 0)")
     assert '"notes": 8' in captured.out
+
+
+# ---- long songs ------------------------------------------------------------------------------------------
+
+@pytest.mark.realtime
+def test_a_song_at_the_length_cap_performs_on_the_simulated_bus(tmp_path):
+    """Nothing slow happens between arming the Bus Watchdog and the first frame: a song of nearly six
+    hours (the cap) starts, performs and stops on Ctrl-C like a short one (before: a watchdog trip right
+    after the start ramp, the frame schedule being built after the watchdog was armed)."""
+    last_quarter = (song_module.MAX_SONG_SECONDS - 100) * 2  # at 120 bpm
+    notes = [(60 + k, k * 0.5, 0.5) for k in range(16)] + [(72, last_quarter, 1.0)]
+    song = tmp_path / "long.mid"
+    mido.MidiFile(type=1, ticks_per_beat=480, tracks=[conductor(), note_track(notes)]).save(song)
+    rig = tmp_path / "slow.toml"  # 10 Hz keeps the plan of six hours quick to retarget
+    rig.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text().replace("control_hz = 50.0", "control_hz = 10.0"))
+    report = tmp_path / "report.json"
+    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", str(rig), "--sim",
+                             "--no-music", "--quiet", "--report", str(report)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    first = proc.stderr.readline()  # "... → rig on /dev/pts/N (simulated) ...": the bus is about to start
+    assert "(simulated)" in first, first
+    time.sleep(5.0)  # verify, configure, arm, the start ramp, the first seconds of the show
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    data = json.loads(report.read_text())
+    assert proc.returncode == 0, first + err
+    assert data["ended"].startswith("stopped") and data["frames"] > 0, data["ended"]

@@ -36,6 +36,21 @@ def _arc_tables(points: np.ndarray) -> np.ndarray:
     return arc
 
 
+def _invert_arc(arc: np.ndarray, row: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The Bézier parameters where each curve `row` (into the tables `arc`, (m, ARC_SAMPLES)) has covered
+    arc length `target`, by linear interpolation in its (monotone) table. All tables go into one ascending
+    array — row r shifted by the lengths of the rows before it, +1 each — so one searchsorted finds every
+    entry without gathering a table per sample."""
+    widths = arc[:, -1] + 1.0
+    shift = np.cumsum(widths) - widths
+    flat = (arc + shift[:, None]).ravel()
+    first = row * ARC_SAMPLES
+    j = np.clip(np.searchsorted(flat, shift[row] + target, side="right") - 1 - first, 0, ARC_SAMPLES - 2)
+    a, b = arc[row, j], arc[row, j + 1]  # the last entry at or below the target, and the next
+    frac = np.where(b > a, (target - a) / np.where(b > a, b - a, 1.0), 0.0)
+    return ARC_GRID[j] + np.clip(frac, 0.0, 1.0) * (ARC_GRID[j + 1] - ARC_GRID[j])
+
+
 def bezier(points: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Points of cubic Béziers: points (k, 4, D), parameters s (k,) → (k, D)."""
     s = s[:, None]
@@ -54,17 +69,11 @@ class Curves:
     easings: EasingSet
 
     def __post_init__(self) -> None:
-        arc = _arc_tables(self.points)
-        lengths = arc[:, -1].copy()
-        # All tables in one ascending array: row i shifted by the lengths of the rows before it (+1 each),
-        # so one searchsorted inverts any row without gathering a table per sample (memory per sample:
-        # O(1); per curve: one table of ARC_SAMPLES floats).
-        widths = lengths + 1.0
-        shift = np.cumsum(widths) - widths
-        arc += shift[:, None]
+        # Only the lengths are kept: the arc-length tables are built for the curves a sampling touches,
+        # when it touches them (a six-hour song's 10⁵ curves would hold 10⁸ bytes of tables).
+        lengths = np.concatenate([_arc_tables(self.points[start : start + ARC_CHUNK])[:, -1]
+                                  for start in range(0, len(self.points), ARC_CHUNK)] or [np.zeros(0)])
         object.__setattr__(self, "_lengths", lengths)
-        object.__setattr__(self, "_shift", shift)
-        object.__setattr__(self, "_flat", arc.ravel())
 
     @property
     def lengths(self) -> np.ndarray:
@@ -107,14 +116,13 @@ class Curves:
         tau = np.clip((t - self.t0[i]) / span, 0.0, 1.0)
         progress = self.easings.progress(self.kinds[i], tau)
         target = progress * self._lengths[i]
-        # Invert the (monotone) arc-length table of each curve by linear interpolation: j is the last
-        # table entry at or below the target (clipped to the row's last step).
-        first = i * ARC_SAMPLES
-        j = np.searchsorted(self._flat, self._shift[i] + target, side="right") - 1 - first
-        j = np.clip(j, 0, ARC_SAMPLES - 2)
-        a, b = self._flat[first + j] - self._shift[i], self._flat[first + j + 1] - self._shift[i]
-        frac = np.where(b > a, (target - a) / np.where(b > a, b - a, 1.0), 0.0)
-        return ARC_GRID[j] + np.clip(frac, 0.0, 1.0) * (ARC_GRID[j + 1] - ARC_GRID[j])
+        curves, row = np.unique(i, return_inverse=True)  # the tables of the curves touched, ARC_CHUNK at a time
+        s = np.empty(len(i))
+        for start in range(0, len(curves), ARC_CHUNK):
+            chunk = curves[start : start + ARC_CHUNK]
+            here = (row >= start) & (row < start + len(chunk))
+            s[here] = _invert_arc(_arc_tables(self.points[chunk]), row[here] - start, target[here])
+        return s
 
     @staticmethod
     def join(pieces: list[Curves]) -> Curves:
