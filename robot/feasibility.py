@@ -16,6 +16,7 @@ stop dead, are reshaped before this, by `stop_warp`). Each step keeps key times 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ ACCEL_WINDOW_S = 0.1  # step 1 judges acceleration over this window
 LAG_TOLERANCE_RAD = 0.01  # where the exact pass lags the scaled stretch by more (≈ 0.6°) ...
 LAG_SHRINK = 0.7  # ... that stretch is scaled down by this much more, and the passes run again
 MAX_LAG_ROUNDS = 5
+PROGRESS_EVERY = 8192  # samples between progress calls
 STOP_WINDOW_S = 0.2  # the lag that matters is in the last part of a stretch, the stop on its beat
 
 
@@ -40,7 +42,7 @@ class Limits:
 
 def make_feasible(
     q: np.ndarray, limits: Limits, dt: float, anchors: np.ndarray | None = None,
-    initial_step: np.ndarray | None = None,
+    initial_step: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
 ) -> tuple[np.ndarray, int]:
     """A trajectory within every limit, near q (J, k), with its timing.
 
@@ -48,7 +50,8 @@ def make_feasible(
     where they are, and each stretch between two anchors is made smaller as far as it must be.
     The motion starts at q[:, 0] at rest, or moving by `initial_step` (rad per sample) when it continues
     a motion already under way (live streaming). Returns the trajectory and the number of stretches that
-    were scaled down.
+    were scaled down. `progress` is told the fraction of the samples followed (by pass: a later pass,
+    which starts where the first lagging stretch does, counts from there).
     """
     target = _clamp(q, limits)
     anchor_samples = np.asarray(anchors if anchors is not None else [], dtype=np.int64)
@@ -67,10 +70,10 @@ def make_feasible(
             entry = initial_step if a == 0 else None  # the first stretch may begin in motion
             x[:, a : b + 1], counts[n] = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
         if first == 0:
-            path[:] = limit_path(x, limits, dt, initial_step)
+            path[:] = limit_path(x, limits, dt, initial_step, progress=progress)
         else:  # carry on from where the unchanged part left the joints (position and step)
             path[:, first - 1 :] = limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
-                                              start=path[:, first - 1])
+                                              start=path[:, first - 1], progress=progress)
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
@@ -138,7 +141,7 @@ def within_limits(q: np.ndarray, limits: Limits, dt: float, initial_step: np.nda
 
 
 def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None,
-               start: np.ndarray | None = None) -> np.ndarray:
+               start: np.ndarray | None = None, progress: Callable[[float], None] | None = None) -> np.ndarray:
     """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] (or
     `start`) at rest (or moving by `initial_step` rad per sample), never so fast toward a position limit
     that it could not brake before it."""
@@ -148,6 +151,8 @@ def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarra
     v, a = limits.speed * dt, limits.acceleration * dt * dt  # per sample, worked out once
     position = out[:, 0].copy()
     for k in range(1, q.shape[1]):  # retargeting's hot loop
+        if progress is not None and k % PROGRESS_EVERY == 0:
+            progress(k / q.shape[1])
         step = _step(position, step, q[:, k], v, a, limits.low, limits.high)
         position += step
         out[:, k] = position

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,8 +104,10 @@ def rig_wrist_targets(rig: Rig, arm: Arm, wrist_mm: np.ndarray, scale: float) ->
     return np.asarray(arm.shoulder_mm) + scale * (wrist_mm - character_shoulder(rig, arm.side))
 
 
-def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetReport]:
-    """The rig's joint trajectory for a plan, feasible for every joint, and what it took."""
+def retarget(plan: MotionPlan, rig: Rig,
+             progress: Callable[[float], None] | None = None) -> tuple[JointTrajectory, RetargetReport]:
+    """The rig's joint trajectory for a plan, feasible for every joint, and what it took (`progress` is
+    told the fraction of the feasibility pass done: the long part of a long song)."""
     dt = 1.0 / rig.control_hz
     times = np.arange(0.0, plan.duration_s + dt / 2, dt)
     beats, braking = _braking_times(plan, rig)
@@ -116,7 +119,7 @@ def retarget(plan: MotionPlan, rig: Rig) -> tuple[JointTrajectory, RetargetRepor
     if not np.all(np.isfinite(q)):
         raise RetargetError(f"{rig.source}: the rig's kinematics give joint angles that are not numbers "
                             "(NaN or inf): check its arm lengths and shoulder positions")
-    feasible, iterations = make_feasible(q, limits, dt, anchors)
+    feasible, iterations = make_feasible(q, limits, dt, anchors, progress=progress)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)

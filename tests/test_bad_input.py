@@ -4,6 +4,7 @@ a terminal or a CSV, and leniency where a user wants it. The fuzz corpus is test
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -20,6 +21,7 @@ import planner.music.song as song_module
 from planner.character import bvh as bvh_module
 from planner.inputs import csv_cell, printable
 from robot.cli import main
+from robot.cli.progress import ProgressLine
 from robot.output_file import replacing
 from robot.rig import CALIBRATION_DIR
 from tests.conftest import conductor, note_track
@@ -275,3 +277,42 @@ def test_a_song_at_the_length_cap_performs_on_the_simulated_bus(tmp_path):
     data = json.loads(report.read_text())
     assert proc.returncode == 0, first + err
     assert data["ended"].startswith("stopped") and data["frames"] > 0, data["ended"]
+
+
+# ---- long work shows progress ---------------------------------------------------------------------------
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_long_work_shows_progress_on_a_terminal_only():
+    clock = iter(float(k) for k in range(100))
+    shown = Terminal()
+    with ProgressLine("retargeting", shown, now=lambda: next(clock)) as progress:
+        for fraction in (0.0, 0.5, 1.0):
+            progress(fraction)
+    assert "\rretargeting  50 %" in shown.getvalue() and shown.getvalue().endswith("\r")
+    logged = io.StringIO()
+    with ProgressLine("retargeting", logged) as progress:
+        progress(0.5)
+    assert logged.getvalue() == ""  # a log gets no \r lines
+
+
+def test_the_long_loops_report_their_progress():
+    import numpy as np
+
+    from planner.music import melody_of, song_from_midi
+    from planner.music.demo import demo_midi
+    from planner.segment import SegmentLimits, segment_melody
+    from robot.feasibility import Limits, make_feasible
+
+    melody = melody_of(song_from_midi(demo_midi(), "demo"))
+    seen: list[float] = []
+    segment_melody(melody, method="paper", limits=SegmentLimits.none(), progress=seen.append)
+    assert seen and seen == sorted(seen) and 0.9 < seen[-1] <= 1.0
+    seen.clear()
+    q = np.sin(np.linspace(0, 200, 30_000))[None, :]  # 10 minutes at 50 Hz, one joint
+    limits = Limits(np.array([-2.0]), np.array([2.0]), np.array([1.0]), np.array([5.0]))
+    make_feasible(q, limits, 0.02, progress=seen.append)
+    assert len(seen) >= 3 and all(0 < f < 1 for f in seen)

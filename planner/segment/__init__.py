@@ -9,6 +9,7 @@ Both methods minimise the same objective (objective.py) and return the same `Seg
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,14 +63,16 @@ def segment_melody(
     objective: Objective | None = None,
     method: str = "optimal",
     limits: SegmentLimits | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Segmentation:
-    """Cut a melody into segments by minimising the mean segment score (default limits: SegmentLimits())."""
+    """Cut a melody into segments by minimising the mean segment score (default limits: SegmentLimits());
+    `progress` (the paper's method, the slow one) is told the fraction done."""
     limits = limits or SegmentLimits()
     scorer = SegmentScorer(melody, objective)
     if method == "optimal":
         bounds, passes = optimal_bounds(scorer, limits)
     elif method == "paper":
-        bounds, passes = paper_bounds(scorer, limits), 1
+        bounds, passes = paper_bounds(scorer, limits, progress), 1
     else:
         raise ValueError(f"unknown segmentation method {method!r} (choose from {', '.join(METHODS)})")
     return _segmentation(melody, scorer, bounds, method, passes)

@@ -9,15 +9,19 @@ This is the reference method: it does not always find the least mean score (see 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from planner.segment.limits import SegmentLimits
 from planner.segment.objective import SegmentScorer
 
 
-def paper_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None) -> list[tuple[int, int]]:
+def paper_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None,
+                 progress: Callable[[float], None] | None = None) -> list[tuple[int, int]]:
     """Segments [(start, stop), ...] chosen by the paper's interval DP; with `limits`, an interval the
-    limits do not allow as one segment starts at infinity (it must be split)."""
+    limits do not allow as one segment starts at infinity (it must be split). `progress` is called with
+    the fraction of the work done (it grows as length × intervals of that length)."""
     limits = limits or SegmentLimits.none()
     n, min_notes = scorer.size, limits.min_notes
     if n < limits.unsplittable:
@@ -31,6 +35,8 @@ def paper_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None) -> 
         best[i, i + 1 :] = np.where(limits.allowed(scorer, starts, stops), scorer.scores(starts, stops), np.inf)
 
     for length in range(2 * min_notes, n + 1):
+        if progress is not None:
+            progress(1.0 - (1.0 - length / n) ** 2 * (1.0 + 2.0 * length / n))  # ∫ of the work (n − L)·L
         starts = np.arange(n - length + 1)[:, None]
         stops = starts + length
         mids = starts + np.arange(min_notes, length - min_notes + 1)[None, :]

@@ -6,11 +6,13 @@ import argparse
 from pathlib import Path
 
 from planner.character import animate, bvh_chunks
+from planner.character.bvh import FRAMES_PER_CHUNK
 from planner.errors import MidiDancerError
 from planner.music.song import MAX_SONG_SECONDS
 from robot.cli.common import add_song_command, number
 from robot.cli.motion import plan_from_args
 from robot.cli.paths import checked_output
+from robot.cli.progress import ProgressLine
 from robot.output_file import replacing
 
 
@@ -33,9 +35,10 @@ def run_animate(args: argparse.Namespace) -> int:
     animation = animate(plan, fps=args.fps)
     if args.output:
         out = Path(args.output)
-        with replacing(out) as temporary, temporary.open("w") as handle:
-            for chunk in bvh_chunks(animation):
+        with ProgressLine("writing the BVH") as progress, replacing(out) as temporary, temporary.open("w") as handle:
+            for k, chunk in enumerate(bvh_chunks(animation)):  # the hierarchy, then FRAMES_PER_CHUNK frames each
                 handle.write(chunk)
+                progress(k * FRAMES_PER_CHUNK / max(animation.frames, 1))
         print(f"wrote {out}: {animation.frames} frames at {args.fps:g} fps "
               f"(wrist targets out of reach: {sum(animation.out_of_reach.values())})")
     if args.preview:

@@ -13,6 +13,7 @@ from planner.music import extract_melody, pick_tracks
 from planner.music.demo import demo_midi
 from planner.music.song import read_midi
 from robot.cli.common import add_song_command, number, song_from_args, style_from_args
+from robot.cli.progress import ProgressLine
 from robot.cli.session import (
     add_bus_options,
     attempt,
@@ -66,7 +67,8 @@ def run_perform(args: argparse.Namespace) -> int:
     song = song_from_args(args)
     track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
     plan = plan_motion(extract_melody(song, track, rhythm), style_from_args(args))
-    trajectory, retarget_report = retarget(plan, rig)
+    with ProgressLine("retargeting") as progress:
+        trajectory, retarget_report = retarget(plan, rig, progress)
     key_times = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
     options = PerformOptions(streaming=args.stream or rig.streaming, latency_compensation=not args.no_latency,
                              hold=args.hold, audio_offset_s=args.audio_offset / 1000.0)

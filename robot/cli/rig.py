@@ -8,6 +8,7 @@ from robot.cli.common import add_song_command
 from robot.cli.motion import plan_from_args
 from robot.cli.output import format_table, print_json
 from robot.cli.paths import checked_output
+from robot.cli.progress import ProgressLine
 from robot.retarget import RetargetReport, retarget
 from robot.rig import load_rig
 
@@ -41,7 +42,8 @@ def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.output, (".csv", ".npz"))
     rig = load_rig(args.rig)
     source, plan = plan_from_args(args)
-    trajectory, report = retarget(plan, rig)
+    with ProgressLine("retargeting") as progress:
+        trajectory, report = retarget(plan, rig, progress)
     written = trajectory.save(args.output) if args.output else None
     if args.json:
         print_json({"source": source, "rig": rig.source, "output": str(written) if written else None,

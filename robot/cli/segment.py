@@ -14,6 +14,7 @@ from planner.segment import METHODS, Objective, Segmentation, SegmentLimits, seg
 from planner.style import Style, StyleError
 from robot.cli.common import add_song_command, song_from_args
 from robot.cli.output import format_table, print_json
+from robot.cli.progress import ProgressLine
 
 PAPER_MAX_ENTRIES = 3000  # the paper's O(n²)-memory table: 3000 entries ≈ 150 MB, minutes of work
 
@@ -85,7 +86,8 @@ def run_segment(args: argparse.Namespace) -> int:
         raise MidiDancerError(
             f"{song.source}: the paper method's table for {len(melody)} entries is too large "
             f"(limit {PAPER_MAX_ENTRIES}); use --method optimal")
-    segmentation = segment_melody(melody, objective, args.method, limits)
+    with ProgressLine(f"segmenting ({args.method})") as progress:
+        segmentation = segment_melody(melody, objective, args.method, limits, progress)
     rows = segmentation_rows(melody, segmentation)
     if args.json:
         print_json({"source": song.source, "melody_track": track.index, "method": segmentation.method,
