@@ -25,7 +25,18 @@ MAX_NESTING = 8  # tables and arrays inside each other (a rig file uses 3)
 MAX_STRING_CHARS = 1000  # any one string value or key
 MAX_ITEMS = 10_000  # values in all arrays and tables together
 
+MAX_SAMPLES = 2_160_000  # samples of one timed output (6 hours at 100 Hz): ~140 MB per 8-joint array
+
 ErrorType = Callable[[str], Exception]
+
+
+def check_sample_count(duration_s: float, rate_hz: float, what: str, error: ErrorType) -> None:
+    """Refuse (one line) an output of more than MAX_SAMPLES samples: `duration_s` at `rate_hz`."""
+    samples = duration_s * rate_hz
+    if samples > MAX_SAMPLES:
+        longest_min = MAX_SAMPLES / rate_hz / 60
+        raise error(f"{what}: {duration_s / 3600:.1f} hours at {rate_hz:g} Hz is {samples:,.0f} samples, more than "
+                    f"{MAX_SAMPLES:,}: lower the rate, or keep to {longest_min:.0f} minutes at this rate")
 
 
 def regular_file_problem(path: str | PathLike[str]) -> str | None:

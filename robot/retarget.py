@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import MidiDancerError
+from planner.inputs import check_sample_count
 from planner.motion import MotionPlan
 from planner.style import Style
 from robot.feasibility import Limits, make_feasible, stop_warp
@@ -109,6 +110,7 @@ def retarget(plan: MotionPlan, rig: Rig,
     """The rig's joint trajectory for a plan, feasible for every joint, and what it took (`progress` is
     told the fraction of the feasibility pass done: the long part of a long song)."""
     dt = 1.0 / rig.control_hz
+    check_sample_count(plan.duration_s, rig.control_hz, f"{rig.source}: bus.control_hz", RetargetError)
     times = np.arange(0.0, plan.duration_s + dt / 2, dt)
     beats, braking = _braking_times(plan, rig)
     wanted, scales, unreachable = _joint_targets(plan, rig, stop_warp(times, beats, braking))

@@ -69,6 +69,18 @@ def test_a_song_without_length_is_one_line(tmp_path, capsys, events, problem):
     assert problem in error_line(capsys)
 
 
+def test_an_output_of_too_many_samples_is_one_line(tmp_path, capsys):
+    notes = [(60, 0, 1), (62, 6 * 3600, 1)]  # three hours at 120 bpm
+    song = tmp_path / "long.mid"
+    mido.MidiFile(type=1, ticks_per_beat=480, tracks=[conductor(), note_track(notes)]).save(song)
+    rig = tmp_path / "fast.toml"
+    rig.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text().replace("control_hz = 50.0", "control_hz = 400.0"))
+    assert main(["retarget", str(song), "--rig", str(rig), "-o", str(tmp_path / "o.csv")]) == 2
+    assert "bus.control_hz: 3.0 hours at 400 Hz is 4,320,200 samples, more than 2,160,000" in error_line(capsys)
+    assert main(["animate", str(song), "--fps", "240", "-o", str(tmp_path / "a.bvh")]) == 2
+    assert "--fps: 3.0 hours at 240 Hz" in error_line(capsys)
+
+
 def test_zero_length_notes_still_plan(tmp_path):
     track = mido.MidiTrack()
     for k in range(8):

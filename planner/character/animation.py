@@ -13,6 +13,8 @@ import numpy as np
 
 from planner.character.ik import elbow_rotation, solve_arm
 from planner.character.skeleton import SkeletonJoint, loa1_skeleton, shoulder_centre
+from planner.errors import MidiDancerError
+from planner.inputs import check_sample_count
 from planner.motion import MotionPlan
 
 DEFAULT_FPS = 60.0
@@ -47,7 +49,9 @@ class Animation:
 
 
 def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0) -> Animation:
-    """Joint rotations of the LOA1 humanoid performing the plan, `fps` frames per second."""
+    """Joint rotations of the LOA1 humanoid performing the plan, `fps` frames per second (at most
+    MAX_SAMPLES frames: MidiDancerError)."""
+    check_sample_count(plan.duration_s, fps, "--fps", MidiDancerError)
     skeleton = loa1_skeleton(scale)
     by = {j.name: j for j in skeleton}
     times = np.arange(0.0, plan.duration_s, 1.0 / fps)
