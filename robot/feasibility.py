@@ -70,10 +70,10 @@ def make_feasible(
             entry = initial_step if a == 0 else None  # the first stretch may begin in motion
             x[:, a : b + 1], counts[n] = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
         if first == 0:
-            path[:] = limit_path(x, limits, dt, initial_step, progress=progress)
+            limit_path(x, limits, dt, initial_step, progress=progress, out=path)
         else:  # carry on from where the unchanged part left the joints (position and step)
-            path[:, first - 1 :] = limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
-                                              start=path[:, first - 1], progress=progress)
+            limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
+                       start=path[:, first - 1].copy(), progress=progress, out=path[:, first - 1 :])
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
@@ -141,11 +141,12 @@ def within_limits(q: np.ndarray, limits: Limits, dt: float, initial_step: np.nda
 
 
 def limit_path(q: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None = None,
-               start: np.ndarray | None = None, progress: Callable[[float], None] | None = None) -> np.ndarray:
+               start: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
+               out: np.ndarray | None = None) -> np.ndarray:
     """Follow q (J, k) sample by sample as closely as speed and acceleration allow, from q[:, 0] (or
     `start`) at rest (or moving by `initial_step` rad per sample), never so fast toward a position limit
-    that it could not brake before it."""
-    out = np.empty_like(q)
+    that it could not brake before it. Written into `out` when given (it may be a view)."""
+    out = np.empty_like(q) if out is None else out
     out[:, 0] = q[:, 0] if start is None else start
     step = np.zeros(q.shape[0]) if initial_step is None else np.asarray(initial_step, dtype=np.float64)
     v, a = limits.speed * dt, limits.acceleration * dt * dt  # per sample, worked out once

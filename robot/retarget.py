@@ -115,7 +115,9 @@ def retarget(plan: MotionPlan, rig: Rig,
     beats, braking = _braking_times(plan, rig)
     wanted, scales, unreachable = _joint_targets(plan, rig, stop_warp(times, beats, braking))
     joints = [j for j in rig.joints if j.role in wanted]
-    q = np.array([wanted[j.role] for j in joints])
+    q = np.empty((len(joints), len(times)))
+    for n, joint in enumerate(joints):  # one channel at a time: `wanted` is let go as q fills
+        q[n] = wanted.pop(joint.role)
     limits = joint_limits(joints)
     anchors = np.unique(np.clip(np.rint(beats / dt).astype(np.int64), 0, len(times) - 1))
     if not np.all(np.isfinite(q)):

@@ -197,14 +197,13 @@ def test_a_half_written_output_never_stays(tmp_path):
 
 
 def test_ctrl_c_while_writing_a_bvh_exits_130_and_leaves_no_file(tmp_path, monkeypatch, capsys):
-    real = bvh_module.bvh_chunks
+    real = bvh_module.bvh_motion
 
     def interrupted(animation):
-        chunks = real(animation)
-        yield next(chunks)
+        yield next(real(animation))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("robot.cli.character.bvh_chunks", interrupted)
+    monkeypatch.setattr("robot.cli.character.bvh_motion", interrupted)
     assert main(["animate", "-o", str(tmp_path / "a.bvh")]) == 130
     assert "interrupted" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 

@@ -7,6 +7,7 @@ frame: the plan's body frame moves with vl5); wrists, hips, knees and ankles sta
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,15 +49,23 @@ class Animation:
         return len(self.times_s)
 
 
-def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0) -> Animation:
-    """Joint rotations of the LOA1 humanoid performing the plan, `fps` frames per second (at most
-    MAX_SAMPLES frames: MidiDancerError)."""
+FRAMES_PER_PIECE = 8192  # frames animated at a time by `animate_in_pieces`
+
+
+def frame_times(plan: MotionPlan, fps: float) -> np.ndarray:
+    """The times (s) of every frame of the plan at `fps` (at most MAX_SAMPLES frames: MidiDancerError)."""
     check_sample_count(plan.duration_s, fps, "--fps", MidiDancerError)
+    times = np.arange(0.0, plan.duration_s, 1.0 / fps)
+    return times if len(times) else np.array([0.0])
+
+
+def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0, times: np.ndarray | None = None
+            ) -> Animation:
+    """Joint rotations of the LOA1 humanoid performing the plan, `fps` frames per second: every frame,
+    or those at `times` (s)."""
     skeleton = loa1_skeleton(scale)
     by = {j.name: j for j in skeleton}
-    times = np.arange(0.0, plan.duration_s, 1.0 / fps)
-    if len(times) == 0:
-        times = np.array([0.0])
+    times = frame_times(plan, fps) if times is None else times
     frames = plan.sample(times)
     k = len(times)
     identity = np.broadcast_to(np.eye(3), (k, 3, 3))  # one read-only view for every joint at rest
@@ -75,6 +84,15 @@ def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0) -> A
         rotations[f"{prefix}_elbow"] = elbow_rotation(ik.elbow_flexion_rad)
         planned[side], out[side] = targets, int(ik.out_of_reach.sum())
     return Animation(skeleton, fps, times, rotations, planned, out)
+
+
+def animate_in_pieces(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0,
+                      frames_per_piece: int = FRAMES_PER_PIECE) -> Iterator[Animation]:
+    """The animation of the whole plan, `frames_per_piece` frames at a time (a long song's rotations are
+    never all in memory: 0.4 kB a frame)."""
+    times = frame_times(plan, fps)
+    for start in range(0, len(times), frames_per_piece):
+        yield animate(plan, fps, scale, times[start : start + frames_per_piece])
 
 
 def world_positions(animation: Animation, frame: int | None = None) -> dict[str, np.ndarray]:

@@ -11,6 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from planner.character.animation import Animation
+from planner.character.skeleton import SkeletonJoint
 
 MM_PER_UNIT = 10.0  # BVH lengths in centimetres
 
@@ -32,15 +33,17 @@ def to_bvh(animation: Animation) -> str:
 
 
 def bvh_chunks(animation: Animation) -> Iterator[str]:
-    """The text of the BVH file in pieces (the hierarchy, then FRAMES_PER_CHUNK motion rows at a time),
-    to write a long animation without holding its text."""
-    children: dict[str | None, list] = {}
-    for joint in animation.skeleton:
-        children.setdefault(joint.parent, []).append(joint)
-    lines = ["HIERARCHY"]
-    order: list[str] = []
+    """The text of the BVH file in pieces: the hierarchy, then FRAMES_PER_CHUNK motion rows at a time."""
+    yield bvh_header(animation.skeleton, animation.frames, animation.fps)
+    yield from bvh_motion(animation)
 
-    def emit(joint, depth: int) -> None:
+
+def bvh_header(skeleton: tuple[SkeletonJoint, ...], frames: int, fps: float) -> str:
+    """HIERARCHY (every joint, depth first) and the MOTION header for `frames` frames at `fps`."""
+    children = _children(skeleton)
+    lines = ["HIERARCHY"]
+
+    def emit(joint: SkeletonJoint, depth: int) -> None:
         pad = "  " * depth
         offset = " ".join(f"{v / MM_PER_UNIT:.4f}" for v in joint.offset_mm)
         lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
@@ -50,7 +53,6 @@ def bvh_chunks(animation: Animation) -> Iterator[str]:
             lines.append(f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation")
         else:
             lines.append(f"{pad}  CHANNELS 3 Zrotation Xrotation Yrotation")
-        order.append(joint.name)
         kids = children.get(joint.name, [])
         for child in kids:
             emit(child, depth + 1)
@@ -64,11 +66,35 @@ def bvh_chunks(animation: Animation) -> Iterator[str]:
 
     for root in children[None]:
         emit(root, 0)
-    lines += ["MOTION", f"Frames: {animation.frames}", f"Frame Time: {1.0 / animation.fps:.6f}"]
-    yield "\n".join(lines) + "\n"
-    root_position = np.array(children[None][0].offset_mm) / MM_PER_UNIT
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / fps:.6f}"]
+    return "\n".join(lines) + "\n"
+
+
+def bvh_motion(animation: Animation) -> Iterator[str]:
+    """The MOTION rows of the animation's frames (the root's position, then every joint's ZXY angles in
+    the hierarchy's order), FRAMES_PER_CHUNK rows at a time."""
+    order = _depth_first(animation.skeleton)
+    root_position = np.array(order[0].offset_mm) / MM_PER_UNIT
     for start in range(0, animation.frames, FRAMES_PER_CHUNK):
         rows = slice(start, start + FRAMES_PER_CHUNK)
-        columns = [euler_zxy_deg(animation.rotations[name][rows]) for name in order]
+        columns = [euler_zxy_deg(animation.rotations[joint.name][rows]) for joint in order]
         motion = np.concatenate([np.broadcast_to(root_position, (len(columns[0]), 3)), *columns], axis=1)
         yield "".join(" ".join(f"{v:.4f}" for v in row) + "\n" for row in motion)
+
+
+def _children(skeleton: tuple[SkeletonJoint, ...]) -> dict[str | None, list[SkeletonJoint]]:
+    children: dict[str | None, list[SkeletonJoint]] = {}
+    for joint in skeleton:
+        children.setdefault(joint.parent, []).append(joint)
+    return children
+
+
+def _depth_first(skeleton: tuple[SkeletonJoint, ...]) -> list[SkeletonJoint]:
+    """The joints in the order the hierarchy lists them (their channels' order in a MOTION row)."""
+    children, order = _children(skeleton), []
+    pending = list(reversed(children[None]))
+    while pending:
+        joint = pending.pop()
+        order.append(joint)
+        pending += reversed(children.get(joint.name, []))
+    return order

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planner.character import animate, bvh_chunks
-from planner.character.bvh import FRAMES_PER_CHUNK
+from planner.character import animate, loa1_skeleton
+from planner.character.animation import FRAMES_PER_PIECE, animate_in_pieces, frame_times
+from planner.character.bvh import bvh_header, bvh_motion
 from planner.errors import MidiDancerError
+from planner.motion import MotionPlan
 from planner.music.song import MAX_SONG_SECONDS
 from robot.cli.common import add_song_command, number
 from robot.cli.motion import plan_from_args
@@ -32,18 +34,29 @@ def run_animate(args: argparse.Namespace) -> int:
     checked_output(args, args.output, (".bvh",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     source, plan = plan_from_args(args)
-    animation = animate(plan, fps=args.fps)
     if args.output:
-        out = Path(args.output)
-        with ProgressLine("writing the BVH") as progress, replacing(out) as temporary, temporary.open("w") as handle:
-            for k, chunk in enumerate(bvh_chunks(animation)):  # the hierarchy, then FRAMES_PER_CHUNK frames each
-                handle.write(chunk)
-                progress(k * FRAMES_PER_CHUNK / max(animation.frames, 1))
-        print(f"wrote {out}: {animation.frames} frames at {args.fps:g} fps "
-              f"(wrist targets out of reach: {sum(animation.out_of_reach.values())})")
+        write_bvh(plan, args.fps, Path(args.output))
     if args.preview:
         from robot.plots import preview_animation
 
-        out = preview_animation(animation, plan.beat_times, args.preview, seconds=args.seconds)
+        times = frame_times(plan, args.fps)
+        if args.seconds is not None:
+            times = times[times < args.seconds]
+        out = preview_animation(animate(plan, args.fps, times=times), plan.beat_times, args.preview,
+                                seconds=args.seconds)
         print(f"wrote {out}")
     return 0
+
+
+def write_bvh(plan: MotionPlan, fps: float, out: Path) -> None:
+    """The plan's animation as a BVH file, animated and written FRAMES_PER_PIECE frames at a time (all or
+    nothing), with a progress line on a terminal."""
+    frames, unreachable = len(frame_times(plan, fps)), 0
+    with ProgressLine("writing the BVH") as progress, replacing(out) as temporary, temporary.open("w") as handle:
+        handle.write(bvh_header(loa1_skeleton(), frames, fps))
+        for k, piece in enumerate(animate_in_pieces(plan, fps)):
+            for chunk in bvh_motion(piece):
+                handle.write(chunk)
+            unreachable += sum(piece.out_of_reach.values())
+            progress((k + 1) * FRAMES_PER_PIECE / frames)
+    print(f"wrote {out}: {frames} frames at {fps:g} fps (wrist targets out of reach: {unreachable})")
