@@ -193,32 +193,29 @@ STYLE = {"base": "paper-a", "weights": [1.0, 2.0, 1.0, 1.0], "v": 2.0, "max_segm
          "sweep_centre": [-180.0, -100.0], "left_rest": [200.0, -280.0, 220.0]}
 
 
+SETTINGS_FILES = {  # kind → (a valid table to mutate, the command that reads such a file)
+    "rig": (RIG, lambda song, path, tmp: ["retarget", song, "--rig", path, "-o", str(tmp / "out.csv")]),
+    "style": (STYLE, lambda song, path, tmp: ["plan", song, "--style", path]),
+}
+
+
+@pytest.mark.parametrize("kind", SETTINGS_FILES)
 @FUZZ
-@given(table=mutated_table(RIG))
-def test_fuzzed_rig_files_load_or_give_one_line(tmp_path, table):
-    rig = tmp_path / "rig.toml"
-    rig.write_text(toml_text(table), encoding="utf-8")
-    song = small_song(tmp_path / "s.mid")
-    assert_clean(["retarget", str(song), "--rig", str(rig), "-o", str(tmp_path / "out.csv")])
+@given(data=st.data())
+def test_fuzzed_settings_files_load_or_give_one_line(tmp_path, kind, data):
+    seed, command = SETTINGS_FILES[kind]
+    path = tmp_path / f"{kind}.toml"
+    path.write_text(toml_text(data.draw(mutated_table(seed))), encoding="utf-8")
+    assert_clean(command(str(small_song(tmp_path / "s.mid")), str(path), tmp_path))
 
 
-@FUZZ
-@given(table=mutated_table(STYLE))
-def test_fuzzed_style_files_load_or_give_one_line(tmp_path, table):
-    style = tmp_path / "style.toml"
-    style.write_text(toml_text(table), encoding="utf-8")
-    song = small_song(tmp_path / "s.mid")
-    assert_clean(["plan", str(song), "--style", str(style)])
-
-
+@pytest.mark.parametrize("kind", SETTINGS_FILES)
 @FUZZ
 @given(text=st.text(max_size=200) | st.binary(max_size=200).map(lambda b: b.decode("latin-1")))
-def test_any_text_as_a_rig_or_style_file_gives_a_result_or_one_line(tmp_path, text):
+def test_any_text_as_a_settings_file_gives_a_result_or_one_line(tmp_path, kind, text):
     path = tmp_path / "any.toml"
     path.write_text(text, encoding="utf-8", errors="surrogateescape")
-    song = small_song(tmp_path / "s.mid")
-    assert_clean(["plan", str(song), "--style", str(path)])
-    assert_clean(["retarget", str(song), "--rig", str(path), "-o", str(tmp_path / "out.csv")])
+    assert_clean(SETTINGS_FILES[kind][1](str(small_song(tmp_path / "s.mid")), str(path), tmp_path))
 
 
 # ---- argument vectors ---------------------------------------------------------------------------------
