@@ -35,6 +35,7 @@ INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}
 BITS_PER_BYTE = 10
 RETURN_DELAY_UNIT_S = 2e-6
 STALL_S = 0.010  # a gap this long between two looks at the pty: the simulator itself was not running
+IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
 
 
@@ -65,16 +66,20 @@ class SimulatedBus:
         return sim
 
     # ---- time -------------------------------------------------------------------------------------
-    def advance(self, now_s: float) -> None:
-        """Run every servo in 1 ms steps up to now_s, applying due faults and recording positions."""
+    def advance(self, now_s: float, sync: bool = True) -> None:
+        """Run every servo in 1 ms steps up to now_s, applying due faults and recording positions; then
+        (`sync`) bring their control tables up to date (an instruction's handling does it anyway)."""
         with self.lock:
             while self.time_s + STEP_S <= now_s + 1e-12:
                 self.time_s += STEP_S
                 self.faults.apply_due(self.bus, self.time_s)
                 for servo in self.bus.servos.values():
-                    servo.advance(self.time_s)
+                    servo.advance(self.time_s, sync=False)
                 if self.recorder is not None:
                     self.recorder.sample(self.time_s, self.bus)
+            if sync:
+                for servo in self.bus.servos.values():
+                    servo.advance(self.time_s)
 
     def excuse_silence(self, until_s: float) -> None:
         """The simulator did not watch the wire from its present time to `until_s`, and bytes came in
@@ -173,7 +178,7 @@ class PtyServer:
         awake = self.now()  # the last moment the pty was looked at (or the replies were due out)
         unplug = self.sim.faults.unplug
         while not self._stop.is_set():
-            ready, _, _ = select.select([self.master], [], [], 0.001)
+            ready, _, _ = select.select([self.master], [], [], IDLE_POLL_S)
             now = self.now()
             if not ready and now - awake > STALL_S:  # this thread was away: bytes may have come meanwhile,
                 ready, _, _ = select.select([self.master], [], [], 0)  # look again before calling it silence
@@ -183,7 +188,7 @@ class PtyServer:
                     os.close(master)
                 break
             if not ready:
-                self.sim.advance(now)
+                self.sim.advance(now, sync=False)  # nobody reads the tables until the next instruction
                 awake = now
                 continue
             try:

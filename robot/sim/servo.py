@@ -256,12 +256,15 @@ class SimServo:
             self.traj_velocity = direction * following
 
     # ---- physics --------------------------------------------------------------------------------
-    def advance(self, now_s: float) -> None:
-        """Run the servo in 1 ms steps up to `now_s`."""
+    def advance(self, now_s: float, sync: bool = True) -> None:
+        """Run the servo in 1 ms steps up to `now_s`; then (`sync`) write its present state into the
+        control table. The table is read only by instructions, so a caller stepping many milliseconds
+        between two instructions syncs only before the next one (it was ~60 % of the stepping's CPU)."""
         while self.time_s + STEP_S <= now_s + 1e-12:
             self.time_s += STEP_S
             self._step(STEP_S)
-        self._sync_present()
+        if sync:
+            self._sync_present()
 
     def _step(self, dt: float) -> None:
         watchdog = self.get("bus_watchdog")
