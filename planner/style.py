@@ -129,7 +129,7 @@ def _check(f: dataclasses.Field, value: Any) -> None:
             raise StyleError(f"{f.name}: must be a finite number (got {value!r})")
         if not low <= v <= high:
             raise StyleError(f"{f.name}: {v:g}{unit} is outside {low:g}…{high:g}{unit}")
-    if isinstance(f.default, tuple) and (not isinstance(value, tuple) or len(value) != len(f.default)):
+    if isinstance(f.default, tuple) and len(value) != len(f.default):  # (a tuple: checked above)
         raise StyleError(f"{f.name}: must be a list of {len(f.default)} numbers (got {value!r})")
     if isinstance(f.default, int) and not isinstance(value, int):
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")

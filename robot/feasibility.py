@@ -73,7 +73,7 @@ def make_feasible(
             limit_path(x, limits, dt, initial_step, progress=progress, out=path)
         else:  # carry on from where the unchanged part left the joints (position and step)
             limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
-                       start=path[:, first - 1].copy(), progress=progress, out=path[:, first - 1 :])
+                       start=path[:, first - 1], progress=progress, out=path[:, first - 1 :])
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows

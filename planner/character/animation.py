@@ -7,7 +7,6 @@ frame: the plan's body frame moves with vl5); wrists, hips, knees and ankles sta
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,9 +48,6 @@ class Animation:
         return len(self.times_s)
 
 
-FRAMES_PER_PIECE = 8192  # frames animated at a time by `animate_in_pieces`
-
-
 def frame_times(plan: MotionPlan, fps: float) -> np.ndarray:
     """The times (s) of every frame of the plan at `fps` (at most MAX_SAMPLES frames: MidiDancerError)."""
     check_sample_count(plan.duration_s, fps, "--fps", MidiDancerError)
@@ -84,15 +80,6 @@ def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0, time
         rotations[f"{prefix}_elbow"] = elbow_rotation(ik.elbow_flexion_rad)
         planned[side], out[side] = targets, int(ik.out_of_reach.sum())
     return Animation(skeleton, fps, times, rotations, planned, out)
-
-
-def animate_in_pieces(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0,
-                      frames_per_piece: int = FRAMES_PER_PIECE) -> Iterator[Animation]:
-    """The animation of the whole plan, `frames_per_piece` frames at a time (a long song's rotations are
-    never all in memory: 0.4 kB a frame)."""
-    times = frame_times(plan, fps)
-    for start in range(0, len(times), frames_per_piece):
-        yield animate(plan, fps, scale, times[start : start + frames_per_piece])
 
 
 def world_positions(animation: Animation, frame: int | None = None) -> dict[str, np.ndarray]:

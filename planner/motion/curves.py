@@ -28,11 +28,11 @@ SAMPLE_CHUNK = 16384  # times per block while sampling (likewise)
 
 
 def _arc_tables(points: np.ndarray) -> np.ndarray:
-    """Cumulative arc length (k, ARC_SAMPLES) of each curve at the ARC_GRID parameters."""
+    """Cumulative arc length (k, ARC_SAMPLES) of each curve at the ARC_GRID parameters (callers pass at
+    most ARC_CHUNK curves at a time: the samples are (k, ARC_SAMPLES, D) floats meanwhile)."""
+    samples = np.einsum("sj,kjd->ksd", ARC_BASIS, points)
     arc = np.zeros((len(points), ARC_SAMPLES))
-    for start in range(0, len(points), ARC_CHUNK):
-        block = np.einsum("sj,kjd->ksd", ARC_BASIS, points[start : start + ARC_CHUNK])
-        np.cumsum(np.linalg.norm(np.diff(block, axis=1), axis=2), axis=1, out=arc[start : start + ARC_CHUNK, 1:])
+    np.cumsum(np.linalg.norm(np.diff(samples, axis=1), axis=2), axis=1, out=arc[:, 1:])
     return arc
 
 

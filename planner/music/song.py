@@ -142,9 +142,9 @@ def read_midi(path: str | PathLike[str], warnings: list[str] | None = None) -> m
     `warnings` — the notes still load."""
     source = str(path)
     problem = regular_file_problem(path)
-    if problem is None and Path(path).stat().st_size > MAX_MIDI_FILE_BYTES:
-        problem = (f"is {Path(path).stat().st_size / 2**20:.0f} MiB; MIDI files above "
-                   f"{MAX_MIDI_FILE_BYTES >> 20} MiB are not read (docs/music.md)")
+    if problem is None and (size := Path(path).stat().st_size) > MAX_MIDI_FILE_BYTES:
+        problem = (f"is {size / 2**20:.0f} MiB; MIDI files above {MAX_MIDI_FILE_BYTES >> 20} MiB are not read "
+                   "(docs/music.md)")
     if problem:
         raise SongError(source, problem)
     try:

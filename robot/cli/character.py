@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from planner.character import animate, loa1_skeleton
-from planner.character.animation import FRAMES_PER_PIECE, animate_in_pieces, frame_times
+from planner.character.animation import frame_times
 from planner.character.bvh import bvh_header, bvh_motion
 from planner.errors import MidiDancerError
 from planner.motion import MotionPlan
@@ -16,6 +16,8 @@ from robot.cli.motion import plan_from_args
 from robot.cli.paths import checked_output
 from robot.cli.progress import ProgressLine
 from robot.output_file import replacing
+
+FRAMES_PER_PIECE = 8192  # frames animated at a time while a BVH is written
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,14 +51,16 @@ def run_animate(args: argparse.Namespace) -> int:
 
 
 def write_bvh(plan: MotionPlan, fps: float, out: Path) -> None:
-    """The plan's animation as a BVH file, animated and written FRAMES_PER_PIECE frames at a time (all or
-    nothing), with a progress line on a terminal."""
-    frames, unreachable = len(frame_times(plan, fps)), 0
+    """The plan's animation as a BVH file, animated and written FRAMES_PER_PIECE frames at a time (a long
+    song's rotations are never all in memory: 0.4 kB a frame), all or nothing, with a progress line on a
+    terminal."""
+    times, unreachable = frame_times(plan, fps), 0
     with ProgressLine("writing the BVH") as progress, replacing(out) as temporary, temporary.open("w") as handle:
-        handle.write(bvh_header(loa1_skeleton(), frames, fps))
-        for k, piece in enumerate(animate_in_pieces(plan, fps)):
+        handle.write(bvh_header(loa1_skeleton(), len(times), fps))
+        for start in range(0, len(times), FRAMES_PER_PIECE):
+            piece = animate(plan, fps, times=times[start : start + FRAMES_PER_PIECE])
             for chunk in bvh_motion(piece):
                 handle.write(chunk)
             unreachable += sum(piece.out_of_reach.values())
-            progress((k + 1) * FRAMES_PER_PIECE / frames)
-    print(f"wrote {out}: {frames} frames at {fps:g} fps (wrist targets out of reach: {unreachable})")
+            progress((start + FRAMES_PER_PIECE) / len(times))
+    print(f"wrote {out}: {len(times)} frames at {fps:g} fps (wrist targets out of reach: {unreachable})")

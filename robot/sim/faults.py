@@ -16,6 +16,7 @@ from pathlib import Path
 
 from planner.errors import MidiDancerError
 from planner.inputs import parse_toml, printable, read_text_file
+from planner.music.song import MAX_SONG_SECONDS
 from robot.sim.bus import SimBus
 from robot.sim.protocol import MAX_ID
 from robot.sim.servo import OVERHEATING, OVERLOAD
@@ -69,7 +70,7 @@ class FaultPlan:
         return bool(self.late) and rng.random() < self.late
 
 
-MAX_FAULT_TIME_S = 6 * 3600.0  # the longest song (planner.music.song.MAX_SONG_SECONDS)
+MAX_FAULT_TIME_S = MAX_SONG_SECONDS  # a fault later than the longest song never happens
 MAX_SAG_VOLTS = 12.0  # more than an X-series supply has
 
 
