@@ -150,7 +150,8 @@ def test_joint_names_are_plain_words(tmp_path, capsys, name):
 ])
 def test_bad_fault_specs_are_one_line(capsys, faults, message):
     assert main(["perform", "--sim", "--faults", faults, "--quiet"]) == 2
-    assert message in error_line(capsys)
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1  # before planning and the MIDI port
 
 
 def test_a_fault_file_that_is_not_utf8_is_one_line(tmp_path, capsys):

@@ -35,11 +35,12 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
 
 
 def check_sim_options(args: argparse.Namespace) -> None:
-    """--faults and --record need --sim; the --record and --report files must be writable where they are
-    asked for, with their own extension, and not one of the command's inputs (found out before the show,
-    not after it)."""
+    """--faults and --record need --sim, and the fault plan must parse; the --record and --report files
+    must be writable where they are asked for, with their own extension, and not one of the command's
+    inputs (found out before the planning and the show, not after them)."""
     if (args.faults or args.record) and not args.sim:
         raise MidiDancerError("--faults and --record need --sim")
+    parse_faults(args.faults)  # a bad plan is one line now; bus_session parses it again (a few bytes)
     checked_output(args, args.record, (".npz",))
     checked_output(args, args.report, (".json",))
 
