@@ -473,3 +473,93 @@ def test_a_failed_group_read_names_the_silent_servo_without_pinging_each():
     parser = p.PacketParser()
     sent = [packet.instruction for raw in recorder.instructions for packet in parser.feed(bytes.fromhex(raw[1]), 0.0)]
     assert sent == [p.SYNC_READ] * bus.tries  # the three tries, and no ping
+
+
+# 9. A starved simulator is not a silent servo -------------------------------------------------------------
+def read_while_the_simulator_is_frozen(server, bus, freeze_s: float = 0.6) -> np.ndarray:
+    """Present positions read while the simulator's process is stopped (SIGSTOP) for `freeze_s`: what a
+    loaded machine does to it for a few hundred milliseconds."""
+    import os
+    import signal
+
+    pid = server._process.pid
+    os.kill(pid, signal.SIGSTOP)
+    threading_timer(freeze_s, lambda: os.kill(pid, signal.SIGCONT))
+    return bus.present_ticks()
+
+
+@pytest.mark.realtime
+def test_a_starved_simulator_is_waited_for_not_called_silent():
+    # Before: a simulator process not scheduled for ~350 ms beside busy processes made the controller's
+    # reads time out: "stopped answering", a false safety stop of the dry run.
+    from robot.dynamixel.driver import DynamixelBus
+    from robot.sim import SimProcess
+
+    with SimProcess(RIG) as server:
+        bus = DynamixelBus.open(RIG, port_name=server.path)
+        try:
+            at_rest = bus.present_ticks()
+            ticks = read_while_the_simulator_is_frozen(server, bus)
+            assert bus.port.starvation_excused_s > 0.3  # it waited for the simulator, within one read
+            assert np.abs(ticks - at_rest).max() <= 2
+        finally:
+            bus.close()
+
+
+@pytest.mark.realtime
+def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
+    # A real adapter keeps no heartbeat: the same silence is a failed read, exactly as strict as before.
+    from robot.dynamixel.driver import BusError, DynamixelBus
+    from robot.dynamixel.heartbeat import heartbeat_path
+    from robot.sim import SimProcess
+
+    with SimProcess(RIG) as server:
+        heartbeat_path(server.path).unlink()
+        bus = DynamixelBus.open(RIG, port_name=server.path)
+        try:
+            assert bus.port.simulator is None
+            with pytest.raises(BusError, match="stopped answering"):
+                read_while_the_simulator_is_frozen(server, bus)
+            assert bus.port.starvation_excused_s == 0
+        finally:
+            bus.close()
+
+
+def test_a_silent_simulated_servo_is_still_silent():
+    # The simulator runs (its heartbeat is fresh): a servo that does not answer is not excused.
+    from robot.dynamixel.driver import BusError, DynamixelBus
+    from robot.sim import PtyServer, parse_faults, simulated_rig
+
+    server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"))).start()
+    bus = DynamixelBus.open(RIG, port_name=server.path)
+    try:
+        assert bus.port.simulator is not None
+        with pytest.raises(BusError, match=r"servo 3 \(r_elbow\) stopped answering"):
+            bus.present_ticks()
+        assert bus.port.starvation_excused_s < 0.3
+    finally:
+        bus.close()
+        server.stop()
+
+
+def test_a_heartbeat_is_found_only_for_a_live_simulator(tmp_path):
+    import struct
+
+    from robot.dynamixel.heartbeat import HeartbeatReader, HeartbeatWriter, heartbeat_path
+
+    assert HeartbeatReader.find("/dev/ttyUSB-no-such-adapter") is None
+    writer = HeartbeatWriter(str(tmp_path / "pty"), now=100.0)
+    try:
+        reader = HeartbeatReader.find(str(tmp_path / "pty"))
+        assert reader.starved_s(100.005) == 0  # a look 5 ms ago: running
+        assert reader.starved_s(100.5) == pytest.approx(0.5)  # not run for 0.5 s: starved meanwhile
+        writer.beat(100.6, 0.6)
+        assert reader.starved_s(100.601) == pytest.approx(0.6)
+        reader.close()
+        with open(heartbeat_path(str(tmp_path / "pty")), "r+b") as file:  # a simulator that died
+            file.seek(8)
+            file.write(struct.pack("<q", 2**22 + 12345))
+        assert HeartbeatReader.find(str(tmp_path / "pty")) is None
+    finally:
+        writer.close()
+    assert not heartbeat_path(str(tmp_path / "pty")).exists()

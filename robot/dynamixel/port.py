@@ -12,6 +12,11 @@ It also opens the device with an exclusive lock (pyserial's `exclusive=True`: `f
 midi-dancer on the same bus is refused ("port busy") instead of interleaving its goals with the first's.
 A port that vanishes mid-song (adapter unplugged, simulator gone) raises `LinkLost`, a `BusError`, which
 the performance loop turns into a safety stop.
+
+On a pty served by midi-dancer's simulator (it keeps a heartbeat: `robot.dynamixel.heartbeat`), a packet's
+deadline is moved on by the time the simulator itself did not run meanwhile (at most
+`MAX_EXCUSED_STARVATION_S` a packet): a simulator starved of CPU on a busy machine is not a silent servo.
+A real adapter has no heartbeat: its timeouts are the SDK's, exactly.
 """
 
 from __future__ import annotations
@@ -24,11 +29,20 @@ import serial
 from dynamixel_sdk import PortHandler
 
 from robot.dynamixel.errors import LinkLost
+from robot.dynamixel.heartbeat import HeartbeatReader
+
+MAX_EXCUSED_STARVATION_S = 2.0  # a simulator starved longer than this a packet: the read fails as usual
 
 
 class BlockingPort(PortHandler):
     """A dynamixel-sdk PortHandler: exclusive open, blocking waits bounded by the SDK's packet timeout,
-    link failures as `LinkLost` (a BusError)."""
+    link failures as `LinkLost` (a BusError). `starvation_excused_s`: the time added to deadlines
+    because the simulator behind the port did not run (0 on real hardware)."""
+
+    simulator: HeartbeatReader | None = None
+    starvation_excused_s = 0.0
+    _starved_at_start = 0.0
+    _excused_this_packet = 0.0
 
     def setupPort(self, cflag_baud: int) -> bool:  # noqa: N802 - the SDK's name
         if self.is_open:
@@ -38,6 +52,34 @@ class BlockingPort(PortHandler):
         self.is_open = True
         self.ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        self.simulator = HeartbeatReader.find(self.port_name)
+        return True
+
+    def setPacketTimeout(self, packet_length) -> None:  # noqa: N802
+        super().setPacketTimeout(packet_length)
+        self._start_starvation_clock()
+
+    def setPacketTimeoutMillis(self, msec) -> None:  # noqa: N802
+        super().setPacketTimeoutMillis(msec)
+        self._start_starvation_clock()
+
+    def _start_starvation_clock(self) -> None:
+        if self.simulator is not None:
+            self._starved_at_start, self._excused_this_packet = self.simulator.starved_s(), 0.0
+
+    def isPacketTimeout(self) -> bool:  # noqa: N802
+        """The SDK's deadline, moved on by the time the simulator did not run since the packet went out."""
+        if self.getTimeSinceStart() <= self.packet_timeout:
+            return False
+        if self.simulator is not None:
+            starved = min(self.simulator.starved_s() - self._starved_at_start, MAX_EXCUSED_STARVATION_S)
+            extra = starved - self._excused_this_packet
+            if extra > 0:
+                self._excused_this_packet = starved
+                self.starvation_excused_s += extra
+                self.packet_timeout += 1000.0 * extra
+                return False
+        self.packet_timeout = 0
         return True
 
     def readPort(self, length: int) -> bytes:  # noqa: N802
@@ -65,6 +107,9 @@ class BlockingPort(PortHandler):
             raise self._lost("flush", exc) from None
 
     def closePort(self) -> None:  # noqa: N802
+        if self.simulator is not None:
+            self.simulator.close()
+            self.simulator = None
         with contextlib.suppress(serial.SerialException, OSError, termios.error):  # a port that is gone is closed
             self.ser.close()
         self.is_open = False

@@ -22,6 +22,7 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from robot.dynamixel.heartbeat import STALL_S, HeartbeatWriter
 from robot.dynamixel.models import MODELS
 from robot.sim import protocol as p
 from robot.sim.bus import SimBus
@@ -34,7 +35,6 @@ BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_
 INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}
 BITS_PER_BYTE = 10
 RETURN_DELAY_UNIT_S = 2e-6
-STALL_S = 0.010  # a gap this long between two looks at the pty: the simulator itself was not running
 IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
 
@@ -159,9 +159,12 @@ class PtyServer:
         self._start = clock()
         self.started_at = self._start  # the clock reading at simulated time 0
         self.stalls: list[float] = []  # seconds the simulator did not run (see _run)
+        self._heartbeat: HeartbeatWriter | None = None  # so the port excuses our stalls (on the monotonic clock)
         self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
 
     def start(self) -> PtyServer:
+        if self.clock is time.monotonic:
+            self._heartbeat = HeartbeatWriter(self.path, self.clock())
         self._thread.start()
         return self
 
@@ -182,6 +185,8 @@ class PtyServer:
             now = self.now()
             if not ready and now - awake > STALL_S:  # this thread was away: bytes may have come meanwhile,
                 ready, _, _ = select.select([self.master], [], [], 0)  # look again before calling it silence
+            if self._heartbeat is not None:
+                self._heartbeat.beat(self._start + now, now - awake)
             if unplug is not None and now >= unplug:  # fault `unplug`: the adapter is pulled out
                 master, self.master = self.master, -1  # stop() must not close a reused descriptor
                 with contextlib.suppress(OSError):
@@ -203,7 +208,10 @@ class PtyServer:
                 self.sim.excuse_silence(now)
             self.sim.client_baud = self._client_baud()
             awake = now
-            for ready_s, reply in self.sim.receive(data, now):
+            replies = self.sim.receive(data, now)
+            if replies and self._heartbeat is not None:  # busy answering until then, not starved
+                self._heartbeat.beat(self._start + replies[-1][0], 0.0)
+            for ready_s, reply in replies:
                 _sleep_until(self._start + ready_s, self.clock)
                 os.write(self.master, reply)
                 awake = max(awake, ready_s)
@@ -214,6 +222,8 @@ class PtyServer:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+        if self._heartbeat is not None:
+            self._heartbeat.close()
         for fd in (self.master, self.slave):
             with contextlib.suppress(OSError):
                 os.close(fd)
