@@ -26,21 +26,20 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from midi_dancer.planner.motion import plan_motion  # noqa: E402
+from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
+from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
+from midi_dancer.robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from midi_dancer.robot.live.clock import schedule_with_clock  # noqa: E402
+from midi_dancer.robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
+from midi_dancer.robot.live.notes import Split  # noqa: E402
+from midi_dancer.robot.live.runner import ScriptedInbox, run_live  # noqa: E402
+from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
+from midi_dancer.robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
+from midi_dancer.robot.retarget import retarget  # noqa: E402
+from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from songs import available_songs  # noqa: E402
-
-from planner.motion import plan_motion  # noqa: E402
-from planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
-from planner.music.demo import demo_midi  # noqa: E402
-from robot.dynamixel.driver import DynamixelBus  # noqa: E402
-from robot.live.clock import schedule_with_clock  # noqa: E402
-from robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
-from robot.live.notes import Split  # noqa: E402
-from robot.live.runner import ScriptedInbox, run_live  # noqa: E402
-from robot.perform import PerformOptions, perform  # noqa: E402
-from robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
-from robot.retarget import retarget  # noqa: E402
-from robot.rig import load_rig  # noqa: E402
-from robot.sim import SimProcess  # noqa: E402
 
 CLIP_S = 20.0
 DELAY_MS = 1000.0

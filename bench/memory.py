@@ -26,9 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
 from track_truth import available_songs  # noqa: E402
-
-from planner.music.demo import demo_midi  # noqa: E402
 
 HOURS = (1.0, 5.5)
 COMMANDS = {"plan": ["plan"], "retarget": ["retarget", "-o", "{tmp}/out.csv"],
@@ -57,7 +56,7 @@ def long_song(source: mido.MidiFile, hours: float, path: Path) -> Path:
 def measure(argv: list[str]) -> dict:
     """Peak memory (MB) and wall time (s) of one CLI run in a child process."""
     start = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", *argv], stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", *argv], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, cwd=ROOT)
     _, status, usage = os.wait4(proc.pid, 0)
     elapsed = time.monotonic() - start

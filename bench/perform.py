@@ -24,17 +24,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from midi_dancer.planner.motion import plan_motion  # noqa: E402
+from midi_dancer.planner.music import load_song, melody_of, song_from_midi  # noqa: E402
+from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
+from midi_dancer.robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
+from midi_dancer.robot.perform.analysis import analyse_recording  # noqa: E402
+from midi_dancer.robot.retarget import retarget  # noqa: E402
+from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from songs import available_songs  # noqa: E402
-
-from planner.motion import plan_motion  # noqa: E402
-from planner.music import load_song, melody_of, song_from_midi  # noqa: E402
-from planner.music.demo import demo_midi  # noqa: E402
-from robot.dynamixel.driver import DynamixelBus  # noqa: E402
-from robot.perform import PerformOptions, perform  # noqa: E402
-from robot.perform.analysis import analyse_recording  # noqa: E402
-from robot.retarget import retarget  # noqa: E402
-from robot.rig import load_rig  # noqa: E402
-from robot.sim import SimProcess  # noqa: E402
 
 LATENCY_MS = 15.0
 

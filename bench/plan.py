@@ -24,10 +24,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from midi_dancer.planner.motion import plan_motion, segment_with_style  # noqa: E402
+from midi_dancer.planner.style import Style  # noqa: E402
 from songs import available_songs, long_melody  # noqa: E402
-
-from planner.motion import plan_motion, segment_with_style  # noqa: E402
-from planner.style import Style  # noqa: E402
 
 SONG_SECONDS = 600.0
 RATE_HZ = 100.0

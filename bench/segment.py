@@ -30,10 +30,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from midi_dancer.planner.music import Melody  # noqa: E402
+from midi_dancer.planner.segment import SegmentLimits, segment_melody  # noqa: E402
 from songs import available_songs, long_melody  # noqa: E402
-
-from planner.music import Melody  # noqa: E402
-from planner.segment import SegmentLimits, segment_melody  # noqa: E402
 
 PAPER_SIZES = (250, 500, 1000, 2000)
 OPTIMAL_SIZES = (250, 500, 1000, 2000, 5000, 10000, 20000)

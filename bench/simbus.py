@@ -20,8 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler  # noqa: E402
-
-from robot.sim import PtyServer, SimulatedBus  # noqa: E402
+from midi_dancer.robot.sim import PtyServer, SimulatedBus  # noqa: E402
 
 SERVOS = 8
 BAUD = 1_000_000

@@ -27,10 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dynamixel_sdk import PortHandler  # noqa: E402
-
-from robot.dynamixel.driver import PRESENT_POSITION, DynamixelBus  # noqa: E402
-from robot.rig import frame_wire_s, load_rig  # noqa: E402
-from robot.sim import SimProcess  # noqa: E402
+from midi_dancer.robot.dynamixel.driver import PRESENT_POSITION, DynamixelBus  # noqa: E402
+from midi_dancer.robot.rig import frame_wire_s, load_rig  # noqa: E402
+from midi_dancer.robot.sim import SimProcess  # noqa: E402
 
 SONG = ROOT.parent / "shared" / "midi" / "mozart__k545.mid"
 CYCLE_S = 3.0
@@ -38,7 +37,7 @@ BUSY = "while True: pass"
 
 
 def commands(song: Path, seconds: float) -> dict[str, list[str]]:
-    base = [sys.executable, "-m", "robot.cli"]
+    base = [sys.executable, "-m", "midi_dancer.robot.cli"]
     return {
         "perform_dense": [*base, "perform", str(song), "--sim", "--quiet", "--no-music"],
         "perform_profiled": [*base, "perform", str(song), "--sim", "--quiet", "--no-music", "--stream", "profiled"],
@@ -131,7 +130,8 @@ def main() -> None:
     song = args.song if args.song.is_file() else None
     if song is None:
         song = Path(tempfile.mkdtemp()) / "demo.mid"
-        subprocess.run([sys.executable, "-m", "robot.cli", "demo-song", "-o", str(song)], check=True, cwd=ROOT)
+        subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "demo-song", "-o", str(song)], check=True,
+                       cwd=ROOT)
     results = [under_load(int(n), args.runs, song, args.seconds) for n in args.loads.split(",")]
     print(json.dumps({"benchmark": "dry run beside busy processes", "date": date.today().isoformat(),
                       "machine": f"{platform.machine()} Python {platform.python_version()}",

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from planner.motion import plan_motion
-from planner.music import melody_of, song_from_midi
-from planner.music.demo import demo_midi
-from planner.style import preset
-from robot.plots import plot_parameter_effects, plot_plan
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.style import preset
+from midi_dancer.robot.plots import plot_parameter_effects, plot_plan
 
 IMAGES = Path(__file__).resolve().parent / "images"
 
@@ -33,9 +33,9 @@ if __name__ == "__main__":
 
 
 def retarget_picture() -> None:
-    from robot.plots import plot_retarget
-    from robot.retarget import retarget
-    from robot.rig import load_rig
+    from midi_dancer.robot.plots import plot_retarget
+    from midi_dancer.robot.retarget import retarget
+    from midi_dancer.robot.rig import load_rig
 
     plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
     rig = load_rig("upper-body-8")
@@ -47,10 +47,9 @@ def character_picture() -> None:
     """Frames of the preview GIF side by side (docs/images/character.png)."""
     import tempfile
 
+    from midi_dancer.planner.character import animate
+    from midi_dancer.robot.plots import preview_animation
     from PIL import Image
-
-    from planner.character import animate
-    from robot.plots import preview_animation
 
     plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
     with tempfile.TemporaryDirectory() as folder:

@@ -18,8 +18,8 @@ from typing import Any
 
 import tomli_w
 
-from planner.errors import MidiDancerError
-from planner.inputs import parse_toml, printable
+from .errors import MidiDancerError
+from .inputs import parse_toml, printable
 
 
 class StyleError(MidiDancerError):

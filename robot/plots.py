@@ -6,10 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.motion import MotionPlan
 
-from planner.errors import MidiDancerError
-from planner.motion import MotionPlan
-from robot.output_file import replacing
+from .output_file import replacing
 
 SAMPLE_HZ = 200.0
 
@@ -120,7 +120,7 @@ def plot_parameter_effects(
 def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: float = 8.0) -> Path:
     """Write a PNG: the rig's right wrist (forward kinematics of the trajectory) against the plan scaled
     into the rig's workspace, and every joint angle against time with its limits and the beats."""
-    from robot.retarget import rig_wrist_path, rig_wrist_targets, workspace_scale
+    from .retarget import rig_wrist_path, rig_wrist_targets, workspace_scale
 
     plt = _pyplot()
     times = trajectory.times_s
@@ -164,8 +164,7 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     with a red dot on each beat."""
     plt = _pyplot()
     from matplotlib import animation as mpl_animation
-
-    from planner.character import world_positions
+    from midi_dancer.planner.character import world_positions
 
     positions = world_positions(animation)
     step = max(1, round(animation.fps / fps))

@@ -20,15 +20,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import check_sample_count
+from midi_dancer.planner.motion import MotionPlan
+from midi_dancer.planner.style import Style
 
-from planner.errors import MidiDancerError
-from planner.inputs import check_sample_count
-from planner.motion import MotionPlan
-from planner.style import Style
-from robot.feasibility import Limits, make_feasible, stop_warp
-from robot.kinematics import forward, inverse
-from robot.rig import ARM_ROLES, Arm, Joint, Rig
-from robot.trajectory import JointTrajectory
+from .feasibility import Limits, make_feasible, stop_warp
+from .kinematics import forward, inverse
+from .rig import ARM_ROLES, Arm, Joint, Rig
+from .trajectory import JointTrajectory
 
 
 class RetargetError(MidiDancerError):

@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 
-from planner.errors import MidiDancerError
-from planner.inputs import parse_toml, printable, read_text_file
-from robot.dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
+from .dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import csv_cell
 
-from planner.errors import MidiDancerError
-from planner.inputs import csv_cell
-from robot.output_file import replacing
-from robot.rig import Rig
+from .output_file import replacing
+from .rig import Rig
 
 
 class TrajectoryError(MidiDancerError):

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from planner.music import Melody, RhythmSource
+from midi_dancer.planner.music import Melody, RhythmSource
 
 REST = -1
 

@@ -14,16 +14,16 @@ import sys
 import time
 from pathlib import Path
 
+import midi_dancer.planner.music.song as song_module
 import mido
 import pytest
+from midi_dancer.planner.character import bvh as bvh_module
+from midi_dancer.planner.inputs import csv_cell, printable
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.cli.progress import ProgressLine
+from midi_dancer.robot.output_file import replacing
+from midi_dancer.robot.rig import CALIBRATION_DIR
 
-import planner.music.song as song_module
-from planner.character import bvh as bvh_module
-from planner.inputs import csv_cell, printable
-from robot.cli import main
-from robot.cli.progress import ProgressLine
-from robot.output_file import replacing
-from robot.rig import CALIBRATION_DIR
 from tests.conftest import conductor, note_track
 
 
@@ -182,7 +182,7 @@ def test_bad_arguments_are_one_line(tmp_path, monkeypatch, capsys, argv, message
 
 def test_a_full_disk_on_stdout_is_one_line():
     with open("/dev/full", "w") as full:
-        run = subprocess.run([sys.executable, "-m", "robot.cli", "melody", "--json"], stdout=full,
+        run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "melody", "--json"], stdout=full,
                              stderr=subprocess.PIPE, text=True, timeout=120)
     assert run.returncode == 2
     assert run.stderr.strip() == "midi-dancer: error: input/output failed: No space left on device"
@@ -204,7 +204,7 @@ def test_ctrl_c_while_writing_a_bvh_exits_130_and_leaves_no_file(tmp_path, monke
         yield next(real(animation))
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("robot.cli.character.bvh_motion", interrupted)
+    monkeypatch.setattr("midi_dancer.robot.cli.character.bvh_motion", interrupted)
     assert main(["animate", "-o", str(tmp_path / "a.bvh")]) == 130
     assert "interrupted" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 
@@ -278,7 +278,7 @@ def test_a_song_at_the_length_cap_performs_on_the_simulated_bus(tmp_path):
     rig = tmp_path / "slow.toml"  # 10 Hz keeps the plan of six hours quick to retarget
     rig.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text().replace("control_hz = 50.0", "control_hz = 10.0"))
     report = tmp_path / "report.json"
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", str(rig), "--sim",
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "perform", str(song), "--rig", str(rig), "--sim",
                              "--no-music", "--quiet", "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     first = proc.stderr.readline()  # "... → rig on /dev/pts/N (simulated) ...": the bus is about to start
@@ -313,11 +313,10 @@ def test_long_work_shows_progress_on_a_terminal_only():
 
 def test_the_long_loops_report_their_progress():
     import numpy as np
-
-    from planner.music import melody_of, song_from_midi
-    from planner.music.demo import demo_midi
-    from planner.segment import SegmentLimits, segment_melody
-    from robot.feasibility import Limits, make_feasible
+    from midi_dancer.planner.music import melody_of, song_from_midi
+    from midi_dancer.planner.music.demo import demo_midi
+    from midi_dancer.planner.segment import SegmentLimits, segment_melody
+    from midi_dancer.robot.feasibility import Limits, make_feasible
 
     melody = melody_of(song_from_midi(demo_midi(), "demo"))
     seen: list[float] = []

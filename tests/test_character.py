@@ -2,15 +2,14 @@
 
 import numpy as np
 import pytest
-
-from planner.character import animate, loa1_skeleton, to_bvh, world_positions
-from planner.character.bvh import MM_PER_UNIT
-from planner.character.ik import elbow_rotation, solve_arm
-from planner.motion import plan_motion
-from planner.music import melody_of, song_from_midi
-from planner.music.demo import demo_midi
-from planner.style import preset
-from robot.cli import main
+from midi_dancer.planner.character import animate, loa1_skeleton, to_bvh, world_positions
+from midi_dancer.planner.character.bvh import MM_PER_UNIT
+from midi_dancer.planner.character.ik import elbow_rotation, solve_arm
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.style import preset
+from midi_dancer.robot.cli import main
 
 DEMO = melody_of(song_from_midi(demo_midi(), "demo"))
 

@@ -5,9 +5,9 @@ import subprocess
 import sys
 
 import pytest
+from midi_dancer.planner.music import load_song
+from midi_dancer.robot.cli import main
 
-from planner.music import load_song
-from robot.cli import main
 from tests.conftest import SCALE, conductor, make_midi, note_track
 
 
@@ -66,7 +66,7 @@ def test_user_errors_are_one_line_and_exit_2(argv, message, capsys):
 def test_bad_file_from_the_installed_command(tmp_path):
     bad = tmp_path / "bad.mid"
     bad.write_bytes(b"MThd\x00\x00")
-    run = subprocess.run([sys.executable, "-m", "robot.cli", "melody", str(bad)], capture_output=True, text=True)
+    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "melody", str(bad)], capture_output=True, text=True)
     assert run.returncode == 2
     expected = f"midi-dancer: error: {bad}: not a readable MIDI file (file is truncated)"
     assert run.stderr.strip().splitlines() == [expected]
@@ -74,7 +74,7 @@ def test_bad_file_from_the_installed_command(tmp_path):
 
 
 def test_help_lists_the_commands():
-    run = subprocess.run([sys.executable, "-m", "robot.cli", "--help"], capture_output=True, text=True)
+    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "--help"], capture_output=True, text=True)
     assert run.returncode == 0
     for command in ("demo", "tracks", "melody", "demo-song"):
         assert command in run.stdout

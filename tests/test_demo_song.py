@@ -3,10 +3,9 @@
 from fractions import Fraction
 
 import pytest
-
-from planner.music import melody_of, song_from_midi
-from planner.music.demo import BASS, MELODY, PULSE, demo_midi, parse_notes
-from planner.music.pitch import note_name, note_number
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.planner.music.demo import BASS, MELODY, PULSE, demo_midi, parse_notes
+from midi_dancer.planner.music.pitch import note_name, note_number
 
 
 def test_note_names_round_trip():

@@ -19,9 +19,9 @@ import pytest
 import tomli_w
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.rig import CALIBRATION_DIR
 
-from robot.cli import main
-from robot.rig import CALIBRATION_DIR
 from tests.conftest import conductor, note_track
 
 RUN_LIMIT_S = 30  # one CLI run on a fuzzed input (they are small: a few seconds of music)

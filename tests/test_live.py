@@ -11,17 +11,17 @@ import time
 import mido
 import numpy as np
 import pytest
+from midi_dancer.planner.music import song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.robot.dynamixel.driver import DynamixelBus
+from midi_dancer.robot.live.clock import schedule_with_clock
+from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
+from midi_dancer.robot.live.planner import MAX_WINDOW_NOTES
+from midi_dancer.robot.live.runner import ScriptedInbox, run_live
+from midi_dancer.robot.perform.music import midi_schedule
+from midi_dancer.robot.rig import load_rig
+from midi_dancer.robot.sim import PtyServer, Recorder, simulated_rig
 
-from planner.music import song_from_midi
-from planner.music.demo import demo_midi
-from robot.dynamixel.driver import DynamixelBus
-from robot.live.clock import schedule_with_clock
-from robot.live.engine import LiveEngine, LiveOptions
-from robot.live.planner import MAX_WINDOW_NOTES
-from robot.live.runner import ScriptedInbox, run_live
-from robot.perform.music import midi_schedule
-from robot.rig import load_rig
-from robot.sim import PtyServer, Recorder, simulated_rig
 from tests.conftest import PolledJackInput, note_events
 from tests.test_perform import check_never_outside_limits
 
@@ -96,7 +96,7 @@ def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatc
     # frame itself then plans nothing (before, every fifth frame replanned first and went out late).
     from collections import deque
 
-    from robot.live import runner
+    from midi_dancer.robot.live import runner
 
     engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
     engine.start(engine.rest, 0.0)
@@ -205,7 +205,7 @@ def wait_until_live(proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
 
 
 def cli(*args, env=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "robot.cli", "live", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "live", *args], capture_output=True, text=True,
                           timeout=timeout, env=env)
 
 
@@ -250,7 +250,7 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
     thru = next(n for n in backend.get_output_names() if "dancer-synth" in n)
     report = tmp_path / "live.json"
     env = {**os.environ, "MIDO_BACKEND": "mido.backends.rtmidi/UNIX_JACK"}
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--midi-in", source,
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "live", "--sim", "--midi-in", source,
                              "--midi-thru", thru, "--delay", "300", "--duration", "12", "--quiet",
                              "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
@@ -300,7 +300,7 @@ class CollectingPort:
 
 
 def test_midi_thru_forwards_in_order_after_the_delay_and_silences_the_synth_at_the_end():
-    from robot.live.runner import DelayedThru
+    from midi_dancer.robot.live.runner import DelayedThru
 
     port = CollectingPort()
     thru = DelayedThru(port, delay_s=0.3)
@@ -322,10 +322,10 @@ def test_midi_thru_forwards_in_order_after_the_delay_and_silences_the_synth_at_t
 def test_ctrl_c_goes_back_to_rest_and_turns_torque_off(tmp_path):
     import signal
 
-    from robot.sim import load_recording
+    from midi_dancer.robot.sim import load_recording
 
     record, report = tmp_path / "rec.npz", tmp_path / "live.json"
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "live", "--sim", "--from-file", "--quiet",
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "live", "--sim", "--from-file", "--quiet",
                              "--record", str(record), "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     wait_until_live(proc)

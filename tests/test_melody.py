@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from midi_dancer.planner.music import GRID, SongError, melody_of, song_from_midi
+from midi_dancer.planner.music.melody import REST_PITCH
 
-from planner.music import GRID, SongError, melody_of, song_from_midi
-from planner.music.melody import REST_PITCH
 from tests.conftest import SCALE, conductor, make_midi, note_track
 
 
@@ -122,7 +122,7 @@ def test_random_songs_keep_the_melody_invariants(tmp_path_factory, notes, bpm, d
         tracks.append(note_track([(36, q, 0.1) for q in range(17)], channel=9))
     path = tmp_path_factory.mktemp("random") / "random.mid"
     make_midi(conductor(tempos=((0, bpm),)), *tracks).save(path)
-    from planner.music import load_song
+    from midi_dancer.planner.music import load_song
 
     melody = melody_of(load_song(path), melody=1)
     assert len(melody) >= 1 and melody.note_count >= 1

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.motion.easing import Easing
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.style import Style, preset
 
-from planner.motion import plan_motion
-from planner.motion.easing import Easing
-from planner.music import melody_of, song_from_midi
-from planner.music.demo import demo_midi
-from planner.style import Style, preset
 from tests.melodies import REST, melody_from, random_melody
 
 EPS = 1e-7  # seconds: "just before / just after" a key

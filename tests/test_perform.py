@@ -11,18 +11,18 @@ import mido
 import numpy as np
 import pytest
 from dynamixel_sdk import PacketHandler
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus, SafetyError
+from midi_dancer.robot.perform import PerformanceStopped, PerformOptions, perform
+from midi_dancer.robot.perform.analysis import fidelity_deg, true_angles
+from midi_dancer.robot.perform.clock import DeadlineClock
+from midi_dancer.robot.perform.music import MidiPlayer, midi_schedule
+from midi_dancer.robot.retarget import retarget
+from midi_dancer.robot.rig import load_rig
+from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
+from midi_dancer.robot.sim import protocol as p
 
-from planner.motion import plan_motion
-from planner.music import melody_of, song_from_midi
-from robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus, SafetyError
-from robot.perform import PerformanceStopped, PerformOptions, perform
-from robot.perform.analysis import fidelity_deg, true_angles
-from robot.perform.clock import DeadlineClock
-from robot.perform.music import MidiPlayer, midi_schedule
-from robot.retarget import retarget
-from robot.rig import load_rig
-from robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
-from robot.sim import protocol as p
 from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
 
 pytestmark = [pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS"), pytest.mark.realtime]
@@ -212,7 +212,7 @@ def test_a_rig_that_does_not_match_the_bus_is_refused():
 @pytest.mark.parametrize("command", [["perform"], ["live", "--from-file"]])
 def test_a_record_that_cannot_be_written_is_refused_before_the_show(command, tmp_path):
     record = tmp_path / "no such folder" / "r.npz"
-    run = subprocess.run([sys.executable, "-m", "robot.cli", *command, "--rig", "arm-torso-4", "--sim", "--quiet",
+    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", *command, "--rig", "arm-torso-4", "--sim", "--quiet",
                           "--record", str(record)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [f"midi-dancer: error: {record}: cannot write (no folder "
@@ -232,7 +232,7 @@ def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
     song = tmp_path / "long.mid"
     short_midi(30).save(song)
     record, report = tmp_path / "rec.npz", tmp_path / "report.json"
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
                              "--no-music", "--quiet", "--record", str(record), "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     time.sleep(6.0)
@@ -244,7 +244,7 @@ def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
     assert proc.returncode == 0, err
     data = json.loads(report.read_text())
     assert data["ended"].startswith("stopped")
-    from robot.sim import load_recording
+    from midi_dancer.robot.sim import load_recording
 
     rec = load_recording(record)
     assert not rec["torque"][-1].any()
@@ -277,7 +277,7 @@ def test_midi_output_follows_the_schedule_on_the_performance_clock():
 
 
 def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     song = tmp_path / "s.mid"
     short_midi(2).save(song)
@@ -291,7 +291,7 @@ def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
 
 
 def test_ports_command_lists_or_explains(capsys):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     code = main(["ports"])
     captured = capsys.readouterr()
@@ -302,7 +302,7 @@ def test_ports_command_lists_or_explains(capsys):
 
 
 def test_no_midi_system_warns_once_and_performs_silently():
-    from robot.perform.music import open_output
+    from midi_dancer.robot.perform.music import open_output
 
     warnings = []
     port = open_output(None, warn=warnings.append)
@@ -323,7 +323,7 @@ def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
     midi.save(song)
     target = next(n for n in backend.get_output_names() if "dancer-test-in" in n)
     env = {**os.environ, "MIDO_BACKEND": "mido.backends.rtmidi/UNIX_JACK"}
-    run = subprocess.run([sys.executable, "-m", "robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
+    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "perform", str(song), "--rig", "arm-torso-4", "--sim",
                           "--quiet", "--midi-out", target], capture_output=True, text=True, env=env, timeout=120)
     listener.close()
     assert run.returncode == 0, run.stderr

@@ -7,10 +7,10 @@ import json
 
 import numpy as np
 import pytest
+from midi_dancer.planner.music import load_song, melody_of
+from midi_dancer.planner.style import preset
+from midi_dancer.robot.cli import main
 
-from planner.music import load_song, melody_of
-from planner.style import preset
-from robot.cli import main
 from tests.track_truth import MELODY_TRUTH, NO_TRUTH, available_songs, judge_choice, truth_songs
 
 SONGS = available_songs()
@@ -81,9 +81,10 @@ def test_plan_holds_its_properties_and_plots(path, tmp_path, capsys):
 @needs_songs
 @pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
 def test_both_default_rigs_retarget_every_song(path):
-    from planner.motion import plan_motion
-    from robot.retarget import retarget
-    from robot.rig import load_rig
+    from midi_dancer.planner.motion import plan_motion
+    from midi_dancer.robot.retarget import retarget
+    from midi_dancer.robot.rig import load_rig
+
     from tests.test_retarget import check_within_limits
 
     plan = plan_motion(melody_of(load_song(path)))
@@ -96,8 +97,9 @@ def test_both_default_rigs_retarget_every_song(path):
 
 @needs_songs
 def test_a_real_song_animates_to_a_readable_bvh():
-    from planner.character import animate, to_bvh
-    from planner.motion import plan_motion
+    from midi_dancer.planner.character import animate, to_bvh
+    from midi_dancer.planner.motion import plan_motion
+
     from tests.test_character import bvh_world_positions, parse_bvh
 
     path = SONGS[-1]

@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.music import melody_of, song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.style import Style, preset
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.kinematics import forward, inverse
+from midi_dancer.robot.retarget import accent_offsets, retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
+from midi_dancer.robot.rig import load_rig
+from midi_dancer.robot.trajectory import TrajectoryError, load_trajectory
 
-from planner.motion import plan_motion
-from planner.music import melody_of, song_from_midi
-from planner.music.demo import demo_midi
-from planner.style import Style, preset
-from robot.cli import main
-from robot.kinematics import forward, inverse
-from robot.retarget import accent_offsets, retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
-from robot.rig import load_rig
-from robot.trajectory import TrajectoryError, load_trajectory
 from tests.melodies import random_melody
 
 RIGS = {name: load_rig(name) for name in ("upper-body-8", "arm-torso-4")}

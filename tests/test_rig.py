@@ -6,9 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from robot.cli import main
-from robot.rig import CALIBRATION_DIR, RigError, load_rig, rig_from_toml
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.rig import CALIBRATION_DIR, RigError, load_rig, rig_from_toml
 
 DEFAULT = (CALIBRATION_DIR / "upper-body-8.toml").read_text()
 

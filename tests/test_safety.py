@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 import pytest
+from midi_dancer.robot.perform import PerformanceStopped, perform
+from midi_dancer.robot.perform.performer import StopRequest, rest_ticks
 
-from robot.perform import PerformanceStopped, perform
-from robot.perform.performer import StopRequest, rest_ticks
 from tests.test_perform import RIG, setup
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
@@ -96,7 +96,7 @@ def test_a_performance_that_ends_normally_is_verified_at_rest():
 @pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
 @pytest.mark.parametrize("key", ["shoulder_mm", "upper_arm_mm", "max_velocity_dps", "control_hz"])
 def test_a_non_finite_number_in_a_rig_file_is_refused_naming_the_key(key, value):
-    from robot.rig import RigError, resolve_rig_path, rig_from_toml
+    from midi_dancer.robot.rig import RigError, resolve_rig_path, rig_from_toml
 
     text = resolve_rig_path("upper-body-8").read_text()
     if key == "shoulder_mm":
@@ -113,14 +113,14 @@ def test_a_non_finite_number_in_a_rig_file_is_refused_naming_the_key(key, value)
 
 @pytest.mark.parametrize("value", ["nan", "inf"])
 def test_a_non_finite_number_in_a_style_file_is_refused(value):
-    from planner.style import StyleError, style_from_toml
+    from midi_dancer.planner.style import StyleError, style_from_toml
 
     with pytest.raises(StyleError, match=r"swing: must be a finite number"):
         style_from_toml(f"swing = {value}\n", "s.toml")
 
 
 def test_no_conversion_to_ticks_accepts_a_non_finite_angle():
-    from robot.rig import angle_to_ticks
+    from midi_dancer.robot.rig import angle_to_ticks
 
     joint = RIG.joints[0]
     for bad in (np.nan, np.inf):
@@ -134,10 +134,11 @@ def test_retarget_refuses_a_rig_whose_kinematics_give_nan():
     # A rig built in code (the loader refuses NaN) with a NaN shoulder: no NaN angle reaches a file or the bus.
     import dataclasses
 
-    from planner.motion import plan_motion
-    from planner.music import melody_of, song_from_midi
-    from robot.retarget import RetargetError, retarget
-    from robot.rig import load_rig
+    from midi_dancer.planner.motion import plan_motion
+    from midi_dancer.planner.music import melody_of, song_from_midi
+    from midi_dancer.robot.retarget import RetargetError, retarget
+    from midi_dancer.robot.rig import load_rig
+
     from tests.test_perform import short_midi
 
     rig = load_rig("upper-body-8")
@@ -149,7 +150,7 @@ def test_retarget_refuses_a_rig_whose_kinematics_give_nan():
 
 # 4. Rigs that validate but cannot perform -------------------------------------------------------------
 def edited_rig(*edits: tuple[str, str]):
-    from robot.rig import resolve_rig_path, rig_from_toml
+    from midi_dancer.robot.rig import resolve_rig_path, rig_from_toml
 
     text = resolve_rig_path("upper-body-8").read_text()
     for old, new in edits:
@@ -167,7 +168,7 @@ def edited_rig(*edits: tuple[str, str]):
      r"joints\[0\] \('r_shoulder_pitch'\).max_velocity_dps: 0.001 deg/s makes a ramp .* take 900000 s"),
 ])
 def test_a_rig_the_bus_cannot_carry_is_refused(edits, message):
-    from robot.rig import RigError
+    from midi_dancer.robot.rig import RigError
 
     with pytest.raises(RigError, match=message):
         edited_rig(*edits)
@@ -196,8 +197,8 @@ def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
 
 # 3. Two controllers on one port; a lost link ----------------------------------------------------------
 def test_a_second_controller_on_the_same_port_is_refused():
-    from robot.dynamixel.driver import BusError, DynamixelBus
-    from robot.sim import PtyServer, simulated_rig
+    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.sim import PtyServer, simulated_rig
 
     server = PtyServer(simulated_rig(RIG)).start()
     first = DynamixelBus.open(RIG, port_name=server.path)
@@ -212,7 +213,7 @@ def test_a_second_controller_on_the_same_port_is_refused():
 
 
 def perform_cli(tmp_path, *extra: str) -> tuple[int, dict]:
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     report = tmp_path / "report.json"
     code = main(["perform", "--sim", "--rig", "arm-torso-4", "--no-music", "--quiet", "--report", str(report),
@@ -244,7 +245,7 @@ def test_a_safety_stop_writes_the_report(tmp_path):
 
 @pytest.mark.realtime
 def test_a_live_safety_stop_writes_the_report(tmp_path, capsys):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     path = tmp_path / "live.json"
     code = main(["live", "--sim", "--rig", "arm-torso-4", "--from-file", "", "--duration", "10", "--quiet",
@@ -269,7 +270,8 @@ def test_a_start_up_failure_writes_the_report_and_is_not_a_user_error(tmp_path, 
     ("SONG", "is an input of this command"),
 ])
 def test_a_bad_report_path_is_refused_before_the_show(tmp_path, capsys, output, message):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
+
     from tests.test_perform import short_midi
 
     song = tmp_path / "song.mid"
@@ -304,7 +306,7 @@ def song_file(tmp_path):
     (["sim", "--record", "NAME"], "the output must end in .npz"),
 ])
 def test_outputs_never_destroy_an_input_and_keep_the_name_given(tmp_path, song_file, capsys, argv, message):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     before = song_file.read_bytes()
     argv = [str(song_file) if a == "SONG" else str(tmp_path / a) if a.startswith("NAME") else a for a in argv]
@@ -321,7 +323,7 @@ def test_sim_keeps_its_record_on_sigterm(tmp_path):
     import subprocess
 
     record = tmp_path / "sim.npz"
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--record", str(record)],
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "sim", "--record", str(record)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().startswith("simulating") and proc.stdout.readline().startswith("port: ")
     proc.send_signal(signal.SIGTERM)
@@ -334,9 +336,9 @@ def test_sim_keeps_its_record_on_sigterm(tmp_path):
 def test_check_reads_right_when_every_reply_comes_late():
     # Every reply is held back until the next instruction: the SDK's readTxRx took the previous read's
     # reply (an IndexError in read4ByteTxRx, or "at tick 0, outside its limits" → a false NOT READY).
-    from robot.dynamixel.check import check_rig
-    from robot.dynamixel.driver import DynamixelBus
-    from robot.sim import PtyServer, parse_faults, simulated_rig
+    from midi_dancer.robot.dynamixel.check import check_rig
+    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
 
     findings = {}
     for faults in ("", "late=1.0"):
@@ -352,9 +354,9 @@ def test_check_reads_right_when_every_reply_comes_late():
 
 
 def test_an_unreadable_value_is_a_failing_line_never_none(monkeypatch, capsys):
-    from robot.cli import main
-    from robot.dynamixel.check import EEPROM_BLOCK
-    from robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.cli import main
+    from midi_dancer.robot.dynamixel.check import EEPROM_BLOCK
+    from midi_dancer.robot.dynamixel.driver import DynamixelBus
 
     real = DynamixelBus.read_block
 
@@ -369,7 +371,7 @@ def test_an_unreadable_value_is_a_failing_line_never_none(monkeypatch, capsys):
 
 
 def test_check_json(capsys):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     assert main(["check", "--sim", "--rig", "arm-torso-4", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -379,7 +381,7 @@ def test_check_json(capsys):
 
 # 7. calibrate writes the right joint, keeps the file, never a default rig --------------------------------
 def arm_torso_text() -> str:
-    from robot.rig import CALIBRATION_DIR
+    from midi_dancer.robot.rig import CALIBRATION_DIR
 
     return (CALIBRATION_DIR / "arm-torso-4.toml").read_text()
 
@@ -391,8 +393,8 @@ ELBOW = '[[joints]]\nname = "r_elbow"\n'
 def test_calibration_is_written_into_the_named_joint_whatever_the_layout(tmp_path, layout):
     # Before: the writer split the file on lines that are exactly `[[joints]]`: with a comment on that
     # line, calibrating r_elbow wrote into r_shoulder_pitch; the other layouts gave up after the hand steps.
-    from robot.dynamixel.calibrate import JointCalibration, write_calibration
-    from robot.rig import load_rig
+    from midi_dancer.robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from midi_dancer.robot.rig import load_rig
 
     text = arm_torso_text()
     assert ELBOW in text
@@ -422,8 +424,8 @@ def test_calibration_is_written_into_the_named_joint_whatever_the_layout(tmp_pat
 
 
 def test_a_calibration_that_would_not_load_is_refused_and_the_file_unchanged(tmp_path):
-    from robot.dynamixel.calibrate import JointCalibration, write_calibration
-    from robot.rig import RigError
+    from midi_dancer.robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from midi_dancer.robot.rig import RigError
 
     path = tmp_path / "mine.toml"
     path.write_text(arm_torso_text())
@@ -434,8 +436,8 @@ def test_a_calibration_that_would_not_load_is_refused_and_the_file_unchanged(tmp
 
 
 def test_write_latency_writes_what_it_says(tmp_path):
-    from robot.dynamixel.latency import write_latency
-    from robot.rig import load_rig
+    from midi_dancer.robot.dynamixel.latency import write_latency
+    from midi_dancer.robot.rig import load_rig
 
     path = tmp_path / "mine.toml"
     path.write_text(arm_torso_text().replace("latency_ms = 0.0", "latency_ms = 1_0.0"))
@@ -445,8 +447,8 @@ def test_write_latency_writes_what_it_says(tmp_path):
 
 @pytest.mark.parametrize("argv", [["calibrate", "--sim", "--latency"], ["calibrate", "--sim"]])
 def test_calibrate_never_writes_a_default_rig(argv, capsys):
-    from robot.cli import main
-    from robot.rig import CALIBRATION_DIR
+    from midi_dancer.robot.cli import main
+    from midi_dancer.robot.rig import CALIBRATION_DIR
 
     shipped = {p: p.read_bytes() for p in CALIBRATION_DIR.glob("*.toml")}
     assert main([*argv, "--rig", "arm-torso-4"]) == 2
@@ -457,9 +459,9 @@ def test_calibrate_never_writes_a_default_rig(argv, capsys):
 def test_a_failed_group_read_names_the_silent_servo_without_pinging_each():
     # Before: the driver pinged every servo one by one (~35 ms per silent one, ~310 ms for 8) to name
     # the silent one, while no goal was written: the others' 200 ms Bus Watchdog tripped.
-    from robot.dynamixel.driver import PRESENT_POSITION, BusError, DynamixelBus
-    from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
-    from robot.sim import protocol as p
+    from midi_dancer.robot.dynamixel.driver import PRESENT_POSITION, BusError, DynamixelBus
+    from midi_dancer.robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+    from midi_dancer.robot.sim import protocol as p
 
     recorder = Recorder()
     server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"), recorder=recorder)).start()
@@ -492,8 +494,8 @@ def read_while_the_simulator_is_frozen(server, bus, freeze_s: float = 0.6) -> np
 def test_a_starved_simulator_is_waited_for_not_called_silent():
     # Before: a simulator process not scheduled for ~350 ms beside busy processes made the controller's
     # reads time out: "stopped answering", a false safety stop of the dry run.
-    from robot.dynamixel.driver import DynamixelBus
-    from robot.sim import SimProcess
+    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.sim import SimProcess
 
     with SimProcess(RIG) as server:
         bus = DynamixelBus.open(RIG, port_name=server.path)
@@ -509,9 +511,9 @@ def test_a_starved_simulator_is_waited_for_not_called_silent():
 @pytest.mark.realtime
 def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
     # A real adapter keeps no heartbeat: the same silence is a failed read, exactly as strict as before.
-    from robot.dynamixel.driver import BusError, DynamixelBus
-    from robot.dynamixel.heartbeat import heartbeat_path
-    from robot.sim import SimProcess
+    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.dynamixel.heartbeat import heartbeat_path
+    from midi_dancer.robot.sim import SimProcess
 
     with SimProcess(RIG) as server:
         heartbeat_path(server.path).unlink()
@@ -527,8 +529,8 @@ def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
 
 def test_a_silent_simulated_servo_is_still_silent():
     # The simulator runs (its heartbeat is fresh): a servo that does not answer is not excused.
-    from robot.dynamixel.driver import BusError, DynamixelBus
-    from robot.sim import PtyServer, parse_faults, simulated_rig
+    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
 
     server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"))).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
@@ -545,7 +547,7 @@ def test_a_silent_simulated_servo_is_still_silent():
 def test_a_heartbeat_is_found_only_for_a_live_simulator(tmp_path):
     import struct
 
-    from robot.dynamixel.heartbeat import HeartbeatReader, HeartbeatWriter, heartbeat_path
+    from midi_dancer.robot.dynamixel.heartbeat import HeartbeatReader, HeartbeatWriter, heartbeat_path
 
     assert HeartbeatReader.find("/dev/ttyUSB-no-such-adapter") is None
     writer = HeartbeatWriter(str(tmp_path / "pty"), now=100.0)

@@ -4,10 +4,10 @@ import itertools
 
 import numpy as np
 import pytest
+from midi_dancer.planner.segment import Objective, SegmentLimits, SegmentScorer, segment_melody
+from midi_dancer.planner.segment.optimal import optimal_bounds
+from midi_dancer.planner.segment.paper import paper_bounds
 
-from planner.segment import Objective, SegmentLimits, SegmentScorer, segment_melody
-from planner.segment.optimal import optimal_bounds
-from planner.segment.paper import paper_bounds
 from tests.melodies import REST, melody_from, random_melody
 
 # Entries: C4 (beat, 1 beat), E4 (½), C5 (beat, ½), a rest (1), G4 (beat, 6 beats → clamped to 4).

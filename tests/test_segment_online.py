@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from midi_dancer.planner.segment import SegmentScorer, segment_melody
+from midi_dancer.planner.segment.online import OnlineSegmenter
 
-from planner.segment import SegmentScorer, segment_melody
-from planner.segment.online import OnlineSegmenter
 from tests.melodies import random_melody
 
 

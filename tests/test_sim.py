@@ -19,12 +19,11 @@ from dynamixel_sdk import (
     PacketHandler,
     PortHandler,
 )
-
-from robot.sim import LoopbackSerial, PtyServer, Recorder, SimulatedBus, load_recording, parse_faults
-from robot.sim import protocol as p
-from robot.sim.faults import FaultError
-from robot.sim.record import decode_instructions
-from robot.sim.servo import ticks_per_s, ticks_per_s2
+from midi_dancer.robot.sim import LoopbackSerial, PtyServer, Recorder, SimulatedBus, load_recording, parse_faults
+from midi_dancer.robot.sim import protocol as p
+from midi_dancer.robot.sim.faults import FaultError
+from midi_dancer.robot.sim.record import decode_instructions
+from midi_dancer.robot.sim.servo import ticks_per_s, ticks_per_s2
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
 
@@ -386,7 +385,7 @@ def test_sim_command_serves_the_rig_to_the_sdk(tmp_path):
     import subprocess
 
     record = tmp_path / "session.npz"
-    proc = subprocess.Popen([sys.executable, "-m", "robot.cli", "sim", "--rig", "arm-torso-4", "--duration", "3",
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "sim", "--rig", "arm-torso-4", "--duration", "3",
                              "--record", str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         proc.stdout.readline()
@@ -403,7 +402,7 @@ def test_sim_command_serves_the_rig_to_the_sdk(tmp_path):
 
 
 def test_sim_command_bad_faults(capsys):
-    from robot.cli import main
+    from midi_dancer.robot.cli import main
 
     assert main(["sim", "--faults", "melt=3"]) == 2
     assert "unknown fault 'melt'" in capsys.readouterr().err
@@ -429,7 +428,7 @@ def test_a_simulator_starved_while_answering_does_not_trip_the_watchdog_of_a_con
     # controller goes on writing goals every 20 ms. Before: that stall was not seen (it was measured only
     # between two looks at an empty pty), the waiting goals were then handled as if they had come 300 ms
     # late, and a 100 ms watchdog tripped — a false "controller fell silent" (seen under load).
-    import robot.sim.server as server_module
+    import midi_dancer.robot.sim.server as server_module
 
     real_sleep_until = server_module._sleep_until
     held = {"once": False}
@@ -450,7 +449,7 @@ def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watch
     # controller goes on writing. Before: the 300 ms were stepped as silence and a 100 ms watchdog tripped.
     import select as real_select
 
-    import robot.sim.server as server_module
+    import midi_dancer.robot.sim.server as server_module
 
     held = {"once": False}
 

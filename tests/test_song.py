@@ -2,8 +2,8 @@
 
 import mido
 import pytest
+from midi_dancer.planner.music import SongError, load_song, song_from_midi
 
-from planner.music import SongError, load_song, song_from_midi
 from tests.conftest import SCALE, conductor, make_midi, note_track
 
 

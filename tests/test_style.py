@@ -1,8 +1,7 @@
 """Style parameters: presets, validation with one-line errors naming the key, TOML round trip."""
 
 import pytest
-
-from planner.style import (
+from midi_dancer.planner.style import (
     PRESETS,
     Style,
     StyleError,
@@ -12,7 +11,7 @@ from planner.style import (
     style_from_toml,
     style_to_toml,
 )
-from robot.cli import main
+from midi_dancer.robot.cli import main
 
 
 def test_presets_are_the_papers_table_1():

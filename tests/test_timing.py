@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
+from midi_dancer.planner.music import song_from_midi
+from midi_dancer.planner.music.timing import MeterMap, TempoMap, TimeSignature
 
-from planner.music import song_from_midi
-from planner.music.timing import MeterMap, TempoMap, TimeSignature
 from tests.conftest import SCALE, TPQ, conductor, make_midi, note_track
 
 

@@ -79,7 +79,7 @@ def truth_songs() -> list[Path]:
 
 def judge_choice(path: Path) -> dict:
     """Load a song, let the automatic choice pick its melody track, and compare it with the truth."""
-    from planner.music import load_song, pick_tracks
+    from midi_dancer.planner.music import load_song, pick_tracks
 
     song = load_song(path)
     track, _, roles = pick_tracks(song)

@@ -4,8 +4,8 @@
     text = to_bvh(anim)               # the BVH file's text
 """
 
-from planner.character.animation import Animation, animate, world_positions
-from planner.character.bvh import bvh_chunks, to_bvh
-from planner.character.skeleton import loa1_skeleton
+from .animation import Animation, animate, world_positions
+from .bvh import bvh_chunks, to_bvh
+from .skeleton import loa1_skeleton
 
 __all__ = ["Animation", "animate", "bvh_chunks", "loa1_skeleton", "to_bvh", "world_positions"]

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.character.ik import elbow_rotation, solve_arm
-from planner.character.skeleton import SkeletonJoint, loa1_skeleton, shoulder_centre
-from planner.errors import MidiDancerError
-from planner.inputs import check_sample_count
-from planner.motion import MotionPlan
+from ..errors import MidiDancerError
+from ..inputs import check_sample_count
+from ..motion import MotionPlan
+from .ik import elbow_rotation, solve_arm
+from .skeleton import SkeletonJoint, loa1_skeleton, shoulder_centre
 
 DEFAULT_FPS = 60.0
 

@@ -10,8 +10,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from planner.character.animation import Animation
-from planner.character.skeleton import SkeletonJoint
+from .animation import Animation
+from .skeleton import SkeletonJoint
 
 MM_PER_UNIT = 10.0  # BVH lengths in centimetres
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.music import Melody
-from planner.music.melody import INTENSITY_MAX
+from ..music import Melody
+from ..music.melody import INTENSITY_MAX
 
 RETURN, SWING = 0, 1  # easing kinds (index into the plan's body EasingSet)
 

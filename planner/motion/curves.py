@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.motion.easing import EasingSet
+from .easing import EasingSet
 
 ARC_SAMPLES = 129  # Bézier parameter samples per curve for the arc-length table
 # Chebyshev spacing: dense near both ends, where a short handle makes the parameter speed vanish.

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.motion.curves import Curves
-from planner.motion.easing import EasingSet
+from .curves import Curves
+from .easing import EasingSet
 
 
 def keyframe_curves(times: np.ndarray, values: np.ndarray, kinds: np.ndarray, easings: EasingSet) -> Curves:

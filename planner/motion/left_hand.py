@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.music import Melody
-from planner.style import Style
+from ..music import Melody
+from ..style import Style
 
 SMOOTH, HIT = 0, 1  # easing kinds used here (index into the plan's left-hand EasingSet)
 STRETCH_AT = 0.7  # fraction of the note's interval at which the stretch is reached

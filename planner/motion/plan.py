@@ -6,15 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.motion.body import RETURN, SWING, sway_keys
-from planner.motion.curves import Curves
-from planner.motion.easing import LINEAR, EasingSet, easing
-from planner.motion.keyframes import keyframe_curves
-from planner.motion.left_hand import HIT, SMOOTH, left_hand_keys
-from planner.motion.right_hand import AFTER_BEAT, BEAT_TO_BEAT, TO_BEAT, UNIFORM, RightHandKeys, plan_right_hand
-from planner.music import Melody
-from planner.segment import Objective, Segmentation, SegmentLimits, segment_melody
-from planner.style import Style
+from ..music import Melody
+from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
+from ..style import Style
+from .body import RETURN, SWING, sway_keys
+from .curves import Curves
+from .easing import LINEAR, EasingSet, easing
+from .keyframes import keyframe_curves
+from .left_hand import HIT, SMOOTH, left_hand_keys
+from .right_hand import AFTER_BEAT, BEAT_TO_BEAT, TO_BEAT, UNIFORM, RightHandKeys, plan_right_hand
 
 EASE_IN_OUT = (0.42, 0.0, 0.58, 1.0)  # smooth start and stop (left hand, body return)
 EASE_OUT = (0.2, 0.6, 0.35, 1.0)  # quick start, gentle settle (body swing, Fig. 12)

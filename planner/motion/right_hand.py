@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.music import Melody
-from planner.music.melody import INTENSITY_MAX
-from planner.segment import Segmentation
-from planner.style import Style
+from ..music import Melody
+from ..music.melody import INTENSITY_MAX
+from ..segment import Segmentation
+from ..style import Style
 
 # Easing kinds of the right-hand curves (index into the plan's EasingSet).
 UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)

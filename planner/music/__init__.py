@@ -9,8 +9,8 @@ Typical use::
 
 from __future__ import annotations
 
-from planner.errors import SongError
-from planner.music.melody import (
+from ..errors import SongError
+from .melody import (
     Melody,
     MelodyOptions,
     RhythmSource,
@@ -18,8 +18,8 @@ from planner.music.melody import (
     rhythm_from_grid,
     rhythm_from_track,
 )
-from planner.music.roles import TrackRoles, choose_melody_track, choose_rhythm_track, gm_family, score_tracks
-from planner.music.song import NoteArray, Song, Track, load_song, song_from_midi
+from .roles import TrackRoles, choose_melody_track, choose_rhythm_track, gm_family, score_tracks
+from .song import NoteArray, Song, Track, load_song, song_from_midi
 
 GRID = "grid"  # rhythm choice meaning "take the beats from the beat grid"
 

@@ -15,7 +15,7 @@ from fractions import Fraction
 
 import mido
 
-from planner.music.pitch import note_number
+from .pitch import note_number
 
 TITLE = "Air (Orchestral Suite No. 3, BWV 1068) - opening"
 BPM = 60

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from planner.errors import SongError
-from planner.music.song import BEAT_CARRYING_DRUMS, Song, Track
+from ..errors import SongError
+from .song import BEAT_CARRYING_DRUMS, Song, Track
 
 INTENSITY_MAX = 120.0  # the paper's intensity range is 0–120
 REST_PITCH = -1

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.music.song import BEAT_CARRYING_DRUMS, Song, Track
+from .song import BEAT_CARRYING_DRUMS, Song, Track
 
 ROLES = ("melody", "bass", "drums", "accompaniment")
 

@@ -18,9 +18,9 @@ import mido.midifiles.meta as mido_meta
 import mido.midifiles.midifiles as mido_reader
 import numpy as np
 
-from planner.errors import SongError
-from planner.inputs import printable, regular_file_problem
-from planner.music.timing import MAX_BPM, MIN_BPM, BeatGrid, MeterMap, TempoMap, TimeSignature
+from ..errors import SongError
+from ..inputs import printable, regular_file_problem
+from .timing import MAX_BPM, MIN_BPM, BeatGrid, MeterMap, TempoMap, TimeSignature
 
 DRUM_CHANNEL = 9  # MIDI channel 10, counted from 0
 BEAT_CARRYING_DRUMS = (35, 36, 38, 40)  # GM kick (acoustic, bass drum 1) and snare (acoustic, electric)

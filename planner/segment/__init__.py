@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.music import Melody
-from planner.segment.limits import SegmentLimits
-from planner.segment.objective import Objective, SegmentScorer
-from planner.segment.optimal import optimal_bounds
-from planner.segment.paper import paper_bounds
+from ..music import Melody
+from .limits import SegmentLimits
+from .objective import Objective, SegmentScorer
+from .optimal import optimal_bounds
+from .paper import paper_bounds
 
 METHODS = ("optimal", "paper")
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.segment.objective import SegmentScorer
+from .objective import SegmentScorer
 
 
 @dataclass(frozen=True)

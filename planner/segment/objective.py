@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.music import Melody
+from ..music import Melody
 
 OCTAVE = 12.0  # semitones: the range the arm shows best
 RHYTHM_CLAMP_BEATS = 4.0  # rhythms above this count as this in the objective only

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from planner.music import Melody
-from planner.segment.limits import SegmentLimits
-from planner.segment.objective import Objective, SegmentScorer
-from planner.segment.optimal import optimal_bounds
+from ..music import Melody
+from .limits import SegmentLimits
+from .objective import Objective, SegmentScorer
+from .optimal import optimal_bounds
 
 
 @dataclass

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.segment.limits import SegmentLimits
-from planner.segment.objective import SegmentScorer
+from .limits import SegmentLimits
+from .objective import SegmentScorer
 
 COST_BLOCK_CELLS = 1 << 16  # segment scores computed per block while building the cost matrix
 MAX_PASSES = 200  # far above what convergence needs (typically 3–8); a guard, not a tuning knob

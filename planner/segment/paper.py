@@ -13,8 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner.segment.limits import SegmentLimits
-from planner.segment.objective import SegmentScorer
+from .limits import SegmentLimits
+from .objective import SegmentScorer
 
 
 def paper_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None,

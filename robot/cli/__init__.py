@@ -12,10 +12,11 @@ import os
 import sys
 from collections.abc import Sequence
 
-from planner.errors import MidiDancerError
-from planner.inputs import printable
-from robot.cli import bringup, character, demo, live, motion, music, perform, rig, segment, sim
-from robot.cli.common import OneLineParser
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import printable
+
+from . import bringup, character, demo, live, motion, music, perform, rig, segment, sim
+from .common import OneLineParser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
 COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, rig, sim, bringup)

@@ -2,7 +2,7 @@
 
 import sys
 
-from robot.cli import main
+from . import main
 
 if __name__ == "__main__":  # not when a child process (the simulator) imports it
     sys.exit(main())

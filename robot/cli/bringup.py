@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 
-from planner.errors import MidiDancerError
-from robot.cli.output import format_table, print_json
-from robot.dynamixel.errors import EXIT_NOT_READY
-from robot.dynamixel.scan import ALL_BAUDS, scan
+from midi_dancer.planner.errors import MidiDancerError
+
+from ..dynamixel.errors import EXIT_NOT_READY
+from ..dynamixel.scan import ALL_BAUDS, scan
+from .output import format_table, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +56,7 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
-    from robot.cli.rig import add_rig_option
+    from .rig import add_rig_option
 
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()
@@ -66,7 +67,7 @@ def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
 @contextlib.contextmanager
 def rig_bus(rig, args: argparse.Namespace):
     """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
-    from robot.cli.session import bus_session
+    from .session import bus_session
 
     with bus_session(rig, args.port, args.sim) as (bus, _):
         yield bus
@@ -80,8 +81,8 @@ def register_check(sub: argparse._SubParsersAction) -> None:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from robot.dynamixel.check import check_rig
-    from robot.rig import load_rig
+    from ..dynamixel.check import check_rig
+    from ..rig import load_rig
 
     rig = load_rig(args.rig)
     with rig_bus(rig, args) as bus:
@@ -109,8 +110,8 @@ def register_calibrate(sub: argparse._SubParsersAction) -> None:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from robot.rig import load_rig, resolve_rig_path
-    from robot.rig_file import refuse_default_rig
+    from ..rig import load_rig, resolve_rig_path
+    from ..rig_file import refuse_default_rig
 
     rig = load_rig(args.rig)
     path = resolve_rig_path(args.rig)
@@ -124,7 +125,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_latency(bus, path) -> None:
-    from robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+    from ..dynamixel.latency import measure_latency, rig_latency_ms, write_latency
 
     results = measure_latency(bus)
     for name, values in results.items():
@@ -137,7 +138,7 @@ def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:
     import sys
     import threading
 
-    from robot.dynamixel.calibrate import calibrate_joint, write_calibration
+    from ..dynamixel.calibrate import calibrate_joint, write_calibration
 
     joints = [j for j in rig.joints if only is None or j.name == only]
     if not joints:
@@ -178,7 +179,7 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
 def run_setup(args: argparse.Namespace) -> int:
     import sys
 
-    from robot.dynamixel.setup import setup_servo
+    from ..dynamixel.setup import setup_servo
 
     def confirm(question: str) -> bool:
         if args.yes:

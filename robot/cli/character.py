@@ -5,17 +5,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planner.character import animate, loa1_skeleton
-from planner.character.animation import frame_times
-from planner.character.bvh import bvh_header, bvh_motion
-from planner.errors import MidiDancerError
-from planner.motion import MotionPlan
-from planner.music.song import MAX_SONG_SECONDS
-from robot.cli.common import add_song_command, number
-from robot.cli.motion import plan_from_args
-from robot.cli.paths import checked_output
-from robot.cli.progress import ProgressLine
-from robot.output_file import replacing
+from midi_dancer.planner.character import animate, loa1_skeleton
+from midi_dancer.planner.character.animation import frame_times
+from midi_dancer.planner.character.bvh import bvh_header, bvh_motion
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.motion import MotionPlan
+from midi_dancer.planner.music.song import MAX_SONG_SECONDS
+
+from ..output_file import replacing
+from .common import add_song_command, number
+from .motion import plan_from_args
+from .paths import checked_output
+from .progress import ProgressLine
 
 FRAMES_PER_PIECE = 8192  # frames animated at a time while a BVH is written
 
@@ -39,7 +40,7 @@ def run_animate(args: argparse.Namespace) -> int:
     if args.output:
         write_bvh(plan, args.fps, Path(args.output))
     if args.preview:
-        from robot.plots import preview_animation
+        from ..plots import preview_animation
 
         times = frame_times(plan, args.fps)
         if args.seconds is not None:

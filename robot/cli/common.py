@@ -7,10 +7,10 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from planner.inputs import printable, read_text_file
-from planner.music import GRID, Song, load_song, song_from_midi
-from planner.music.demo import demo_midi
-from planner.style import PRESETS, Style, StyleError, preset, style_from_toml
+from midi_dancer.planner.inputs import printable, read_text_file
+from midi_dancer.planner.music import GRID, Song, load_song, song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
 

@@ -9,15 +9,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from planner.errors import MidiDancerError
-from planner.motion import plan_motion, segment_with_style
-from planner.music import extract_melody, pick_tracks, song_from_midi
-from planner.music.demo import TITLE, demo_midi
-from planner.style import Style
-from robot.cli.common import DEMO_SOURCE
-from robot.cli.motion import plan_summary
-from robot.cli.music import format_melody_table, format_track_table, melody_summary, track_rows
-from robot.cli.segment import format_segment_table, segmentation_rows
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.motion import plan_motion, segment_with_style
+from midi_dancer.planner.music import extract_melody, pick_tracks, song_from_midi
+from midi_dancer.planner.music.demo import TITLE, demo_midi
+from midi_dancer.planner.style import Style
+
+from .common import DEMO_SOURCE
+from .motion import plan_summary
+from .music import format_melody_table, format_track_table, melody_summary, track_rows
+from .segment import format_segment_table, segmentation_rows
 
 DEFAULT_OUTPUT = Path("demo-output")
 
@@ -56,13 +57,13 @@ def run_demo(args: argparse.Namespace) -> int:
         args.output_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MidiDancerError(f"{args.output_dir}: cannot create ({exc.strerror or exc})") from exc
-    from robot.plots import plot_plan
+    from ..plots import plot_plan
 
     picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
     print(f"Wrist paths and channels: {picture}")
     print()
     print("Dry run on the simulated bus (rig upper-body-8, no hardware):", flush=True)
-    from robot.cli import build_parser
+    from . import build_parser
 
     report = args.output_dir / "perform-report.json"
     perform_args = build_parser().parse_args(["perform", "--sim", "--quiet", "--report", str(report)])

@@ -5,13 +5,21 @@ from __future__ import annotations
 import argparse
 import sys
 
-from planner.errors import MidiDancerError
-from planner.music.demo import demo_midi
-from planner.music.pitch import note_number
-from planner.music.song import MAX_SONG_SECONDS, read_midi
-from planner.music.timing import MAX_BPM, MIN_BPM
-from robot.cli.common import add_style_option, number, style_from_args, warn_skipped
-from robot.cli.session import (
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.music.pitch import note_number
+from midi_dancer.planner.music.song import MAX_SONG_SECONDS, read_midi
+from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
+
+from ..live.clock import schedule_with_clock
+from ..live.engine import LiveEngine, LiveOptions
+from ..live.notes import Split
+from ..live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
+from ..perform import PerformOptions
+from ..perform.music import MidiPortError, input_names, open_output
+from ..rig import load_rig
+from .common import add_style_option, number, style_from_args, warn_skipped
+from .session import (
     add_bus_options,
     attempt,
     bus_session,
@@ -22,13 +30,6 @@ from robot.cli.session import (
     stop_on_signals,
     write_report,
 )
-from robot.live.clock import schedule_with_clock
-from robot.live.engine import LiveEngine, LiveOptions
-from robot.live.notes import Split
-from robot.live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
-from robot.perform import PerformOptions
-from robot.perform.music import MidiPortError, input_names, open_output
-from robot.rig import load_rig
 
 
 def register(sub: argparse._SubParsersAction) -> None:

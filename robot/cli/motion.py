@@ -6,13 +6,13 @@ import argparse
 from typing import Any
 
 import numpy as np
+from midi_dancer.planner.motion import MotionPlan, plan_motion
+from midi_dancer.planner.music import extract_melody, pick_tracks
+from midi_dancer.planner.style import Style
 
-from planner.motion import MotionPlan, plan_motion
-from planner.music import extract_melody, pick_tracks
-from planner.style import Style
-from robot.cli.common import add_song_command, number, song_from_args, style_from_args
-from robot.cli.output import format_table, print_json
-from robot.cli.paths import checked_output
+from .common import add_song_command, number, song_from_args, style_from_args
+from .output import format_table, print_json
+from .paths import checked_output
 
 SUMMARY_HZ = 100.0  # sampling rate of the plan summary's ranges and speeds
 
@@ -76,7 +76,7 @@ PICTURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from robot.plots import plot_plan
+    from ..plots import plot_plan
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
     source, plan = plan_from_args(args)

@@ -6,13 +6,14 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
-from planner.music.melody import extract_melody
-from planner.music.pitch import note_name
-from robot.cli.common import add_song_command, song_from_args
-from robot.cli.output import format_table, print_json
-from robot.cli.paths import checked_output
-from robot.output_file import replacing
+from midi_dancer.planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
+from midi_dancer.planner.music.melody import extract_melody
+from midi_dancer.planner.music.pitch import note_name
+
+from ..output_file import replacing
+from .common import add_song_command, song_from_args
+from .output import format_table, print_json
+from .paths import checked_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -153,7 +154,7 @@ def run_melody(args: argparse.Namespace) -> int:
 
 
 def run_demo_song(args: argparse.Namespace) -> int:
-    from planner.music.demo import demo_midi
+    from midi_dancer.planner.music.demo import demo_midi
 
     out = Path(checked_output(args, args.output, (".mid", ".midi")))
     with replacing(out) as temporary:

@@ -6,15 +6,21 @@ import argparse
 import sys
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.music import extract_melody, pick_tracks
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.music.song import read_midi
 
-from planner.errors import MidiDancerError
-from planner.motion import plan_motion
-from planner.music import extract_melody, pick_tracks
-from planner.music.demo import demo_midi
-from planner.music.song import read_midi
-from robot.cli.common import add_song_command, number, song_from_args, style_from_args
-from robot.cli.progress import ProgressLine
-from robot.cli.session import (
+from ..perform import PerformOptions, perform
+from ..perform.analysis import analyse_recording
+from ..perform.clock import DeadlineClock
+from ..perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
+from ..retarget import retarget
+from ..rig import load_rig
+from .common import add_song_command, number, song_from_args, style_from_args
+from .progress import ProgressLine
+from .session import (
     add_bus_options,
     attempt,
     bus_session,
@@ -25,12 +31,6 @@ from robot.cli.session import (
     stop_on_signals,
     write_report,
 )
-from robot.perform import PerformOptions, perform
-from robot.perform.analysis import analyse_recording
-from robot.perform.clock import DeadlineClock
-from robot.perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
-from robot.retarget import retarget
-from robot.rig import load_rig
 
 NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
 

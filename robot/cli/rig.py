@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from robot.cli.common import add_song_command
-from robot.cli.motion import plan_from_args
-from robot.cli.output import format_table, print_json
-from robot.cli.paths import checked_output
-from robot.cli.progress import ProgressLine
-from robot.retarget import RetargetReport, retarget
-from robot.rig import load_rig
+from ..retarget import RetargetReport, retarget
+from ..rig import load_rig
+from .common import add_song_command
+from .motion import plan_from_args
+from .output import format_table, print_json
+from .paths import checked_output
+from .progress import ProgressLine
 
 DEFAULT_RIG = "upper-body-8"
 

@@ -6,15 +6,15 @@ import argparse
 from typing import Any
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.music import Melody, extract_melody, pick_tracks
+from midi_dancer.planner.music.pitch import note_name
+from midi_dancer.planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
+from midi_dancer.planner.style import Style, StyleError
 
-from planner.errors import MidiDancerError
-from planner.music import Melody, extract_melody, pick_tracks
-from planner.music.pitch import note_name
-from planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
-from planner.style import Style, StyleError
-from robot.cli.common import add_song_command, song_from_args
-from robot.cli.output import format_table, print_json
-from robot.cli.progress import ProgressLine
+from .common import add_song_command, song_from_args
+from .output import format_table, print_json
+from .progress import ProgressLine
 
 PAPER_MAX_ENTRIES = 3000  # the paper's O(n²)-memory table: 3000 entries ≈ 150 MB, minutes of work
 

@@ -10,14 +10,15 @@ import signal
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from planner.errors import MidiDancerError
-from robot.cli.paths import checked_output
-from robot.cli.rig import add_rig_option
-from robot.dynamixel.driver import DynamixelBus
-from robot.output_file import replacing
-from robot.perform.performer import PerformanceStopped, StopRequest
-from robot.rig import Rig
-from robot.sim import SimProcess, parse_faults, save_recording
+from midi_dancer.planner.errors import MidiDancerError
+
+from ..dynamixel.driver import DynamixelBus
+from ..output_file import replacing
+from ..perform.performer import PerformanceStopped, StopRequest
+from ..rig import Rig
+from ..sim import SimProcess, parse_faults, save_recording
+from .paths import checked_output
+from .rig import add_rig_option
 
 
 def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str) -> None:

@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from planner.music.song import MAX_SONG_SECONDS
-from robot.cli.common import number
-from robot.cli.paths import checked_output
-from robot.cli.rig import add_rig_option
-from robot.cli.session import stop_on_signals
-from robot.rig import load_rig
-from robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+from midi_dancer.planner.music.song import MAX_SONG_SECONDS
+
+from ..rig import load_rig
+from ..sim import PtyServer, Recorder, parse_faults, simulated_rig
+from .common import number
+from .paths import checked_output
+from .rig import add_rig_option
+from .session import stop_on_signals
 
 
 def register(sub: argparse._SubParsersAction) -> None:

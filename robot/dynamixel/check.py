@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from dynamixel_sdk import COMM_SUCCESS
 
-from robot.dynamixel.driver import (
+from .driver import (
     HARDWARE_ERROR,
     MAX_POSITION,
     MIN_POSITION,
@@ -15,7 +15,7 @@ from robot.dynamixel.driver import (
     DynamixelBus,
     describe_hardware_error,
 )
-from robot.dynamixel.models import BY_NUMBER
+from .models import BY_NUMBER
 
 PRESENT_VOLTAGE, TEMPERATURE_LIMIT, MAX_VOLTAGE, MIN_VOLTAGE = 144, 31, 32, 34
 WARM_MARGIN_C = 10  # a servo within this of its temperature limit is a warning

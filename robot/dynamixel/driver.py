@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
-from robot.dynamixel.errors import BusError, SafetyError
-from robot.dynamixel.models import BY_NUMBER, VELOCITY_UNIT_RPM
-from robot.dynamixel.packets import CheckedPacketHandler, read_bytes
-from robot.dynamixel.port import BlockingPort
-from robot.rig import Joint, Rig
-from robot.sim import protocol as wire
+from ..rig import Joint, Rig
+from ..sim import protocol as wire
+from .errors import BusError, SafetyError
+from .models import BY_NUMBER, VELOCITY_UNIT_RPM
+from .packets import CheckedPacketHandler, read_bytes
+from .port import BlockingPort
 
 # Control table addresses (X-series, Protocol 2.0)
 RETURN_DELAY, DRIVE_MODE, OPERATING_MODE = 9, 10, 11

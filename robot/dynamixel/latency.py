@@ -13,9 +13,9 @@ import statistics
 import time
 from pathlib import Path
 
-from robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus
-from robot.rig import RigError
-from robot.rig_file import edit_rig_file, set_values
+from ..rig import RigError
+from ..rig_file import edit_rig_file, set_values
+from .driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus
 
 STEP_DEG = 3.0
 MOVED_TICKS = 2

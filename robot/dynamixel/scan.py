@@ -6,14 +6,14 @@ from dataclasses import asdict, dataclass
 
 from dynamixel_sdk import COMM_SUCCESS
 
-from robot.dynamixel.check import RAM_BLOCK, decode_block
-from robot.dynamixel.driver import (
+from .check import RAM_BLOCK, decode_block
+from .driver import (
     BusError,
     describe_hardware_error,
     open_port,
 )
-from robot.dynamixel.models import BY_NUMBER
-from robot.dynamixel.packets import CheckedPacketHandler, read_bytes
+from .models import BY_NUMBER
+from .packets import CheckedPacketHandler, read_bytes
 
 ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from dynamixel_sdk import COMM_SUCCESS
+from midi_dancer.planner.errors import MidiDancerError
 
-from planner.errors import MidiDancerError
-from robot.dynamixel.driver import TORQUE_ENABLE, BusError, open_port
-from robot.dynamixel.models import BY_NUMBER
-from robot.dynamixel.packets import CheckedPacketHandler
+from .driver import TORQUE_ENABLE, BusError, open_port
+from .models import BY_NUMBER
+from .packets import CheckedPacketHandler
 
 ID_ADDRESS, BAUD_ADDRESS = 7, 8
 BAUD_INDEX = {9600: 0, 57600: 1, 115200: 2, 1_000_000: 3, 2_000_000: 4, 3_000_000: 5, 4_000_000: 6}

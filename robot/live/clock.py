@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import mido
 import numpy as np
+from midi_dancer.planner.music import song_from_midi
 
-from planner.music import song_from_midi
-from robot.perform.music import midi_schedule
+from ..perform.music import midi_schedule
 
 CLOCKS_PER_QUARTER = 24
 MAX_MISSED_CLOCKS = 3  # a gap of up to this many clocks is counted as lost clocks; a longer one is a pause

@@ -26,14 +26,14 @@ from dataclasses import dataclass, field
 
 import mido
 import numpy as np
+from midi_dancer.planner.style import Style
 
-from planner.style import Style
-from robot.feasibility import limited_step, make_feasible, within_limits
-from robot.live.beats import LiveBeats, OnsetTempo
-from robot.live.notes import NoteTracker, Split
-from robot.live.planner import LivePlanner
-from robot.retarget import joint_limits, plan_angles
-from robot.rig import Rig, angle_to_ticks
+from ..feasibility import limited_step, make_feasible, within_limits
+from ..retarget import joint_limits, plan_angles
+from ..rig import Rig, angle_to_ticks
+from .beats import LiveBeats, OnsetTempo
+from .notes import NoteTracker, Split
+from .planner import LivePlanner
 
 CLOCK_MESSAGES = ("clock", "start", "stop", "continue", "songpos")
 REST_BLEND_S = 1.5  # going back to rest (silence) blends in this slowly

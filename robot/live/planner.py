@@ -19,17 +19,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from midi_dancer.planner.motion import MotionPlan
+from midi_dancer.planner.motion.body import RETURN, SWING
+from midi_dancer.planner.motion.plan import left_hand_curves, right_hand_curves, sway_curves
+from midi_dancer.planner.motion.right_hand import plan_right_hand
+from midi_dancer.planner.music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
+from midi_dancer.planner.segment import Objective, SegmentLimits, segmentation_from_bounds
+from midi_dancer.planner.segment.online import OnlineSegmenter
+from midi_dancer.planner.style import Style
 
-from planner.motion import MotionPlan
-from planner.motion.body import RETURN, SWING
-from planner.motion.plan import left_hand_curves, right_hand_curves, sway_curves
-from planner.motion.right_hand import plan_right_hand
-from planner.music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
-from planner.segment import Objective, SegmentLimits, segmentation_from_bounds
-from planner.segment.online import OnlineSegmenter
-from planner.style import Style
-from robot.live.beats import BeatMap, LiveBeats
-from robot.live.notes import LiveNote, NoteTracker
+from .beats import BeatMap, LiveBeats
+from .notes import LiveNote, NoteTracker
 
 FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
 MAX_WINDOW_NOTES = 256  # a flood of notes never makes a window (and a replan) longer than this

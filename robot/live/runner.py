@@ -23,10 +23,9 @@ from dataclasses import dataclass, field
 import mido
 import numpy as np
 
-from robot.dynamixel.driver import DynamixelBus
-from robot.live.engine import LiveEngine
-from robot.perform.clock import DeadlineClock
-from robot.perform.performer import (
+from ..dynamixel.driver import DynamixelBus
+from ..perform.clock import DeadlineClock
+from ..perform.performer import (
     PerformanceReport,
     PerformanceStopped,
     PerformOptions,
@@ -40,6 +39,7 @@ from robot.perform.performer import (
     stop_at_rest,
     stopping_safely,
 )
+from .engine import LiveEngine
 
 MAX_MESSAGES_PER_FRAME = 256
 INBOX_SIZE = 8192  # beyond this the oldest waiting messages are dropped (a flood)

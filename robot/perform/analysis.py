@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from robot.kinematics import forward
-from robot.rig import ARM_ROLES, Rig
-from robot.trajectory import JointTrajectory
+from ..kinematics import forward
+from ..rig import ARM_ROLES, Rig
+from ..trajectory import JointTrajectory
 
 SPEED_WINDOW_S = 0.25  # kinematic beats are looked for within this of each music beat
 

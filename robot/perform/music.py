@@ -9,9 +9,9 @@ import threading
 from dataclasses import dataclass, field
 
 import mido
+from midi_dancer.planner.errors import MidiDancerError
 
-from planner.errors import MidiDancerError
-from robot.perform.clock import DeadlineClock
+from .clock import DeadlineClock
 
 
 class MidiPortError(MidiDancerError):

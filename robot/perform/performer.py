@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
 
-from planner.errors import MidiDancerError
-from robot.dynamixel.driver import (
+from ..dynamixel.driver import (
     BUS_WATCHDOG,
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
@@ -36,12 +36,12 @@ from robot.dynamixel.driver import (
     DynamixelBus,
     describe_hardware_error,
 )
-from robot.dynamixel.errors import LinkLost
-from robot.perform.clock import DeadlineClock
-from robot.perform.music import MidiPlayer
-from robot.perform.profiled import MAX_PIECE_S, profile_commands
-from robot.rig import TICKS_PER_REV, Rig, ramp_duration_s
-from robot.trajectory import JointTrajectory
+from ..dynamixel.errors import LinkLost
+from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
+from ..trajectory import JointTrajectory
+from .clock import DeadlineClock
+from .music import MidiPlayer
+from .profiled import MAX_PIECE_S, profile_commands
 
 MIN_RAMP_S = 1.0
 

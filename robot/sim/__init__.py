@@ -7,10 +7,10 @@
 See docs/simulator.md for what is modelled and what is not.
 """
 
-from robot.sim.faults import FaultPlan, parse_faults
-from robot.sim.process import SimProcess
-from robot.sim.record import Recorder, load_recording, save_recording
-from robot.sim.server import LoopbackSerial, PtyServer, SimulatedBus
+from .faults import FaultPlan, parse_faults
+from .process import SimProcess
+from .record import Recorder, load_recording, save_recording
+from .server import LoopbackSerial, PtyServer, SimulatedBus
 
 __all__ = ["FaultPlan", "LoopbackSerial", "PtyServer", "Recorder", "SimProcess", "SimulatedBus", "load_recording",
            "parse_faults", "save_recording", "simulated_rig"]

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from robot.sim import protocol as p
-from robot.sim.servo import SimServo
+from . import protocol as p
+from .servo import SimServo
 
 
 @dataclass(frozen=True)

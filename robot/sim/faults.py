@@ -14,12 +14,13 @@ import random
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planner.errors import MidiDancerError
-from planner.inputs import parse_toml, printable, read_text_file
-from planner.music.song import MAX_SONG_SECONDS
-from robot.sim.bus import SimBus
-from robot.sim.protocol import MAX_ID
-from robot.sim.servo import OVERHEATING, OVERLOAD
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
+from midi_dancer.planner.music.song import MAX_SONG_SECONDS
+
+from .bus import SimBus
+from .protocol import MAX_ID
+from .servo import OVERHEATING, OVERLOAD
 
 
 class FaultError(MidiDancerError):

@@ -19,10 +19,10 @@ import signal
 from multiprocessing.connection import Connection
 
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
 
-from planner.errors import MidiDancerError
-from robot.rig import Rig
-from robot.sim.faults import FaultPlan
+from ..rig import Rig
+from .faults import FaultPlan
 
 START_TIMEOUT_S = 30.0  # a fresh interpreter importing numpy on a busy machine
 STOP_TIMEOUT_S = 30.0  # a long song's record is large
@@ -89,7 +89,7 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
-    from robot.sim import PtyServer, Recorder, simulated_rig
+    from . import PtyServer, Recorder, simulated_rig
 
     try:
         recorder = Recorder() if record else None

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from robot.output_file import replacing
-from robot.sim import protocol as p
-from robot.sim.bus import SimBus
+from ..output_file import replacing
+from . import protocol as p
+from .bus import SimBus
 
 
 @dataclass

@@ -22,14 +22,14 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from robot.dynamixel.heartbeat import STALL_S, HeartbeatWriter
-from robot.dynamixel.models import MODELS
-from robot.sim import protocol as p
-from robot.sim.bus import SimBus
-from robot.sim.control_table import TABLES
-from robot.sim.faults import FaultPlan
-from robot.sim.record import Recorder
-from robot.sim.servo import STEP_S, SimServo
+from ..dynamixel.heartbeat import STALL_S, HeartbeatWriter
+from ..dynamixel.models import MODELS
+from . import protocol as p
+from .bus import SimBus
+from .control_table import TABLES
+from .faults import FaultPlan
+from .record import Recorder
+from .servo import STEP_S, SimServo
 
 BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
 INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import math
 
-from robot.dynamixel.models import TICKS_PER_REV, ServoModel
-from robot.sim import protocol as p
-from robot.sim.control_table import ModelTable
+from ..dynamixel.models import TICKS_PER_REV, ServoModel
+from . import protocol as p
+from .control_table import ModelTable
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
