@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from midi_dancer.planner.motion import plan_motion  # noqa: E402
 from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
-from midi_dancer.robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.live.clock import schedule_with_clock  # noqa: E402
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
 from midi_dancer.robot.live.notes import Split  # noqa: E402

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from midi_dancer.planner.motion import plan_motion  # noqa: E402
 from midi_dancer.planner.music import load_song, melody_of, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
-from midi_dancer.robot.dynamixel.driver import DynamixelBus  # noqa: E402
+from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
 from midi_dancer.robot.perform.analysis import analyse_recording  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402

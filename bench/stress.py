@@ -27,7 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dynamixel_sdk import PortHandler  # noqa: E402
-from midi_dancer.robot.dynamixel.driver import PRESENT_POSITION, DynamixelBus  # noqa: E402
+from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
+from midi_dancer.robot.dynamixel.control_table import PRESENT_POSITION  # noqa: E402
 from midi_dancer.robot.rig import frame_wire_s, load_rig  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 

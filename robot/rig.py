@@ -16,20 +16,19 @@ import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 
+from .dynamixel.control_table import PORT_BAUDS
 from .dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
+from .dynamixel.protocol import MAX_ID, wire_time_s
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")
 ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "head_pitch")
-BAUD_RATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 STREAMING = ("dense", "profiled")
 CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
-MAX_ID = 252
 MAX_NAME_CHARS = 64
 JOINT_NAME = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{MAX_NAME_CHARS - 1}}}")  # names CSV columns and log lines
 
 # What a performance needs of the bus (docs/rig-file.md, "What the bus can carry").
-BITS_PER_BYTE = 10  # 8 data bits, a start and a stop bit
 WATCHDOG_S = 0.200  # the Bus Watchdog perform arms for dense streaming ...
 MIN_CONTROL_HZ = 2 / WATCHDOG_S  # ... so frames come at least twice within it: 10 Hz
 MAX_WIRE_SHARE = 0.5  # a frame's wire time (goal write + position read) may fill half its period
@@ -46,7 +45,7 @@ def frame_wire_s(servos: int, baud: int) -> float:
     """Seconds of wire time of one control frame with a telemetry read: a 4-byte Goal Position sync write
     (14 + 5N bytes) and a Present Position sync read (14 + N bytes out, 15 bytes back per servo), at
     Return Delay Time 0 (USB adapter latency comes on top)."""
-    return ((14 + 5 * servos) + (14 + servos) + 15 * servos) * BITS_PER_BYTE / baud
+    return wire_time_s((14 + 5 * servos) + (14 + servos) + 15 * servos, baud)
 
 
 def ramp_duration_s(max_velocity_dps: float, delta_deg: float) -> float:
@@ -221,8 +220,8 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
     top = _Section(data, "", {"name", "description", "bus", "retarget", "arms", "joints"})
     bus = _Section(top.get("bus"), "bus", {"port", "baud", "protocol", "control_hz", "latency_ms", "streaming"})
     baud = int(bus.number("baud", "bit/s", integer=True))
-    if baud not in BAUD_RATES:
-        raise RigError(f"bus.baud: {baud} is not a Dynamixel baud rate ({', '.join(map(str, BAUD_RATES))})")
+    if baud not in PORT_BAUDS:
+        raise RigError(f"bus.baud: {baud} is not a Dynamixel baud rate ({', '.join(map(str, PORT_BAUDS))})")
     protocol = bus.number("protocol", "", 2.0)
     if protocol != 2.0:
         raise RigError(f"bus.protocol: only Protocol 2.0 is supported (got {protocol:g})")

@@ -4,8 +4,8 @@ import json
 import sys
 
 import pytest
+from midi_dancer.robot.bus.scan import scan
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.dynamixel.scan import scan
 from midi_dancer.robot.sim import PtyServer, SimulatedBus, parse_faults
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
@@ -49,8 +49,8 @@ def test_check_reports_each_problem_and_a_verdict(capsys):
 
 
 def test_check_finds_a_wrong_model_a_missing_servo_and_an_error():
-    from midi_dancer.robot.dynamixel.check import check_rig
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.bus.check import check_rig
+    from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.rig import load_rig
 
     rig = load_rig("arm-torso-4")
@@ -66,8 +66,8 @@ def test_check_finds_a_wrong_model_a_missing_servo_and_an_error():
 
 
 def test_latency_measurement_recovers_the_simulated_dead_time(tmp_path):
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
-    from midi_dancer.robot.dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+    from midi_dancer.robot.bus.driver import DynamixelBus
+    from midi_dancer.robot.bus.latency import measure_latency, rig_latency_ms, write_latency
     from midi_dancer.robot.rig import CALIBRATION_DIR, load_rig
     from midi_dancer.robot.sim import simulated_rig
 
@@ -129,8 +129,8 @@ def test_setup_answering_no_changes_nothing(new_servo_bus, monkeypatch, capsys):
 
 
 def test_hand_guided_calibration_recovers_offsets_and_directions(tmp_path):
-    from midi_dancer.robot.dynamixel.calibrate import calibrate_joint, write_calibration
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.bus.calibrate import calibrate_joint, write_calibration
+    from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.rig import CALIBRATION_DIR, load_rig
 
     rig_file = tmp_path / "mine.toml"

@@ -5,6 +5,7 @@ fetch Robot Framework): skipped without one."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -27,7 +28,10 @@ def wheels(tmp_path_factory) -> tuple[Path, Path]:
     fetched = pip("download", "--no-deps", "-q", "-d", str(folder / "rf"), "robotframework")
     if fetched.returncode != 0:
         pytest.skip(f"no package index reachable here: {fetched.stderr.strip().splitlines()[-1:]}")
-    built = pip("wheel", "--no-deps", "-q", "-w", str(folder / "ours"), str(ROOT))
+    source = folder / "source"  # a clean copy: a build/ folder left in the tree would add stale files
+    shutil.copytree(ROOT, source, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "*.egg-info", "__pycache__", ".hypothesis", ".pytest_cache", "demo-output"))
+    built = pip("wheel", "--no-deps", "-q", "-w", str(folder / "ours"), str(source))
     assert built.returncode == 0, built.stderr
     return next((folder / "ours").glob("midi_dancer-*.whl")), next((folder / "rf").glob("robotframework-*.whl"))
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
-from midi_dancer.robot.dynamixel.driver import DynamixelBus
+from midi_dancer.robot.bus.driver import DynamixelBus
 from midi_dancer.robot.live.clock import schedule_with_clock
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
 from midi_dancer.robot.live.planner import MAX_WINDOW_NOTES

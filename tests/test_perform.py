@@ -13,7 +13,9 @@ import pytest
 from dynamixel_sdk import PacketHandler
 from midi_dancer.planner.motion import plan_motion
 from midi_dancer.planner.music import melody_of, song_from_midi
-from midi_dancer.robot.dynamixel.driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus, SafetyError
+from midi_dancer.robot.bus.driver import BusError, DynamixelBus, SafetyError
+from midi_dancer.robot.dynamixel import protocol as p
+from midi_dancer.robot.dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from midi_dancer.robot.perform import PerformanceStopped, PerformOptions, perform
 from midi_dancer.robot.perform.analysis import fidelity_deg, true_angles
 from midi_dancer.robot.perform.clock import DeadlineClock
@@ -21,7 +23,6 @@ from midi_dancer.robot.perform.music import MidiPlayer, midi_schedule
 from midi_dancer.robot.retarget import retarget
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
-from midi_dancer.robot.sim import protocol as p
 
 from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
 

@@ -197,7 +197,7 @@ def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
 
 # 3. Two controllers on one port; a lost link ----------------------------------------------------------
 def test_a_second_controller_on_the_same_port_is_refused():
-    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.bus.driver import BusError, DynamixelBus
     from midi_dancer.robot.sim import PtyServer, simulated_rig
 
     server = PtyServer(simulated_rig(RIG)).start()
@@ -336,8 +336,8 @@ def test_sim_keeps_its_record_on_sigterm(tmp_path):
 def test_check_reads_right_when_every_reply_comes_late():
     # Every reply is held back until the next instruction: the SDK's readTxRx took the previous read's
     # reply (an IndexError in read4ByteTxRx, or "at tick 0, outside its limits" → a false NOT READY).
-    from midi_dancer.robot.dynamixel.check import check_rig
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.bus.check import check_rig
+    from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
 
     findings = {}
@@ -354,9 +354,9 @@ def test_check_reads_right_when_every_reply_comes_late():
 
 
 def test_an_unreadable_value_is_a_failing_line_never_none(monkeypatch, capsys):
+    from midi_dancer.robot.bus.check import EEPROM_BLOCK
+    from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.cli import main
-    from midi_dancer.robot.dynamixel.check import EEPROM_BLOCK
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
 
     real = DynamixelBus.read_block
 
@@ -393,7 +393,7 @@ ELBOW = '[[joints]]\nname = "r_elbow"\n'
 def test_calibration_is_written_into_the_named_joint_whatever_the_layout(tmp_path, layout):
     # Before: the writer split the file on lines that are exactly `[[joints]]`: with a comment on that
     # line, calibrating r_elbow wrote into r_shoulder_pitch; the other layouts gave up after the hand steps.
-    from midi_dancer.robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from midi_dancer.robot.bus.calibrate import JointCalibration, write_calibration
     from midi_dancer.robot.rig import load_rig
 
     text = arm_torso_text()
@@ -424,7 +424,7 @@ def test_calibration_is_written_into_the_named_joint_whatever_the_layout(tmp_pat
 
 
 def test_a_calibration_that_would_not_load_is_refused_and_the_file_unchanged(tmp_path):
-    from midi_dancer.robot.dynamixel.calibrate import JointCalibration, write_calibration
+    from midi_dancer.robot.bus.calibrate import JointCalibration, write_calibration
     from midi_dancer.robot.rig import RigError
 
     path = tmp_path / "mine.toml"
@@ -436,7 +436,7 @@ def test_a_calibration_that_would_not_load_is_refused_and_the_file_unchanged(tmp
 
 
 def test_write_latency_writes_what_it_says(tmp_path):
-    from midi_dancer.robot.dynamixel.latency import write_latency
+    from midi_dancer.robot.bus.latency import write_latency
     from midi_dancer.robot.rig import load_rig
 
     path = tmp_path / "mine.toml"
@@ -459,9 +459,10 @@ def test_calibrate_never_writes_a_default_rig(argv, capsys):
 def test_a_failed_group_read_names_the_silent_servo_without_pinging_each():
     # Before: the driver pinged every servo one by one (~35 ms per silent one, ~310 ms for 8) to name
     # the silent one, while no goal was written: the others' 200 ms Bus Watchdog tripped.
-    from midi_dancer.robot.dynamixel.driver import PRESENT_POSITION, BusError, DynamixelBus
+    from midi_dancer.robot.bus.driver import BusError, DynamixelBus
+    from midi_dancer.robot.dynamixel import protocol as p
+    from midi_dancer.robot.dynamixel.control_table import PRESENT_POSITION
     from midi_dancer.robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
-    from midi_dancer.robot.sim import protocol as p
 
     recorder = Recorder()
     server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"), recorder=recorder)).start()
@@ -494,7 +495,7 @@ def read_while_the_simulator_is_frozen(server, bus, freeze_s: float = 0.6) -> np
 def test_a_starved_simulator_is_waited_for_not_called_silent():
     # Before: a simulator process not scheduled for ~350 ms beside busy processes made the controller's
     # reads time out: "stopped answering", a false safety stop of the dry run.
-    from midi_dancer.robot.dynamixel.driver import DynamixelBus
+    from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.sim import SimProcess
 
     with SimProcess(RIG) as server:
@@ -511,7 +512,7 @@ def test_a_starved_simulator_is_waited_for_not_called_silent():
 @pytest.mark.realtime
 def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
     # A real adapter keeps no heartbeat: the same silence is a failed read, exactly as strict as before.
-    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.bus.driver import BusError, DynamixelBus
     from midi_dancer.robot.dynamixel.heartbeat import heartbeat_path
     from midi_dancer.robot.sim import SimProcess
 
@@ -529,7 +530,7 @@ def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
 
 def test_a_silent_simulated_servo_is_still_silent():
     # The simulator runs (its heartbeat is fresh): a servo that does not answer is not excused.
-    from midi_dancer.robot.dynamixel.driver import BusError, DynamixelBus
+    from midi_dancer.robot.bus.driver import BusError, DynamixelBus
     from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
 
     server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"))).start()

@@ -19,8 +19,8 @@ from dynamixel_sdk import (
     PacketHandler,
     PortHandler,
 )
+from midi_dancer.robot.dynamixel import protocol as p
 from midi_dancer.robot.sim import LoopbackSerial, PtyServer, Recorder, SimulatedBus, load_recording, parse_faults
-from midi_dancer.robot.sim import protocol as p
 from midi_dancer.robot.sim.faults import FaultError
 from midi_dancer.robot.sim.record import decode_instructions
 from midi_dancer.robot.sim.servo import ticks_per_s, ticks_per_s2

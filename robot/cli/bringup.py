@@ -7,8 +7,9 @@ import contextlib
 
 from midi_dancer.planner.errors import MidiDancerError
 
-from ..dynamixel.errors import EXIT_NOT_READY
-from ..dynamixel.scan import ALL_BAUDS, scan
+from ..bus.errors import EXIT_NOT_READY
+from ..bus.scan import ALL_BAUDS, scan
+from ..dynamixel.control_table import FACTORY_BAUD
 from .output import format_table, print_json
 
 
@@ -22,8 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def register_scan(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("scan", help="find every servo on a port: ID, model, firmware, baud, state")
     parser.add_argument("--port", required=True, metavar="DEV", help="serial port, e.g. /dev/ttyUSB0")
-    parser.add_argument("--baud", default="57600,1000000", metavar="B1,B2|all",
-                        help="baud rates to try (default 57600,1000000; 'all' for every Dynamixel rate)")
+    parser.add_argument("--baud", default=f"{FACTORY_BAUD},1000000", metavar="B1,B2|all",
+                        help=f"baud rates to try (default {FACTORY_BAUD},1000000; 'all' for every Dynamixel rate)")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.set_defaults(handler=run_scan)
 
@@ -81,7 +82,7 @@ def register_check(sub: argparse._SubParsersAction) -> None:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from ..dynamixel.check import check_rig
+    from ..bus.check import check_rig
     from ..rig import load_rig
 
     rig = load_rig(args.rig)
@@ -125,7 +126,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_latency(bus, path) -> None:
-    from ..dynamixel.latency import measure_latency, rig_latency_ms, write_latency
+    from ..bus.latency import measure_latency, rig_latency_ms, write_latency
 
     results = measure_latency(bus)
     for name, values in results.items():
@@ -138,7 +139,7 @@ def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:
     import sys
     import threading
 
-    from ..dynamixel.calibrate import calibrate_joint, write_calibration
+    from ..bus.calibrate import calibrate_joint, write_calibration
 
     joints = [j for j in rig.joints if only is None or j.name == only]
     if not joints:
@@ -171,7 +172,8 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--id", type=int, required=True, help="the ID to give it")
     parser.add_argument("--baud", type=int, help="the baud rate to give it (default: keep)")
     parser.add_argument("--from-id", type=int, default=1, help="its ID now (default 1, a new servo)")
-    parser.add_argument("--from-baud", type=int, default=57600, help="its baud rate now (default 57600)")
+    parser.add_argument("--from-baud", type=int, default=FACTORY_BAUD,
+                        help=f"its baud rate now (default {FACTORY_BAUD})")
     parser.add_argument("--yes", action="store_true", help="do not ask before writing")
     parser.set_defaults(handler=run_setup)
 
@@ -179,7 +181,7 @@ def register_setup(sub: argparse._SubParsersAction) -> None:
 def run_setup(args: argparse.Namespace) -> int:
     import sys
 
-    from ..dynamixel.setup import setup_servo
+    from ..bus.setup import setup_servo
 
     def confirm(question: str) -> bool:
         if args.yes:

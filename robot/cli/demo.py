@@ -15,7 +15,7 @@ from midi_dancer.planner.music import extract_melody, pick_tracks, song_from_mid
 from midi_dancer.planner.music.demo import TITLE, demo_midi
 from midi_dancer.planner.style import Style
 
-from .common import DEMO_SOURCE
+from .common import DEMO_SOURCE, OneLineParser
 from .motion import plan_summary
 from .music import format_melody_table, format_track_table, melody_summary, track_rows
 from .segment import format_segment_table, segmentation_rows
@@ -63,10 +63,8 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"Wrist paths and channels: {picture}")
     print()
     print("Dry run on the simulated bus (rig upper-body-8, no hardware):", flush=True)
-    from . import build_parser
-
     report = args.output_dir / "perform-report.json"
-    perform_args = build_parser().parse_args(["perform", "--sim", "--quiet", "--report", str(report)])
+    perform_args = _command_line(["perform", "--sim", "--quiet", "--report", str(report)])
     status = perform_args.handler(perform_args)
     print(f"Full report: {report}")
     if status:
@@ -75,8 +73,20 @@ def run_demo(args: argparse.Namespace) -> int:
     print("Live mode, rehearsed: the song played into the live engine as a keyboard would (react mode, 10 s):",
           flush=True)
     live_report = args.output_dir / "live-report.json"
-    live_args = build_parser().parse_args(["live", "--sim", "--from-file", "--duration", "10", "--quiet",
-                                           "--report", str(live_report)])
+    live_args = _command_line(["live", "--sim", "--from-file", "--duration", "10", "--quiet",
+                               "--report", str(live_report)])
     status = live_args.handler(live_args)
     print(f"Full report: {live_report}")
     return status
+
+
+def _command_line(argv: list[str]) -> argparse.Namespace:
+    """`midi-dancer perform …` / `midi-dancer live …` parsed as the command line would (the demo runs
+    them as a user would)."""
+    from . import live, perform
+
+    parser = OneLineParser(prog="midi-dancer")
+    commands = parser.add_subparsers(dest="command", required=True)
+    for group in (perform, live):
+        group.register(commands)
+    return parser.parse_args(argv)

@@ -12,7 +12,7 @@ from typing import Any
 
 from midi_dancer.planner.errors import MidiDancerError
 
-from ..dynamixel.driver import DynamixelBus
+from ..bus.driver import DynamixelBus
 from ..output_file import replacing
 from ..perform.performer import PerformanceStopped, StopRequest
 from ..rig import Rig

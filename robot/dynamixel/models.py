@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 TICKS_PER_REV = 4096
-VELOCITY_UNIT_RPM = 0.229  # Velocity Limit / Profile Velocity unit (velocity-based profile)
 
 
 @dataclass(frozen=True)

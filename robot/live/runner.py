@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import mido
 import numpy as np
 
-from ..dynamixel.driver import DynamixelBus
+from ..bus.driver import DynamixelBus
 from ..perform.clock import DeadlineClock
 from ..perform.performer import (
     PerformanceReport,

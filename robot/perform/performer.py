@@ -27,16 +27,17 @@ from typing import Any
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
-from ..dynamixel.driver import (
+from ..bus.driver import BusError, DynamixelBus
+from ..bus.errors import LinkLost
+from ..dynamixel.control_table import (
     BUS_WATCHDOG,
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
+    WATCHDOG_MAX,
     WATCHDOG_TRIPPED,
-    BusError,
-    DynamixelBus,
+    WATCHDOG_UNIT_S,
     describe_hardware_error,
 )
-from ..dynamixel.errors import LinkLost
 from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
 from ..trajectory import JointTrajectory
 from .clock import DeadlineClock
@@ -167,7 +168,7 @@ def perform(
     present = start_safely(bus, profiled=options.streaming == "profiled")
     watchdog = options.watchdog_20ms
     if options.streaming == "profiled":  # commands come at most MAX_PIECE_S apart
-        watchdog = min(127, int(np.ceil(MAX_PIECE_S / 0.020)) + 10)
+        watchdog = min(WATCHDOG_MAX, int(np.ceil(MAX_PIECE_S / WATCHDOG_UNIT_S)) + 10)
     bus.arm_watchdog(watchdog)
     clock = DeadlineClock(now() + 0.05, now)
     try:

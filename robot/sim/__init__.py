@@ -10,15 +10,7 @@ See docs/simulator.md for what is modelled and what is not.
 from .faults import FaultPlan, parse_faults
 from .process import SimProcess
 from .record import Recorder, load_recording, save_recording
-from .server import LoopbackSerial, PtyServer, SimulatedBus
+from .server import LoopbackSerial, PtyServer, SimulatedBus, simulated_rig
 
 __all__ = ["FaultPlan", "LoopbackSerial", "PtyServer", "Recorder", "SimProcess", "SimulatedBus", "load_recording",
            "parse_faults", "save_recording", "simulated_rig"]
-
-
-def simulated_rig(rig, **kwargs) -> SimulatedBus:
-    """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose."""
-    import numpy as np
-
-    specs = [(j.servo_id, j.model.name, float(j.to_ticks(np.radians([j.rest_deg]))[0])) for j in rig.joints]
-    return SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from . import protocol as p
+from ..dynamixel import protocol as p
 from .servo import SimServo
 
 

@@ -18,9 +18,9 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
+from ..dynamixel.control_table import OVERHEATING, OVERLOAD
+from ..dynamixel.protocol import MAX_ID
 from .bus import SimBus
-from .protocol import MAX_ID
-from .servo import OVERHEATING, OVERLOAD
 
 
 class FaultError(MidiDancerError):

@@ -89,7 +89,8 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
-    from . import PtyServer, Recorder, simulated_rig
+    from .record import Recorder
+    from .server import PtyServer, simulated_rig
 
     try:
         recorder = Recorder() if record else None

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..dynamixel import protocol as p
 from ..output_file import replacing
-from . import protocol as p
 from .bus import SimBus
 
 

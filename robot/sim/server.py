@@ -22,19 +22,18 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from ..dynamixel import protocol as p
+from ..dynamixel.control_table import BAUD_BY_INDEX, FACTORY_BAUD, INDEX_BY_BAUD, RETURN_DELAY_UNIT_S, TABLES
 from ..dynamixel.heartbeat import STALL_S, HeartbeatWriter
 from ..dynamixel.models import MODELS
-from . import protocol as p
+from ..rig import Rig
 from .bus import SimBus
-from .control_table import TABLES
 from .faults import FaultPlan
 from .record import Recorder
 from .servo import STEP_S, SimServo
 
-BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
-INDEX_BY_BAUD = {v: k for k, v in BAUD_BY_INDEX.items()}
-BITS_PER_BYTE = 10
-RETURN_DELAY_UNIT_S = 2e-6
 IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
 
@@ -96,7 +95,7 @@ class SimulatedBus:
             out: list[tuple[float, bytes]] = []
             for packet in self.parser.feed(data, now_s):
                 start = max(now_s, self._wire_free_s) if self.wire_time else now_s
-                arrived = start + (self._wire(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
+                arrived = start + (p.wire_time_s(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
                 self.advance(arrived)
                 if self.recorder is not None:
                     self.recorder.instruction(arrived, packet)
@@ -116,7 +115,7 @@ class SimulatedBus:
                         continue
                     if self.wire_time and reply.servo is not None:
                         ready += reply.servo.get("return_delay_time") * RETURN_DELAY_UNIT_S
-                        ready += self._wire(len(data_out), self._baud_of(reply.servo))
+                        ready += p.wire_time_s(len(data_out), self._baud_of(reply.servo))
                     out.append((ready, data_out))
                 self._wire_free_s = ready
             return out
@@ -131,12 +130,17 @@ class SimulatedBus:
 
     def _baud_of(self, servo: SimServo | None) -> int:
         if servo is not None:
-            return BAUD_BY_INDEX.get(servo.get("baud_rate"), 57600)
-        return self.client_baud or next((BAUD_BY_INDEX[s.get("baud_rate")] for s in self.bus.servos.values()), 57600)
+            return BAUD_BY_INDEX.get(servo.get("baud_rate"), FACTORY_BAUD)
+        first = next(iter(self.bus.servos.values()), None)
+        return self.client_baud or (BAUD_BY_INDEX[first.get("baud_rate")] if first else FACTORY_BAUD)
 
-    @staticmethod
-    def _wire(n_bytes: int, baud: int) -> float:
-        return n_bytes * BITS_PER_BYTE / baud
+
+
+
+def simulated_rig(rig: Rig, **kwargs) -> SimulatedBus:
+    """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose."""
+    specs = [(j.servo_id, j.model.name, float(j.to_ticks(np.radians([j.rest_deg]))[0])) for j in rig.joints]
+    return SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)
 
 
 def _sleep_until(deadline: float, clock: Callable[[], float]) -> None:

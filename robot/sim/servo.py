@@ -18,34 +18,37 @@ from __future__ import annotations
 
 import math
 
+from ..dynamixel import protocol as p
+from ..dynamixel.control_table import (
+    ACCELERATION_UNIT_RPM2,
+    OVERHEATING,
+    POSITION_MODE,
+    TIME_BASED_PROFILE,
+    VELOCITY_UNIT_RPM,
+    VOLTAGE_ERROR,
+    WATCHDOG_TRIPPED,
+    WATCHDOG_UNIT_S,
+    ModelTable,
+)
 from ..dynamixel.models import TICKS_PER_REV, ServoModel
-from . import protocol as p
-from .control_table import ModelTable
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
 DEAD_TIME_S = 0.002  # from a Goal Position write to the start of the move (firmware processing)
-RPM_UNIT = 0.229  # Velocity Limit / Profile Velocity / Present Velocity unit, rpm
-ACCEL_UNIT = 214.577  # Profile Acceleration unit, rev/min²
-WATCHDOG_UNIT_S = 0.020
-WATCHDOG_TRIPPED = 0xFF
 AMBIENT_C = 25.0
 HEAT_PER_EFFORT_C_S = 0.5  # °C/s at full effort (about +60 °C at equilibrium)
 COOLING_S = 120.0  # thermal time constant
 IN_POSITION_TICKS = 2
 FOLLOWING_ERROR_TICKS = 128
 
-VOLTAGE_ERROR, OVERHEATING, ENCODER_ERROR, ELECTRICAL_SHOCK, OVERLOAD = 0x01, 0x04, 0x08, 0x10, 0x20
-DRIVE_TIME_BASED = 0x04
-POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
 
 
 def ticks_per_s(velocity_units: float) -> float:
-    return velocity_units * RPM_UNIT * TICKS_PER_REV / 60.0
+    return velocity_units * VELOCITY_UNIT_RPM * TICKS_PER_REV / 60.0
 
 
 def ticks_per_s2(accel_units: float) -> float:
-    return accel_units * ACCEL_UNIT * TICKS_PER_REV / 3600.0
+    return accel_units * ACCELERATION_UNIT_RPM2 * TICKS_PER_REV / 3600.0
 
 
 class SimServo:
@@ -213,7 +216,7 @@ class SimServo:
         if pv == 0:
             self.move_speed, self.move_accel, self.profile_type = math.inf, math.inf, 0b00
             return
-        if self.get("drive_mode") & DRIVE_TIME_BASED:
+        if self.get("drive_mode") & TIME_BASED_PROFILE:
             total_s, accel_s = pv / 1000.0, min(pa, pv / 2) / 1000.0
             self.move_speed = distance / max(total_s - accel_s, 1e-6)
             self.move_accel = self.move_speed / accel_s if accel_s > 0 else math.inf
@@ -311,9 +314,9 @@ class SimServo:
         offset = self.get("homing_offset")
         present = round(self.motor) + offset
         self.set("present_position", present)
-        self.set("present_velocity", round(self.motor_velocity * 60.0 / TICKS_PER_REV / RPM_UNIT))
+        self.set("present_velocity", round(self.motor_velocity * 60.0 / TICKS_PER_REV / VELOCITY_UNIT_RPM))
         self.set("position_trajectory", round(self.traj) + offset)
-        self.set("velocity_trajectory", round(self.traj_velocity * 60.0 / TICKS_PER_REV / RPM_UNIT))
+        self.set("velocity_trajectory", round(self.traj_velocity * 60.0 / TICKS_PER_REV / VELOCITY_UNIT_RPM))
         self.set("realtime_tick", int(self.time_s * 1000) % 32768)
         self.set("present_temperature", max(0, min(255, round(self.temperature))))
         self.set("present_input_voltage", self.table.nominal_voltage_01v - self.voltage_sag_01v)

@@ -6,16 +6,13 @@ from dataclasses import asdict, dataclass
 
 from dynamixel_sdk import COMM_SUCCESS
 
+from ..dynamixel.control_table import FACTORY_BAUD, PORT_BAUDS, describe_hardware_error
+from ..dynamixel.models import BY_NUMBER
 from .check import RAM_BLOCK, decode_block
-from .driver import (
-    BusError,
-    describe_hardware_error,
-    open_port,
-)
-from .models import BY_NUMBER
+from .driver import BusError, open_port
 from .packets import CheckedPacketHandler, read_bytes
 
-ALL_BAUDS = (57600, 1_000_000, 115200, 2_000_000, 3_000_000, 4_000_000, 9600)
+ALL_BAUDS = (FACTORY_BAUD, 1_000_000, *(b for b in PORT_BAUDS if b not in (FACTORY_BAUD, 1_000_000)))  # likeliest first
 
 
 @dataclass(frozen=True)

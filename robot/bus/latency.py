@@ -13,9 +13,10 @@ import statistics
 import time
 from pathlib import Path
 
+from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from ..rig import RigError
 from ..rig_file import edit_rig_file, set_values
-from .driver import GOAL_POSITION, PRESENT_POSITION, BusError, DynamixelBus
+from .driver import BusError, DynamixelBus
 
 STEP_DEG = 3.0
 MOVED_TICKS = 2

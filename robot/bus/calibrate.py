@@ -12,10 +12,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..dynamixel.control_table import PRESENT_POSITION
+from ..dynamixel.models import TICKS_PER_REV
 from ..rig import Joint, Rig
 from ..rig_file import edit_rig_file, set_joint_values
-from .driver import PRESENT_POSITION, BusError, DynamixelBus
-from .models import TICKS_PER_REV
+from .driver import BusError, DynamixelBus
 
 MIN_DIRECTION_TICKS = 20  # the "a little in the positive direction" move must be at least this
 

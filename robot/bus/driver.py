@@ -14,28 +14,31 @@ from dataclasses import dataclass
 import numpy as np
 from dynamixel_sdk import COMM_SUCCESS, GroupSyncRead, GroupSyncWrite, PacketHandler, PortHandler
 
+from ..dynamixel import protocol as wire
+from ..dynamixel.control_table import (
+    BUS_WATCHDOG,
+    DRIVE_MODE,
+    GOAL_POSITION,
+    HARDWARE_ERROR,
+    MAX_POSITION,
+    MIN_POSITION,
+    OPERATING_MODE,
+    POSITION_MODE,
+    PRESENT_POSITION,
+    PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
+    RETURN_DELAY,
+    TIME_BASED_PROFILE,
+    TORQUE_ENABLE,
+    VELOCITY_LIMIT,
+    VELOCITY_UNIT_RPM,
+    to_signed,
+)
+from ..dynamixel.models import BY_NUMBER
 from ..rig import Joint, Rig
-from ..sim import protocol as wire
 from .errors import BusError, SafetyError
-from .models import BY_NUMBER, VELOCITY_UNIT_RPM
 from .packets import CheckedPacketHandler, read_bytes
 from .port import BlockingPort
-
-# Control table addresses (X-series, Protocol 2.0)
-RETURN_DELAY, DRIVE_MODE, OPERATING_MODE = 9, 10, 11
-VELOCITY_LIMIT, MAX_POSITION, MIN_POSITION = 44, 48, 52
-TORQUE_ENABLE, HARDWARE_ERROR, BUS_WATCHDOG = 64, 70, 98
-PROFILE_ACCELERATION, PROFILE_VELOCITY, GOAL_POSITION = 108, 112, 116
-PRESENT_POSITION, PRESENT_TEMPERATURE = 132, 146
-POSITION_MODE, TIME_BASED_PROFILE = 3, 0x04
-WATCHDOG_TRIPPED = 0xFF
-
-HARDWARE_ERRORS = {0x01: "input voltage error", 0x04: "overheating", 0x08: "motor encoder error",
-                   0x10: "electrical shock", 0x20: "overload"}
-
-
-def describe_hardware_error(bits: int) -> str:
-    return ", ".join(name for bit, name in HARDWARE_ERRORS.items() if bits & bit) or f"0x{bits:02X}"
 
 
 @dataclass
@@ -179,7 +182,7 @@ class DynamixelBus:
             last = group.txRxPacket()
             if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, address, size) for j in joints):
                 values = {j.servo_id: group.getData(j.servo_id, address, size) for j in joints}
-                return {k: _signed(v, size) for k, v in values.items()} if signed else values
+                return {k: to_signed(v, size) for k, v in values.items()} if signed else values
         # The SDK's group read takes the replies in order and stops at the first that fails: that servo is
         # the one to name. (Pinging each servo to find it took ~35 ms a silent servo, long enough for the
         # others' Bus Watchdog to trip while nothing was written.)
@@ -206,11 +209,6 @@ def open_port(name: str, baud: int | None = None) -> PortHandler:
     if not opened:
         raise BusError(f"{name}: cannot open the port" + (f" at {baud} baud" if baud else ""))
     return port
-
-
-def _signed(value: int, size: int) -> int:
-    bits = 8 * size
-    return value - (1 << bits) if value >= 1 << (bits - 1) else value
 
 
 def explain_open_failure(name: str, exc: Exception) -> str:

@@ -143,3 +143,57 @@ TABLES: dict[str, ModelTable] = {
         extra=(Item(38, 2, "current_limit", True, 1750, 0, 1750),),
     ),
 }
+
+
+# ---- the vocabulary the driver, the bring-up tools and the simulator share -------------------------------
+def _address(name: str) -> int:
+    return next(item.address for item in _common() if item.name == name)
+
+
+# Addresses (the same in the three models; each stated once, in the table above)
+ID, BAUD_RATE, RETURN_DELAY, DRIVE_MODE, OPERATING_MODE = (
+    _address(n) for n in ("id", "baud_rate", "return_delay_time", "drive_mode", "operating_mode"))
+TEMPERATURE_LIMIT, MAX_VOLTAGE, MIN_VOLTAGE = (
+    _address(n) for n in ("temperature_limit", "max_voltage_limit", "min_voltage_limit"))
+VELOCITY_LIMIT, MAX_POSITION, MIN_POSITION = (
+    _address(n) for n in ("velocity_limit", "max_position_limit", "min_position_limit"))
+TORQUE_ENABLE, HARDWARE_ERROR, BUS_WATCHDOG = (
+    _address(n) for n in ("torque_enable", "hardware_error_status", "bus_watchdog"))
+PROFILE_ACCELERATION, PROFILE_VELOCITY, GOAL_POSITION = (
+    _address(n) for n in ("profile_acceleration", "profile_velocity", "goal_position"))
+PRESENT_POSITION, PRESENT_VOLTAGE, PRESENT_TEMPERATURE = (
+    _address(n) for n in ("present_position", "present_input_voltage", "present_temperature"))
+
+# Baud Rate (8): the value stored → bits per second
+BAUD_BY_INDEX = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
+INDEX_BY_BAUD = {baud: index for index, baud in BAUD_BY_INDEX.items()}
+PORT_BAUDS = tuple(b for b in BAUD_BY_INDEX.values() if b <= 4_000_000)  # what a port can be set to (termios)
+FACTORY_BAUD = 57600  # and ID 1: a new X-series servo
+
+# Units
+VELOCITY_UNIT_RPM = 0.229  # Velocity Limit, Profile Velocity, Present Velocity (velocity-based profile)
+ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration, rev/min²
+WATCHDOG_UNIT_S = 0.020  # Bus Watchdog
+RETURN_DELAY_UNIT_S = 2e-6  # Return Delay Time
+WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog reads this after it stopped the servo
+WATCHDOG_MAX = next(item.high for item in _common() if item.name == "bus_watchdog")  # 127 units: 2.54 s
+
+# Operating Mode (11) and Drive Mode (10) values
+POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4
+TIME_BASED_PROFILE = 0x04  # Drive Mode bit 2: Profile Velocity/Acceleration are times in ms
+
+# Hardware Error Status (70) bits
+VOLTAGE_ERROR, OVERHEATING, ENCODER_ERROR, ELECTRICAL_SHOCK, OVERLOAD = 0x01, 0x04, 0x08, 0x10, 0x20
+HARDWARE_ERRORS = {VOLTAGE_ERROR: "input voltage error", OVERHEATING: "overheating",
+                   ENCODER_ERROR: "motor encoder error", ELECTRICAL_SHOCK: "electrical shock", OVERLOAD: "overload"}
+
+
+def describe_hardware_error(bits: int) -> str:
+    """Hardware Error Status bits in words ("overheating, overload"), or the value in hex."""
+    return ", ".join(name for bit, name in HARDWARE_ERRORS.items() if bits & bit) or f"0x{bits:02X}"
+
+
+def to_signed(value: int, size: int) -> int:
+    """A `size`-byte control-table value read as unsigned, as the signed number it stores."""
+    bits = 8 * size
+    return value - (1 << bits) if value >= 1 << (bits - 1) else value

@@ -6,18 +6,21 @@ from dataclasses import dataclass
 
 from dynamixel_sdk import COMM_SUCCESS
 
-from .driver import (
+from ..dynamixel.control_table import (
     HARDWARE_ERROR,
     MAX_POSITION,
+    MAX_VOLTAGE,
     MIN_POSITION,
+    MIN_VOLTAGE,
     PRESENT_POSITION,
     PRESENT_TEMPERATURE,
-    DynamixelBus,
+    PRESENT_VOLTAGE,
+    TEMPERATURE_LIMIT,
     describe_hardware_error,
 )
-from .models import BY_NUMBER
+from ..dynamixel.models import BY_NUMBER
+from .driver import DynamixelBus
 
-PRESENT_VOLTAGE, TEMPERATURE_LIMIT, MAX_VOLTAGE, MIN_VOLTAGE = 144, 31, 32, 34
 WARM_MARGIN_C = 10  # a servo within this of its temperature limit is a warning
 ITEMS = {"temperature_limit": (TEMPERATURE_LIMIT, 1), "max_voltage": (MAX_VOLTAGE, 2), "min_voltage": (MIN_VOLTAGE, 2),
          "max_position": (MAX_POSITION, 4), "min_position": (MIN_POSITION, 4),

@@ -28,8 +28,8 @@ import termios
 import serial
 from dynamixel_sdk import PortHandler
 
+from ..dynamixel.heartbeat import HeartbeatReader
 from .errors import LinkLost
-from .heartbeat import HeartbeatReader
 
 MAX_EXCUSED_STARVATION_S = 2.0  # a simulator starved longer than this a packet: the read fails as usual
 

@@ -16,6 +16,13 @@ STATUS = 0x55
 BROADCAST_ID = 0xFE
 MAX_ID = 252
 INTER_BYTE_GAP_S = 0.0015
+BITS_PER_BYTE = 10  # on the wire: 8 data bits, a start and a stop bit
+
+
+def wire_time_s(n_bytes: int, baud: int) -> float:
+    """Seconds `n_bytes` take on the wire at `baud`."""
+    return n_bytes * BITS_PER_BYTE / baud
+
 
 PING, READ, WRITE, REG_WRITE, ACTION, FACTORY_RESET, REBOOT, CLEAR = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x08, 0x10
 SYNC_READ, SYNC_WRITE, FAST_SYNC_READ = 0x82, 0x83, 0x8A
