@@ -30,10 +30,11 @@ from midi_dancer.planner.motion import plan_motion  # noqa: E402
 from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
-from midi_dancer.robot.live.clock import schedule_with_clock  # noqa: E402
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
 from midi_dancer.robot.live.notes import Split  # noqa: E402
-from midi_dancer.robot.live.runner import ScriptedInbox, run_live  # noqa: E402
+from midi_dancer.robot.live.runner import run_live  # noqa: E402
+from midi_dancer.robot.midi.inbox import ScriptedInbox  # noqa: E402
+from midi_dancer.robot.midi.schedule import schedule_with_clock  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
 from midi_dancer.robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402
@@ -65,7 +66,7 @@ def offline(song, rig) -> dict:
     melody = melody.entries(0, int(np.searchsorted(melody.onset_s, CLIP_S)))
     plan = plan_motion(melody)
     trajectory, _ = retarget(plan, rig)
-    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    keys = plan.key_times_s
     with SimProcess(rig, record=True) as server:
         bus = DynamixelBus.open(rig, port_name=server.path)
         try:
@@ -97,7 +98,7 @@ def live(midi, song, rig, delay_ms: float) -> dict:
     with SimProcess(rig, record=True) as server:
         bus = DynamixelBus.open(rig, port_name=server.path)
         try:
-            report = run_live(bus, engine, ScriptedInbox(schedule), PerformOptions())
+            report = run_live(bus, engine, ScriptedInbox(schedule))
         finally:
             bus.close()
     melody = melody_of(song)

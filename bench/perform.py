@@ -32,6 +32,7 @@ from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
 from midi_dancer.robot.perform.analysis import analyse_recording  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.safety import SafetyOptions  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from songs import available_songs  # noqa: E402
 
@@ -47,7 +48,7 @@ def songs(count: int) -> list[tuple[str, object]]:
 def run(song, rig, options: PerformOptions) -> dict:
     plan = plan_motion(melody_of(song))
     trajectory, _ = retarget(plan, rig)
-    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    keys = plan.key_times_s
     with SimProcess(rig, record=True) as server:  # as `perform --sim` runs it: a process of its own
         bus = DynamixelBus.open(rig, port_name=server.path)
         try:
@@ -86,7 +87,7 @@ def main() -> None:
     rates = {}
     for hz in ((100, 400) if args.quick else (100, 200, 400, 800)):
         rig = dataclasses.replace(base, control_hz=float(hz))
-        result = run(short, rig, PerformOptions(telemetry_hz=5.0))
+        result = run(short, rig, PerformOptions(safety=SafetyOptions(telemetry_hz=5.0)))
         rates[hz] = {"overruns": result["overruns"], "jitter_p99_ms": result["jitter_p99_ms"]}
         print(json.dumps({"rate_hz": hz, **rates[hz]}), file=sys.stderr)
     sustained = max((hz for hz, r in rates.items() if r["overruns"] == 0), default=None)

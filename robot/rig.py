@@ -138,6 +138,10 @@ class Rig:
     def roles(self) -> tuple[str, ...]:
         return tuple(j.role for j in self.joints)
 
+    def rest_ticks(self) -> np.ndarray:
+        """The rest pose of every joint, in ticks (rig joint order)."""
+        return np.array([int(j.to_ticks(np.radians([j.rest_deg]))[0]) for j in self.joints])
+
 
 def load_rig(name_or_path: str | Path) -> Rig:
     """A rig file by path, or a default rig by name (e.g. `upper-body-8`)."""

@@ -26,9 +26,12 @@ ROOMS: dict[str, set[str]] = {
     "robot.core": {"planner", "robot.dynamixel"},  # rig, kinematics, retargeting, trajectories, files, plots
     "robot.bus": {"planner", "robot.dynamixel", "robot.core"},
     "robot.sim": {"planner", "robot.dynamixel", "robot.core"},  # beside the bus: neither imports the other
-    "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus"},
-    "robot.live": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.perform"},
-    "robot.cli": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.perform", "robot.live"},
+    "robot.midi": {"planner", "robot.core"},  # ports, schedules, player, inboxes, MIDI clock
+    "robot.safety": {"planner", "robot.dynamixel", "robot.core", "robot.bus"},  # how every show starts and stops
+    "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
+    "robot.live": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
+    "robot.cli": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
+                  "robot.perform", "robot.live"},
 }
 PLANNER_BASE = {"planner", "planner.errors", "planner.inputs"}
 

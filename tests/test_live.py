@@ -14,11 +14,11 @@ import pytest
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.bus.driver import DynamixelBus
-from midi_dancer.robot.live.clock import schedule_with_clock
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
 from midi_dancer.robot.live.planner import MAX_WINDOW_NOTES
-from midi_dancer.robot.live.runner import ScriptedInbox, run_live
-from midi_dancer.robot.perform.music import midi_schedule
+from midi_dancer.robot.live.runner import run_live
+from midi_dancer.robot.midi.inbox import ScriptedInbox
+from midi_dancer.robot.midi.schedule import midi_schedule, schedule_with_clock
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.sim import PtyServer, Recorder, simulated_rig
 
@@ -273,7 +273,7 @@ def test_jack_a_daw_plays_clock_and_notes_into_a_port_and_the_robot_follows(jack
     daw.close()
     synth.close()
     heard = synth.received
-    assert proc.returncode == 0, err
+    assert proc.returncode == 0, err + (report.read_text() if report.exists() else "")
     # The synth got every note, in order, each at least the delay after the DAW sent it.
     notes = [(t, m) for t, m in played if m.type in ("note_on", "note_off")]
     got = [(t, m) for t, m in heard if m.type in ("note_on", "note_off")]
@@ -300,7 +300,7 @@ class CollectingPort:
 
 
 def test_midi_thru_forwards_in_order_after_the_delay_and_silences_the_synth_at_the_end():
-    from midi_dancer.robot.live.runner import DelayedThru
+    from midi_dancer.robot.midi.inbox import DelayedThru
 
     port = CollectingPort()
     thru = DelayedThru(port, delay_s=0.3)
@@ -336,7 +336,7 @@ def test_ctrl_c_goes_back_to_rest_and_turns_torque_off(tmp_path):
     assert json.loads(report.read_text())["ended"] == "stopped (Ctrl-C / SIGTERM)"
     rec = load_recording(record)
     assert not rec["torque"][-1].any()
-    rest = [j.to_ticks(np.radians([j.rest_deg]))[0] for j in RIG.joints]
+    rest = RIG.rest_ticks()
     assert np.allclose(rec["goal_ticks"][-1], rest, atol=2)
 
 

@@ -3,8 +3,8 @@
 import mido
 import numpy as np
 import pytest
-from midi_dancer.robot.live.clock import CLOCKS_PER_QUARTER, ClockTracker
 from midi_dancer.robot.live.notes import NoteTracker, Split
+from midi_dancer.robot.midi.clock import CLOCKS_PER_QUARTER, ClockTracker
 
 
 def on(note, channel=0, velocity=90):

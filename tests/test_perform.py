@@ -14,12 +14,13 @@ from dynamixel_sdk import PacketHandler
 from midi_dancer.planner.motion import plan_motion
 from midi_dancer.planner.music import melody_of, song_from_midi
 from midi_dancer.robot.bus.driver import BusError, DynamixelBus, SafetyError
+from midi_dancer.robot.deadlines import DeadlineClock
 from midi_dancer.robot.dynamixel import protocol as p
 from midi_dancer.robot.dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
+from midi_dancer.robot.midi.player import MidiPlayer
+from midi_dancer.robot.midi.schedule import midi_schedule
 from midi_dancer.robot.perform import PerformanceStopped, PerformOptions, perform
 from midi_dancer.robot.perform.analysis import fidelity_deg, true_angles
-from midi_dancer.robot.perform.clock import DeadlineClock
-from midi_dancer.robot.perform.music import MidiPlayer, midi_schedule
 from midi_dancer.robot.retarget import retarget
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
@@ -44,7 +45,7 @@ def setup(midi=None, faults=None, rig=RIG):
     recorder = Recorder()
     server = PtyServer(simulated_rig(rig, faults=parse_faults(faults), recorder=recorder)).start()
     bus = DynamixelBus.open(rig, port_name=server.path)
-    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    keys = plan.key_times_s
     return plan, trajectory, recorder, server, bus, keys
 
 
@@ -84,7 +85,7 @@ def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
     # process competed with the controller for the interpreter lock, and under load the shafts lagged.
     plan = plan_motion(melody_of(song_from_midi(short_midi(), "short.mid")))
     trajectory, _ = retarget(plan, RIG)
-    keys = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    keys = plan.key_times_s
     with SimProcess(RIG, record=True) as server:
         bus = DynamixelBus.open(RIG, port_name=server.path)
         try:
@@ -249,7 +250,7 @@ def test_a_stop_signal_ramps_to_rest_and_turns_torque_off(tmp_path, how):
 
     rec = load_recording(record)
     assert not rec["torque"][-1].any()
-    rest = [j.to_ticks(np.radians([j.rest_deg]))[0] for j in RIG.joints]
+    rest = RIG.rest_ticks()
     assert np.allclose(rec["position_ticks"][-1], rest, atol=3)
 
 
@@ -303,7 +304,7 @@ def test_ports_command_lists_or_explains(capsys):
 
 
 def test_no_midi_system_warns_once_and_performs_silently():
-    from midi_dancer.robot.perform.music import open_output
+    from midi_dancer.robot.midi.ports import open_output
 
     warnings = []
     port = open_output(None, warn=warnings.append)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 from midi_dancer.robot.perform import PerformanceStopped, perform
-from midi_dancer.robot.perform.performer import StopRequest, rest_ticks
+from midi_dancer.robot.safety import StopRequest
 
 from tests.test_perform import RIG, setup
 
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminal
 def at_rest_and_limp(server, rig, tolerance_deg: float = 5.0) -> bool:
     """Every simulated servo has torque off and stands within `tolerance_deg` of its rest pose."""
     servos = server.sim.bus.servos
-    rest = dict(zip((j.servo_id for j in rig.joints), rest_ticks(rig), strict=True))
+    rest = dict(zip((j.servo_id for j in rig.joints), rig.rest_ticks(), strict=True))
     return all(not s.torque and abs(s.motor - rest[sid]) * 360 / 4096 <= tolerance_deg for sid, s in servos.items())
 
 

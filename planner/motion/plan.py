@@ -51,6 +51,12 @@ class MotionPlan:
                             self.style.swing * sway, self.style.nod * sway)
 
     @property
+    def key_times_s(self) -> np.ndarray:
+        """Every time (s, sorted, unique) at which a channel has a key: the right hand's keys, the left
+        hand's and the sway's segment starts (profiled streaming plans its moves between these)."""
+        return np.unique(np.concatenate([self.keys.times_s, self.left.t0, self.sway.t0]))
+
+    @property
     def beat_times(self) -> np.ndarray:
         """Times (s) of the beat keys: the accents, where the right hand stops dead."""
         return self.keys.times_s[self.keys.is_beat]

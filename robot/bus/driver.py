@@ -112,6 +112,13 @@ class DynamixelBus:
     def arm_watchdog(self, units_20ms: int) -> None:
         """Bus Watchdog on every servo (0 disarms): it stops a servo that hears nothing for that long."""
         self.sync_write_bytes(BUS_WATCHDOG, 1, [units_20ms] * len(self.rig.joints))
+        if units_20ms and hasattr(self.port, "start_silence_watch"):
+            self.port.start_silence_watch()
+
+    @property
+    def longest_silence_s(self) -> float:
+        """The longest gap between two packets sent since the watchdog was armed (0 when unknown)."""
+        return float(getattr(self.port, "longest_silence_s", 0.0))
 
     def torque(self, on: bool, joints: Sequence[Joint] | None = None) -> None:
         joints = list(joints or self.rig.joints)

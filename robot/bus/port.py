@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import select
 import termios
+import time
 
 import serial
 from dynamixel_sdk import PortHandler
@@ -41,6 +42,8 @@ class BlockingPort(PortHandler):
 
     simulator: HeartbeatReader | None = None
     starvation_excused_s = 0.0
+    longest_silence_s = 0.0  # the longest time between two packets sent, since `start_silence_watch`
+    _last_write: float | None = None
     _starved_at_start = 0.0
     _excused_this_packet = 0.0
 
@@ -94,7 +97,16 @@ class BlockingPort(PortHandler):
         except (serial.SerialException, OSError, ValueError) as exc:
             raise self._lost("read", exc) from None
 
+    def start_silence_watch(self) -> None:
+        """From now on, `longest_silence_s` is the longest gap between two packets (what a Bus Watchdog
+        armed now would measure, at the controller's end)."""
+        self._last_write, self.longest_silence_s = time.monotonic(), 0.0
+
     def writePort(self, packet) -> int:  # noqa: N802
+        if self._last_write is not None:
+            now = time.monotonic()
+            self.longest_silence_s = max(self.longest_silence_s, now - self._last_write)
+            self._last_write = now
         try:
             return self.ser.write(packet)
         except (serial.SerialException, OSError, ValueError) as exc:

@@ -7,9 +7,11 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import mido
 from midi_dancer.planner.inputs import printable, read_text_file
-from midi_dancer.planner.music import GRID, Song, load_song, song_from_midi
+from midi_dancer.planner.music import GRID, Melody, Song, melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.music.song import read_midi
 from midi_dancer.planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
@@ -58,14 +60,29 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="machine-readable output on stdout")
 
 
-def song_from_args(args: argparse.Namespace) -> Song:
-    """The song the command names, or the bundled demo song; what was skipped reading it is one warning
-    line each on stderr."""
+def midi_from_args(args: argparse.Namespace) -> tuple[mido.MidiFile, Song]:
+    """The song the command names (or the bundled demo song), read once: the MIDI file and the Song
+    built from it. What was skipped reading it is one warning line each on stderr."""
     if args.song is None:
-        return song_from_midi(demo_midi(), DEMO_SOURCE)
-    song = load_song(args.song)
+        midi = demo_midi()
+        return midi, song_from_midi(midi, DEMO_SOURCE)
+    warnings: list[str] = []
+    midi = read_midi(args.song, warnings)
+    song = song_from_midi(midi, str(args.song), warnings)
     warn_skipped(song.source, song.warnings)
-    return song
+    return midi, song
+
+
+def song_from_args(args: argparse.Namespace) -> Song:
+    """The song the command names, or the bundled demo song (see `midi_from_args`)."""
+    return midi_from_args(args)[1]
+
+
+def melody_from_args(args: argparse.Namespace, song: Song | None = None) -> tuple[Song, Melody]:
+    """The song (or `song`, read already) and its melody, with the tracks the options name (--melody-track,
+    --rhythm-track) or chosen automatically."""
+    song = song or song_from_args(args)
+    return song, melody_of(song, args.melody_track, args.rhythm_track)
 
 
 def warn_skipped(source: str, warnings: Sequence[str]) -> None:

@@ -11,13 +11,14 @@ from midi_dancer.planner.music.pitch import note_number
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS, read_midi
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
-from ..live.clock import schedule_with_clock
 from ..live.engine import LiveEngine, LiveOptions
 from ..live.notes import Split
-from ..live.runner import DelayedThru, Inbox, LiveReport, PortInbox, ScriptedInbox, run_live
-from ..perform import PerformOptions
-from ..perform.music import MidiPortError, input_names, open_output
+from ..live.runner import LiveReport, run_live
+from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
+from ..midi.ports import MidiPortError, input_names, open_output
+from ..midi.schedule import schedule_with_clock
 from ..rig import load_rig
+from ..safety import SafetyOptions
 from .common import add_style_option, number, style_from_args, warn_skipped
 from .session import (
     add_bus_options,
@@ -124,9 +125,9 @@ def run_live_command(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             status = None if args.quiet else _status_printer()
             try:
-                return run_live(bus, engine, inbox, PerformOptions(latency_compensation=not args.no_latency,
-                                                                   hold=args.hold),
-                                stop=stop, duration_s=args.duration, status=status)
+                return run_live(bus, engine, inbox, SafetyOptions(hold=args.hold),
+                                latency_compensation=not args.no_latency, stop=stop, duration_s=args.duration,
+                                status=status)
             finally:
                 if status is not None:
                     print(file=sys.stderr)

@@ -7,10 +7,8 @@ from typing import Any
 
 import numpy as np
 from midi_dancer.planner.motion import MotionPlan, plan_motion
-from midi_dancer.planner.music import extract_melody, pick_tracks
-from midi_dancer.planner.style import Style
 
-from .common import add_song_command, number, song_from_args, style_from_args
+from .common import add_song_command, melody_from_args, number, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
@@ -29,10 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:
-    song = song_from_args(args)
-    style: Style = style_from_args(args)
-    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
-    return song.source, plan_motion(extract_melody(song, track, rhythm), style)
+    song, melody = melody_from_args(args)
+    return song.source, plan_motion(melody, style_from_args(args))
 
 
 def plan_summary(plan: MotionPlan) -> dict[str, Any]:

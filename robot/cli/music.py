@@ -7,11 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from midi_dancer.planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
-from midi_dancer.planner.music.melody import extract_melody
 from midi_dancer.planner.music.pitch import note_name
 
 from ..output_file import replacing
-from .common import add_song_command, song_from_args
+from .common import add_song_command, melody_from_args, song_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
@@ -139,14 +138,12 @@ def format_melody_table(melody: Melody) -> str:
 
 
 def run_melody(args: argparse.Namespace) -> int:
-    song = song_from_args(args)
-    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
-    melody = extract_melody(song, track, rhythm)
+    song, melody = melody_from_args(args)
     if args.json:
         print_json({"song": song_summary(song), "summary": melody_summary(melody), "melody": melody.records()})
         return 0
     s = melody_summary(melody)
-    print(f"{song.source}: melody {track.label()}, beats from {s['rhythm']}")
+    print(f"{song.source}: melody {melody.track.label() if melody.track else '-'}, beats from {s['rhythm']}")
     print(format_melody_table(melody))
     print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat, {s['staccato']} staccato, "
           f"range {note_name(s['pitch_min'])}–{note_name(s['pitch_max'])}")

@@ -8,17 +8,17 @@ import sys
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import plan_motion
-from midi_dancer.planner.music import extract_melody, pick_tracks
-from midi_dancer.planner.music.demo import demo_midi
-from midi_dancer.planner.music.song import read_midi
 
+from ..deadlines import DeadlineClock
+from ..midi.player import MidiPlayer
+from ..midi.ports import input_names, open_output, output_names
+from ..midi.schedule import midi_schedule
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording
-from ..perform.clock import DeadlineClock
-from ..perform.music import MidiPlayer, input_names, midi_schedule, open_output, output_names
 from ..retarget import retarget
 from ..rig import load_rig
-from .common import add_song_command, number, song_from_args, style_from_args
+from ..safety import SafetyOptions
+from .common import add_song_command, melody_from_args, midi_from_args, number, style_from_args
 from .progress import ProgressLine
 from .session import (
     add_bus_options,
@@ -64,19 +64,18 @@ def run_ports(args: argparse.Namespace) -> int:
 def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
     rig = load_rig(args.rig)
-    song = song_from_args(args)
-    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
-    plan = plan_motion(extract_melody(song, track, rhythm), style_from_args(args))
+    midi, song = midi_from_args(args)
+    _, melody = melody_from_args(args, song)
+    plan = plan_motion(melody, style_from_args(args))
     with ProgressLine("retargeting") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
-    key_times = np.unique(np.concatenate([plan.keys.times_s, plan.left.t0, plan.sway.t0]))
+    key_times = plan.key_times_s
     options = PerformOptions(streaming=args.stream or rig.streaming, latency_compensation=not args.no_latency,
-                             hold=args.hold, audio_offset_s=args.audio_offset / 1000.0)
+                             audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
     music = None
     if not args.no_music:
         port = open_output(args.midi_out)
         if port is not None:
-            midi = demo_midi() if args.song is None else read_midi(args.song)  # its warnings were said
             music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
     session: dict = {}
 

@@ -7,12 +7,12 @@ from typing import Any
 
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
-from midi_dancer.planner.music import Melody, extract_melody, pick_tracks
+from midi_dancer.planner.music import Melody
 from midi_dancer.planner.music.pitch import note_name
 from midi_dancer.planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
 from midi_dancer.planner.style import Style, StyleError
 
-from .common import add_song_command, song_from_args
+from .common import add_song_command, melody_from_args
 from .output import format_table, print_json
 from .progress import ProgressLine
 
@@ -79,9 +79,8 @@ def segmentation_rows(melody: Melody, segmentation: Segmentation) -> list[dict[s
 
 def run_segment(args: argparse.Namespace) -> int:
     objective, limits = objective_from_args(args)
-    song = song_from_args(args)
-    track, rhythm, _ = pick_tracks(song, args.melody_track, args.rhythm_track)
-    melody = extract_melody(song, track, rhythm)
+    song, melody = melody_from_args(args)
+    track = melody.track
     if args.method == "paper" and len(melody) > PAPER_MAX_ENTRIES:
         raise MidiDancerError(
             f"{song.source}: the paper method's table for {len(melody)} entries is too large "

@@ -14,8 +14,8 @@ from midi_dancer.planner.errors import MidiDancerError
 
 from ..bus.driver import DynamixelBus
 from ..output_file import replacing
-from ..perform.performer import PerformanceStopped, StopRequest
 from ..rig import Rig
+from ..safety import PerformanceStopped, StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
 from .paths import checked_output
 from .rig import add_rig_option

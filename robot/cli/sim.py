@@ -35,11 +35,13 @@ def run_sim(args: argparse.Namespace) -> int:
     sim = simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder, wire_time=not args.no_wire_time)
     server = PtyServer(sim).start()
     ids = ", ".join(f"{j.servo_id} {j.model.name}" for j in rig.joints)
-    print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}) at {rig.baud} baud")
-    print(f"port: {server.path}", flush=True)
-    print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
     try:
-        with stop_on_signals() as stop:  # Ctrl-C or SIGTERM: stop serving, keep the record
+        # Ctrl-C or SIGTERM: stop serving, keep the record. Handled before the port is printed: a
+        # program that reads the port line and then sends SIGTERM must not find the default handler.
+        with stop_on_signals() as stop:
+            print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}) at {rig.baud} baud")
+            print(f"port: {server.path}", flush=True)
+            print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
             stop.wait(args.duration)
     finally:
         server.stop()

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clock import CLOCKS_PER_QUARTER, ClockTracker
+from ..midi.clock import CLOCKS_PER_QUARTER, ClockTracker
 
 DEFAULT_BPM = 120.0
 FOLD_BPM = (80.0, 160.0)  # an estimated tempo is doubled or halved into this range

@@ -1,5 +1,6 @@
-"""Performing: stream a rig's joint trajectory to the servos on deadlines, with music, safely."""
+"""Performing a song: stream a rig's joint trajectory to the servos on deadlines, with music, safely."""
 
-from .performer import PerformanceReport, PerformanceStopped, PerformOptions, perform
+from ..safety import PerformanceReport, PerformanceStopped
+from .performer import PerformOptions, perform
 
 __all__ = ["PerformOptions", "PerformanceReport", "PerformanceStopped", "perform"]

@@ -22,8 +22,6 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from ..dynamixel import protocol as p
 from ..dynamixel.control_table import BAUD_BY_INDEX, FACTORY_BAUD, INDEX_BY_BAUD, RETURN_DELAY_UNIT_S, TABLES
 from ..dynamixel.heartbeat import STALL_S, HeartbeatWriter
@@ -139,7 +137,7 @@ class SimulatedBus:
 
 def simulated_rig(rig: Rig, **kwargs) -> SimulatedBus:
     """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose."""
-    specs = [(j.servo_id, j.model.name, float(j.to_ticks(np.radians([j.rest_deg]))[0])) for j in rig.joints]
+    specs = [(j.servo_id, j.model.name, float(tick)) for j, tick in zip(rig.joints, rig.rest_ticks(), strict=True)]
     return SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)
 
 

@@ -1,31 +1,17 @@
-"""Playing the song to a MIDI output port on the performance clock (mido + python-rtmidi)."""
+"""MIDI ports (mido + python-rtmidi): their names, opening an output, and "no MIDI system" said in one line."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import sys
-import threading
-from dataclasses import dataclass, field
 
 import mido
 from midi_dancer.planner.errors import MidiDancerError
 
-from .clock import DeadlineClock
-
 
 class MidiPortError(MidiDancerError):
     """A named MIDI port that does not exist."""
-
-
-def midi_schedule(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
-    """Every channel message of the song with its time in seconds (mido honours every tempo change)."""
-    out, now = [], 0.0
-    for message in midi:
-        now += message.time
-        if not message.is_meta and message.type != "sysex":
-            out.append((now, message))
-    return out
 
 
 @contextlib.contextmanager
@@ -72,36 +58,3 @@ def open_output(name: str | None, warn=lambda text: print(text, file=sys.stderr)
         warn("midi-dancer: warning: no MIDI output port; performing without music")
         return None
     return mido.open_output(name or names[0])
-
-
-@dataclass
-class MidiPlayer:
-    """Sends the schedule on its own thread, each message at clock time `offset_s + t` (give it its own
-    DeadlineClock with the performance's start, so both run on one clock)."""
-
-    port: object
-    schedule: list[tuple[float, mido.Message]]
-    clock: DeadlineClock
-    offset_s: float = 0.0
-    sent: list[tuple[float, float]] = field(default_factory=list)  # (scheduled, actual) seconds
-    _stop: threading.Event = field(default_factory=threading.Event)
-
-    def start(self) -> MidiPlayer:
-        self._thread = threading.Thread(target=self._run, name="midi-out", daemon=True)
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        for t, message in self.schedule:
-            if self._stop.is_set():
-                break
-            self.clock.wait_until(self.offset_s + t)
-            self.port.send(message)
-            self.sent.append((self.offset_s + t, self.clock.elapsed()))
-
-    def stop(self) -> None:
-        self._stop.set()
-        if hasattr(self, "_thread"):
-            self._thread.join(timeout=1.0)
-        with contextlib.suppress(Exception):  # a closed or fake port may not support it
-            self.port.reset()  # all notes off

@@ -14,11 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import mido
 import numpy as np
-from midi_dancer.planner.music import song_from_midi
-
-from ..perform.music import midi_schedule
 
 CLOCKS_PER_QUARTER = 24
 MAX_MISSED_CLOCKS = 3  # a gap of up to this many clocks is counted as lost clocks; a longer one is a pause
@@ -94,15 +90,3 @@ class ClockTracker:
             return None
         period, t0 = fit
         return t0 + beat * CLOCKS_PER_QUARTER * period
-
-
-def schedule_with_clock(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
-    """The song's messages with their times (s) and MIDI clock as a DAW sends it: Start, 24 clocks per
-    quarter note on the song's tempo map, Stop after the last message."""
-    schedule = midi_schedule(midi)
-    tempo = song_from_midi(midi, "played in").tempo
-    end = max((t for t, _ in schedule), default=0.0) + 0.5
-    clock_ticks = np.arange(0.0, float(tempo.ticks(end)) + 1, midi.ticks_per_beat / CLOCKS_PER_QUARTER)
-    clocks = [(float(t), mido.Message("clock")) for t in tempo.seconds(clock_ticks)]
-    return sorted([(0.0, mido.Message("start")), *clocks, *schedule, (end, mido.Message("stop"))],
-                  key=lambda x: x[0])

@@ -1,0 +1,12 @@
+"""The safety room both shows use (`perform` of a song, `live`): how a show starts, runs and stops safely
+on the servo bus. `safe_show` is the one way in: verify and configure, refuse a servo outside its
+limits, hold the present pose, torque on, arm the Bus Watchdog; then the show's own loop writes through
+`Show` (limit-checked goals, telemetry and health reads at the options' cadence); every exit — the end,
+Ctrl-C / SIGTERM, a safety stop, an error — ramps to rest and turns torque off, or turns it off at once.
+"""
+
+from .show import PerformanceReport, SafetyOptions, Show, ramp_frames, record_timing, safe_show
+from .stops import PerformanceStopped, StopRequest, WatchdogTripped, stop_count
+
+__all__ = ["PerformanceReport", "PerformanceStopped", "SafetyOptions", "Show", "StopRequest", "WatchdogTripped",
+           "ramp_frames", "record_timing", "safe_show", "stop_count"]

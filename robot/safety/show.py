@@ -1,0 +1,381 @@
+"""A show under the safety rules (docs/performing.md, "Safety"), for `perform` and `live` alike.
+
+The rig is verified and configured first; a servo outside its calibrated limits refuses the start;
+Goal Position is set to the present position before torque on; the start ramps from the present pose
+within speed limits; every value written is checked against the limits (DynamixelBus.write_goals); the
+Bus Watchdog is armed while performing; the end, Ctrl-C or SIGTERM (a `stop` event) ramps to the rest
+pose and turns torque off (unless `hold`); a second Ctrl-C during a ramp to rest turns torque off where
+the robot is. A hardware error, a servo that stops answering or a lost link turns torque off at once
+and raises `PerformanceStopped` (exit code 3). A Bus Watchdog trip (the controller fell silent: the
+servos stopped where they were, torque on) is recovered: the watchdog is cleared and the robot ramps
+from where it stopped to rest before the stop is reported. The servos' state (hardware errors,
+watchdog) is read during every ramp and before and after the ramp to rest, and the end is verified:
+every joint at rest, torque read back off. A show that does not end that way is a safety stop, never a
+success. The report of a stopped show travels with the exception (`PerformanceStopped.report`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from ..bus.driver import BusError, DynamixelBus
+from ..bus.errors import LinkLost
+from ..deadlines import DeadlineClock
+from ..dynamixel.control_table import (
+    BUS_WATCHDOG,
+    PRESENT_POSITION,
+    PRESENT_TEMPERATURE,
+    WATCHDOG_TRIPPED,
+    describe_hardware_error,
+)
+from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
+from .stops import PerformanceStopped, StopRequest, WatchdogTripped, stop_count
+
+MIN_RAMP_S = 1.0
+REST_TOLERANCE_DEG = 5.0  # the end is "at rest" when every joint is this close to its rest angle
+SETTLE_S = 0.5  # ... within this long after the last ramp frame
+STATE_CHECK_HZ = 5.0  # servo state (errors, watchdog) reads per second during ramps
+STATE_READ_ATTEMPTS = 3  # a state read that fails is made again this often before it is a stop (a busy machine)
+
+
+class Music(Protocol):
+    """What the safety room needs of the music playing beside a show: to stop it."""
+
+    def stop(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class SafetyOptions:
+    """How a show is watched and how it ends, the same for `perform` and `live`."""
+
+    hold: bool = False  # at the end, hold the rest pose with torque on (and the watchdog off)
+    telemetry_hz: float = 10.0  # position reads a second
+    health_hz: float = 6.0  # errors, watchdog and temperature each get a third of these reads
+    max_failures: int = 3  # telemetry reads failing in a row before it is a safety stop
+    watchdog_20ms: int = 10  # the Bus Watchdog: 200 ms (profiled streaming arms it for its longest gap)
+
+
+@dataclass
+class PerformanceReport:
+    streaming: str
+    frames: int = 0
+    commands: int = 0
+    overruns: int = 0
+    jitter_p50_ms: float = 0.0
+    jitter_p99_ms: float = 0.0
+    comm_errors: int = 0
+    health_checks: int = 0
+    max_temperature_c: dict[int, int] = field(default_factory=dict)
+    bytes_written: int = 0
+    longest_silence_ms: float = 0.0  # the longest gap between two packets the controller sent (watchdog armed)
+    duration_s: float = 0.0
+    start_ramp_s: float = 0.0
+    ended: str = "end of song"
+    telemetry_t_s: list[float] = field(default_factory=list)
+    telemetry_ticks: list[list[int]] = field(default_factory=list)
+    performance_start: float = 0.0  # monotonic time of trajectory time 0
+
+    def as_dict(self) -> dict:
+        """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
+        when (s of the performance) — after a safety stop, where the robot was."""
+        out = {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
+        out["last_telemetry"] = ({"t_s": round(self.telemetry_t_s[-1], 3), "ticks": self.telemetry_ticks[-1]}
+                                 if self.telemetry_t_s else None)
+        return out
+
+
+def ramp_frames(rig: Rig, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Frames (m, J) in ticks from start to end at the rig's control rate, with a smoothstep, slow enough
+    for every joint."""
+    degrees = np.abs(np.asarray(end) - np.asarray(start)) * 360.0 / TICKS_PER_REV
+    duration = max(MIN_RAMP_S, max(ramp_duration_s(j.max_velocity_dps, d) for j, d in zip(rig.joints, degrees,
+                                                                                         strict=True)))
+    u = np.linspace(0.0, 1.0, max(2, int(round(duration * rig.control_hz)) + 1))[:, None]
+    return np.rint(start + (end - start) * (3 * u * u - 2 * u**3)).astype(np.int64)
+
+
+def record_timing(report: PerformanceReport, clock: DeadlineClock) -> None:
+    """How late the loop's deadlines were (p50, p99 ms) and its overruns, into the report."""
+    late = np.array(clock.lateness) * 1000.0
+    if len(late):
+        report.jitter_p50_ms, report.jitter_p99_ms = float(np.percentile(late, 50)), float(np.percentile(late, 99))
+    report.overruns = clock.overruns
+
+
+
+
+@dataclass
+class Show:
+    """A show in progress: it started at `start_ticks`; `position` is the goal last written, where the
+    ramp to rest starts. Its loop writes through `write` and reads through `telemetry`."""
+
+    bus: DynamixelBus
+    options: SafetyOptions
+    report: PerformanceReport
+    stop: threading.Event
+    start_ticks: np.ndarray
+    position: np.ndarray
+    failures: int = 0  # telemetry reads failed in a row
+
+    def ramp_to(self, goal: np.ndarray, clock: DeadlineClock) -> bool:
+        """Ramp from the start pose to `goal` (ticks), one frame a control period from the clock's start;
+        False when a stop request ended it early (`position` is then where it got to)."""
+        frames = ramp_frames(self.bus.rig, self.start_ticks, goal)
+        self.report.start_ramp_s = len(frames) / self.bus.rig.control_hz
+        reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop)
+        self.position = frames[max(reached - 1, 0)]
+        return reached == len(frames)
+
+    def write(self, goal: Sequence[int], profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:
+        """Write one goal (ticks, rig joint order), limit-checked; with `profile`, its profile first."""
+        self.bus.write_goals(goal, profile=profile)
+        self.position = np.asarray(goal)
+        self.report.commands += 1
+
+    def telemetry(self, frame: int, clock: DeadlineClock, offset_s: float, every_command: bool = False) -> None:
+        """At frame `frame` of the control rate: positions at the telemetry rate, the servos' health at
+        the health rate (`every_command`: both now). `offset_s`: the show's time 0 on `clock`."""
+        rate = self.bus.rig.control_hz
+        if every_command or frame % max(1, round(rate / self.options.telemetry_hz)) == 0:
+            health = every_command or frame % max(1, round(rate / self.options.health_hz)) == 0
+            self.failures = read_telemetry(self.bus, self.report, clock, offset_s, self.failures, self.options,
+                                           check_health=health)
+
+
+@contextlib.contextmanager
+def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptions = SafetyOptions(),
+              stop: threading.Event | None = None, music: Music | None = None, profiled: bool = False,
+              watchdog_20ms: int | None = None, now: Callable[[], float] = time.monotonic) -> Iterator[Show]:
+    """The one way a show runs on the bus. Before: verify, configure (`profiled`: the servos' own
+    profiles), refuse a servo outside its limits, hold the present pose, torque on, arm the watchdog
+    (`watchdog_20ms`, or the options'). After the body: from `Show.position` ramp to rest, verify the
+    robot is there, torque off (or hold), music off. On an exception in the body: `stopping_safely`."""
+    stop = stop if stop is not None else StopRequest()
+    present = start_safely(bus, profiled=profiled)
+    watchdog = watchdog_20ms or options.watchdog_20ms
+    bus.arm_watchdog(watchdog)
+    with stopping_safely(bus, music, report, watchdog):
+        show = Show(bus, options, report, stop, present, present.copy())
+        yield show
+        position = show.position
+        if profiled:  # the ramp to rest streams dense frames: the servos' own profiles off first
+            position = bus.present_ticks()
+            bus.configure(profiled=False)
+            bus.write_goals(position)
+            bus.torque(True)
+        stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
+        if music is not None:  # after the ramp: the song's last messages are out by then
+            music.stop()
+        report.bytes_written = bus.bytes_written
+        report.longest_silence_ms = round(bus.longest_silence_s * 1000.0, 1)
+
+
+def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:
+    """Verify and configure the rig, refuse a servo outside its limits, hold the present pose and turn
+    torque on; returns the present position (ticks per rig joint)."""
+    bus.verify()
+    bus.configure(profiled=profiled)
+    present = bus.present_ticks()
+    for joint, tick in zip(bus.rig.joints, present, strict=True):
+        low, high = joint.tick_limits()
+        if not low <= tick <= high:
+            raise BusError(f"servo {joint.servo_id} ({joint.name}) is at {joint.from_ticks(tick) * 57.2958:.1f}°, "
+                           f"outside its limits {joint.min_deg:g}…{joint.max_deg:g}°: move it inside by hand and retry")
+    bus.write_goals(present)
+    bus.torque(True)
+    return present
+
+
+def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineClock,
+             stop: threading.Event | None = None, since: int | None = None) -> int:
+    """Write ramp frames one period apart from the clock's start, reading the servos' state (errors,
+    watchdog) STATE_CHECK_HZ times a second; stops early when more than `since` stops (default: the
+    count now) have been asked for. Returns how many frames were written."""
+    since = stop_count(stop) if since is None else since
+    check_every = max(1, round(1.0 / (STATE_CHECK_HZ * dt)))
+    for k, goal in enumerate(frames):
+        if stop_count(stop) > since:
+            return k
+        clock.wait_until(k * dt)
+        bus.write_goals(goal)
+        if k % check_every == check_every - 1:
+            check_servo_state(bus)
+    return len(frames)
+
+
+def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool, stop: threading.Event | None = None,
+                 now: Callable[[], float] = time.monotonic) -> None:
+    """The safe stop: check the servos can move, ramp from `position` (ticks) to the rest pose, check
+    again, verify every joint arrived, then torque off (read back) or hold. A further stop request
+    during the ramp turns torque off where the robot is. Raises PerformanceStopped when the robot did
+    not end at rest."""
+    rig = bus.rig
+    since = stop_count(stop)
+    check_servo_state(bus)  # a stopped servo would ignore the ramp
+    frames = ramp_frames(rig, position, rig.rest_ticks())
+    if run_ramp(bus, frames, 1.0 / rig.control_hz, DeadlineClock(now(), now), stop, since) < len(frames):
+        bus.torque_off_confirmed()
+        raise PerformanceStopped("stopped again during the ramp to rest: torque turned off where the robot was")
+    check_servo_state(bus)
+    verify_at_rest(bus, now)
+    if hold:
+        bus.arm_watchdog(0)
+    else:
+        bus.torque_off_confirmed()
+
+
+def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic) -> None:
+    """Every joint within REST_TOLERANCE_DEG of its rest angle within SETTLE_S, or PerformanceStopped."""
+    rest = bus.rig.rest_ticks()
+    tolerance = np.array([REST_TOLERANCE_DEG * TICKS_PER_REV / 360.0] * len(rest))
+    deadline = now() + SETTLE_S
+    off, failure = None, None
+    while True:
+        try:
+            off = np.abs(bus.present_ticks() - rest)
+        except LinkLost:
+            raise
+        except BusError as exc:  # a lost reply: read again until the deadline
+            failure = exc
+        if (off is not None and np.all(off <= tolerance)) or now() >= deadline:
+            break
+        time.sleep(0.02)
+    if off is None:
+        raise failure or BusError("no position could be read")
+    if np.any(off > tolerance):
+        worst = int(np.argmax(off))
+        joint = bus.rig.joints[worst]
+        degrees = off[worst] * 360.0 / TICKS_PER_REV
+        raise PerformanceStopped(f"servo {joint.servo_id} ({joint.name}) ended {degrees:.1f}° from its rest pose: "
+                                 "the robot did not reach rest")
+
+
+def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS) -> None:
+    """Read every servo's Hardware Error Status and Bus Watchdog; raise PerformanceStopped for an error
+    and WatchdogTripped for a tripped watchdog. A read that fails after the driver's own tries is made
+    again, up to `attempts` times (each read is an instruction, so the servos' watchdog stays fed): a
+    reply lost or late on a busy machine is not a stop, a servo silent through all of them is (BusError)."""
+    for attempt in range(attempts):
+        try:
+            errors, watchdog = bus.hardware_errors(), bus.read_items(BUS_WATCHDOG, 1)
+            break
+        except LinkLost:
+            raise
+        except BusError:
+            if attempt == attempts - 1:
+                raise
+    _raise_for_errors(bus, errors)
+    _raise_for_watchdog(bus, watchdog)
+
+
+def _raise_for_errors(bus: DynamixelBus, errors: dict[int, int]) -> None:
+    if errors:
+        sid, bits = next(iter(errors.items()))
+        raise PerformanceStopped(f"servo {sid} ({_name(bus, sid)}): hardware error: {describe_hardware_error(bits)}")
+
+
+def _raise_for_watchdog(bus: DynamixelBus, watchdog: dict[int, int]) -> None:
+    tripped = [sid for sid, v in watchdog.items() if v == WATCHDOG_TRIPPED]
+    if tripped:
+        raise WatchdogTripped(f"servo {tripped[0]} ({_name(bus, tripped[0])}): bus watchdog tripped "
+                              f"(the controller fell silent for too long; its longest silence on the bus was "
+                              f"{bus.longest_silence_s * 1000:.0f} ms)")
+
+
+@contextlib.contextmanager
+def stopping_safely(bus: DynamixelBus, music: Music | None = None, report: PerformanceReport | None = None,
+                    watchdog_20ms: int = 10):
+    """On any exception inside: a watchdog trip is recovered (cleared, ramp to rest from where the servos
+    stopped, torque off); anything else turns torque off at once (and music off). Then it is raised — a
+    bus failure as PerformanceStopped (exit code 3) — with `report` (its `ended` says why) attached."""
+    try:
+        yield
+    except WatchdogTripped as exc:
+        silence_s = bus.longest_silence_s  # before the recovery re-arms the watchdog
+        _recover_to_rest(bus, music, watchdog_20ms)
+        raise _with_report(exc, report, bus, silence_s) from None
+    except (PerformanceStopped, BusError) as exc:
+        silence_s = bus.longest_silence_s
+        _emergency_stop(bus, music)
+        stopped = exc if isinstance(exc, PerformanceStopped) else PerformanceStopped(str(exc))
+        raise _with_report(stopped, report, bus, silence_s) from None
+    except BaseException:
+        _emergency_stop(bus, music)
+        raise
+
+
+def _with_report(exc: PerformanceStopped, report: PerformanceReport | None, bus: DynamixelBus,
+                 silence_s: float) -> PerformanceStopped:
+    if report is not None:
+        report.ended = f"safety stop: {exc}"
+        report.bytes_written = bus.bytes_written
+        report.longest_silence_ms = round(silence_s * 1000.0, 1)
+        exc.report = report
+    return exc
+
+
+def _recover_to_rest(bus: DynamixelBus, music: Music | None, watchdog_20ms: int) -> None:
+    """After a watchdog trip: clear it, hold where the servos stopped, ramp to rest, torque off. If that
+    fails too, torque off at once. Never raises."""
+    if music is not None:
+        music.stop()
+    try:
+        bus.arm_watchdog(0)  # clears the trip: goals are accepted again
+        present = bus.present_ticks()
+        bus.write_goals(present)
+        bus.arm_watchdog(watchdog_20ms)
+        stop_at_rest(bus, present, hold=False)
+    except Exception:  # noqa: BLE001 - the gentle way failed: the hard way
+        _emergency_stop(bus, None)
+
+
+def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
+               options: SafetyOptions, check_health: bool) -> int:
+    """Read positions (and at the health rate errors, watchdog, temperature); returns consecutive failures."""
+    try:
+        positions = bus.read_items(PRESENT_POSITION, 4, signed=True)
+        report.telemetry_t_s.append(clock.elapsed() - offset)
+        report.telemetry_ticks.append([positions[j.servo_id] for j in bus.rig.joints])
+        if check_health:  # one small read per health tick, in turn: errors, watchdog, temperature
+            report.health_checks += 1
+            item = report.health_checks % 3
+            if item == 0:
+                _raise_for_errors(bus, bus.hardware_errors())
+            elif item == 1:
+                _raise_for_watchdog(bus, bus.read_items(BUS_WATCHDOG, 1))
+            else:
+                for sid, temp in bus.read_items(PRESENT_TEMPERATURE, 1).items():
+                    report.max_temperature_c[sid] = max(temp, report.max_temperature_c.get(sid, 0))
+        return 0
+    except BusError as exc:
+        if isinstance(exc, LinkLost):  # the link is gone: no retry
+            raise
+        report.comm_errors += 1
+        if failures + 1 >= options.max_failures:
+            raise PerformanceStopped(f"{exc} — {failures + 1} telemetry reads in a row failed") from None
+        return failures + 1
+
+
+def _name(bus: DynamixelBus, servo_id: int) -> str:
+    return next((j.name for j in bus.rig.joints if j.servo_id == servo_id), "?")
+
+
+def _emergency_stop(bus: DynamixelBus, music: Music | None) -> None:
+    """Torque off everywhere, as fast as possible; never raises."""
+    if music is not None:
+        music.stop()
+    for _ in range(3):
+        try:
+            bus.torque_off_confirmed()
+            return
+        except Exception:  # noqa: BLE001 - keep trying, then give up quietly: we are already failing
+            with contextlib.suppress(Exception):
+                bus.torque(False)  # at least send it, even if a servo cannot confirm
+            time.sleep(0.01)

@@ -1,0 +1,39 @@
+"""Why a show stops: a safety stop (exit code 3, with the report of the part performed) or a stop asked
+for by Ctrl-C / SIGTERM."""
+
+from __future__ import annotations
+
+import threading
+
+from midi_dancer.planner.errors import MidiDancerError
+
+
+class PerformanceStopped(MidiDancerError):
+    """The performance was stopped for safety (hardware error, silent servo, watchdog, lost link, not at
+    rest at the end): exit code 3. `report` is the report of the part performed, when there is one."""
+
+    exit_code = 3
+    report: object | None = None
+
+
+class WatchdogTripped(PerformanceStopped):
+    """The Bus Watchdog stopped the servos (the controller was silent too long): they hold where they
+    stopped, with torque on, and ignore goals until it is cleared."""
+
+
+class StopRequest(threading.Event):
+    """Set by Ctrl-C / SIGTERM; `count` says how many came (a second one during a ramp to rest means
+    "torque off now")."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.count = 0
+
+    def request(self) -> None:
+        self.count += 1
+        self.set()
+
+
+def stop_count(stop: threading.Event | None) -> int:
+    """How many stops were asked for (0 or 1 for a plain Event)."""
+    return getattr(stop, "count", int(stop is not None and stop.is_set()))
