@@ -89,6 +89,17 @@ def test_a_lost_clock_does_not_slow_the_tempo_or_shift_the_beat():
     assert tracker.beat_at(2.0) == pytest.approx(4.0, abs=1e-6)
 
 
+def test_clocks_that_all_arrive_at_once_do_not_crash_the_tracker():
+    # Found beside busy processes: a burst of clocks with one arrival time made the median interval 0 and
+    # the live loop died of a ZeroDivisionError (exit 1, torque dropped at once).
+    tracker = ClockTracker()
+    tracker.feed("start", 0.0)
+    for _ in range(40):
+        tracker.feed("clock", 1.0)
+    tracker.feed("clock", 1.02)
+    assert tracker.bpm is None or tracker.bpm > 0
+
+
 def test_late_clocks_in_a_burst_are_not_taken_for_lost_ones():
     tracker = ClockTracker()
     tracker.feed("start", 0.0)

@@ -1,4 +1,5 @@
-"""The `midi-dancer` command: subcommands, one line per user error, exit codes 0 / 1 / 2.
+"""The `midi-dancer` command: subcommands, one line per failure, and the exit codes of docs/index.md
+(0 done, 1 a bug, 2 bad input, 3 a safety stop, 4 not ready — nothing moved, 130 interrupted).
 
 Each command group lives in its own module with a `register(subparsers)` function; a command's handler
 takes the parsed arguments and returns the exit code.
@@ -15,11 +16,11 @@ from collections.abc import Sequence
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 
-from . import bringup, character, demo, live, motion, music, perform, rig, segment, sim
+from . import bringup, character, demo, live, motion, music, perform, retarget, segment, sim
 from .common import OneLineParser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, rig, sim, bringup)
+COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, retarget, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:

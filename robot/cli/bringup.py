@@ -1,4 +1,4 @@
-"""Rig bring-up commands: `midi-dancer scan` and `midi-dancer check` (calibration comes next)."""
+"""Rig bring-up commands: `midi-dancer scan`, `check`, `calibrate` and `setup`."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
-    from .rig import add_rig_option
+    from .retarget import add_rig_option
 
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()

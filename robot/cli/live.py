@@ -18,7 +18,7 @@ from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
 from ..midi.ports import MidiPortError, input_names, open_output
 from ..midi.schedule import schedule_with_clock
 from ..rig import load_rig
-from ..safety import SafetyOptions
+from ..safety import INPUT_GONE, SafetyOptions
 from .common import add_style_option, number, style_from_args, warn_skipped
 from .session import (
     add_bus_options,
@@ -136,7 +136,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         report, failure = attempt(show)
     finally:
         inbox.close()
-    if report is not None and failure is None and report.ended == "the MIDI input disappeared":
+    if report is not None and failure is None and report.ended == INPUT_GONE:
         failure = MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
     server = session.get("server")
     save_record(args.record, server)

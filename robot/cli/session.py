@@ -18,7 +18,7 @@ from ..rig import Rig
 from ..safety import PerformanceStopped, StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
 from .paths import checked_output
-from .rig import add_rig_option
+from .retarget import add_rig_option
 
 
 def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str) -> None:

@@ -11,7 +11,7 @@ from ..rig import load_rig
 from ..sim import PtyServer, Recorder, parse_faults, simulated_rig
 from .common import number
 from .paths import checked_output
-from .rig import add_rig_option
+from .retarget import add_rig_option
 from .session import stop_on_signals
 
 

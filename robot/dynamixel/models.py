@@ -1,7 +1,7 @@
 """Servo models the project supports, with the figures the rig and the simulator need.
 
 Sources: the ROBOTIS e-manual X-series pages (model numbers, resolution, Velocity Limit defaults) and
-../shared/dynamixel-notes.md (no-load speeds). Position mode covers one turn: ticks 0–4095, 0.088°/tick.
+the models' datasheets (no-load speeds at the rated voltage). Position mode covers one turn: ticks 0–4095, 0.088°/tick.
 """
 
 from __future__ import annotations

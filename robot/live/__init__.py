@@ -1,6 +1,7 @@
-"""Live mode (in progress): MIDI input → notes and beat grid → online planning → streaming.
+"""Live mode: MIDI input → notes and beat grid → online planning → streaming, under the safety room.
 
-Today: `notes.NoteTracker` (incoming notes split into melody and rhythm, sustain, all-notes-off,
-stuck notes) and `clock.ClockTracker` (tempo and beat phase from MIDI clock, fitted over the last
-clocks). The online planner and the `live` command come next.
+`notes.NoteTracker` splits incoming notes into melody and rhythm (sustain, all-notes-off, stuck notes);
+`beats` keeps the beat grid (MIDI clock through `robot.midi.clock.ClockTracker`, a fixed BPM, or
+onsets); `planner` replans a window ahead; `engine.LiveEngine` turns that into one goal per control
+period; `runner.run_live` is the loop on the bus (`robot.safety.safe_show`).
 """

@@ -22,7 +22,19 @@ import numpy as np
 from ..bus.driver import DynamixelBus
 from ..deadlines import DeadlineClock
 from ..midi.inbox import Inbox
-from ..safety import PerformanceReport, PerformanceStopped, SafetyOptions, Show, StopRequest, record_timing, safe_show
+from ..safety import (
+    END_OF_INPUT,
+    INPUT_GONE,
+    STOPPED,
+    TIME_UP,
+    PerformanceReport,
+    PerformanceStopped,
+    SafetyOptions,
+    Show,
+    StopRequest,
+    record_timing,
+    safe_show,
+)
 from .engine import LiveEngine
 
 POLL_S = 0.001  # between frames the loop looks at the input this often
@@ -58,7 +70,7 @@ def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: fl
 @dataclass
 class LiveReport:
     performance: PerformanceReport
-    ended: str = "stopped (Ctrl-C / SIGTERM)"
+    ended: str = STOPPED
     notes: int = 0
     melody_notes: int = 0
     clocks: int = 0
@@ -123,17 +135,17 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     while True:
         t = k * dt
         if stop.is_set():
-            report.ended = "stopped (Ctrl-C / SIGTERM)"
+            report.ended = STOPPED
             break
         if not inbox.alive():
             engine.all_notes_off(t)
-            report.ended = "the MIDI input disappeared"
+            report.ended = INPUT_GONE
             break
         if duration_s is not None and t >= duration_s:
-            report.ended = "time is up (--duration)"
+            report.ended = TIME_UP
             break
         if inbox.finished() and engine.idle and t > 1.0:
-            report.ended = "end of input"
+            report.ended = END_OF_INPUT
             break
         _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now)
         clock.wait_until(t)

@@ -45,10 +45,12 @@ class ClockTracker:
             self._indexes.clear()
         elif message_type == "clock" and self.running:
             missed = 0
-            if len(self._times) > MIN_INTERVALS:
-                # In periods of the median recent interval: measured times only, so a mistake here cannot
-                # feed back through the fitted line (a lost clock does not move the median).
-                period = float(np.median(np.diff(self._times[-2 * MIN_INTERVALS :])))
+            # In periods of the median recent interval: measured times only, so a mistake here cannot feed
+            # back through the fitted line (a lost clock does not move the median). Clocks that came in a
+            # burst (one arrival time: a starved machine, a busy link) give no period to measure gaps by.
+            period = float(np.median(np.diff(self._times[-2 * MIN_INTERVALS :]))) if len(self._times) > MIN_INTERVALS \
+                else 0.0
+            if period > 0:
                 gap = (now_s - self._times[-1]) / period
                 if self._assumed_lost and gap < 0.5:  # no loss: those clocks were late and come in a burst
                     self._indexes[-1] -= self._assumed_lost

@@ -17,7 +17,16 @@ from ..bus.driver import BusError, DynamixelBus
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
 from ..midi.player import MidiPlayer
-from ..safety import PerformanceReport, SafetyOptions, Show, StopRequest, record_timing, safe_show
+from ..safety import (
+    STOPPED,
+    STOPPED_IN_START_RAMP,
+    PerformanceReport,
+    SafetyOptions,
+    Show,
+    StopRequest,
+    record_timing,
+    safe_show,
+)
 from ..trajectory import JointTrajectory
 from .profiled import MAX_PIECE_S, profile_commands
 
@@ -66,7 +75,7 @@ def perform(
                 report.performance_start = clock.start + report.start_ramp_s
                 _stream(show, trajectory, schedule, options, music, progress, clock, latency)
             else:
-                report.ended = "stopped (Ctrl-C / SIGTERM) during the start ramp"
+                report.ended = STOPPED_IN_START_RAMP
     finally:
         record_timing(report, clock)
     return report
@@ -97,7 +106,7 @@ def _stream(show: Show, trajectory: JointTrajectory, schedule: Iterable[tuple[fl
     profiled = options.streaming == "profiled"
     for n, (t, item) in enumerate(schedule):
         if stop.is_set():
-            report.ended = "stopped (Ctrl-C / SIGTERM)"
+            report.ended = STOPPED
             return
         clock.wait_until(t + offset - latency_s)
         if profiled:

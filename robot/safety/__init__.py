@@ -6,7 +6,20 @@ Ctrl-C / SIGTERM, a safety stop, an error — ramps to rest and turns torque off
 """
 
 from .show import PerformanceReport, SafetyOptions, Show, ramp_frames, record_timing, safe_show
-from .stops import PerformanceStopped, StopRequest, WatchdogTripped, stop_count
+from .stops import (
+    END_OF_INPUT,
+    END_OF_SONG,
+    INPUT_GONE,
+    SAFETY_STOP,
+    STOPPED,
+    STOPPED_IN_START_RAMP,
+    TIME_UP,
+    PerformanceStopped,
+    StopRequest,
+    WatchdogTripped,
+    stop_count,
+)
 
-__all__ = ["PerformanceReport", "PerformanceStopped", "SafetyOptions", "Show", "StopRequest", "WatchdogTripped",
+__all__ = ["END_OF_INPUT", "END_OF_SONG", "INPUT_GONE", "SAFETY_STOP", "STOPPED", "STOPPED_IN_START_RAMP", "TIME_UP",
+           "PerformanceReport", "PerformanceStopped", "SafetyOptions", "Show", "StopRequest", "WatchdogTripped",
            "ramp_frames", "record_timing", "safe_show", "stop_count"]

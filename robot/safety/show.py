@@ -36,7 +36,7 @@ from ..dynamixel.control_table import (
     describe_hardware_error,
 )
 from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
-from .stops import PerformanceStopped, StopRequest, WatchdogTripped, stop_count
+from .stops import END_OF_SONG, SAFETY_STOP, PerformanceStopped, StopRequest, WatchdogTripped, stop_count
 
 MIN_RAMP_S = 1.0
 REST_TOLERANCE_DEG = 5.0  # the end is "at rest" when every joint is this close to its rest angle
@@ -77,7 +77,7 @@ class PerformanceReport:
     longest_silence_ms: float = 0.0  # the longest gap between two packets the controller sent (watchdog armed)
     duration_s: float = 0.0
     start_ramp_s: float = 0.0
-    ended: str = "end of song"
+    ended: str = END_OF_SONG
     telemetry_t_s: list[float] = field(default_factory=list)
     telemetry_ticks: list[list[int]] = field(default_factory=list)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
@@ -314,7 +314,7 @@ def stopping_safely(bus: DynamixelBus, music: Music | None = None, report: Perfo
 def _with_report(exc: PerformanceStopped, report: PerformanceReport | None, bus: DynamixelBus,
                  silence_s: float) -> PerformanceStopped:
     if report is not None:
-        report.ended = f"safety stop: {exc}"
+        report.ended = f"{SAFETY_STOP}: {exc}"
         report.bytes_written = bus.bytes_written
         report.longest_silence_ms = round(silence_s * 1000.0, 1)
         exc.report = report

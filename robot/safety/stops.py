@@ -4,8 +4,18 @@ for by Ctrl-C / SIGTERM."""
 from __future__ import annotations
 
 import threading
+from typing import Final
 
 from midi_dancer.planner.errors import MidiDancerError
+
+# How a show ended (the report's `ended`); a safety stop is "safety stop: <why>".
+END_OF_SONG: Final = "end of song"
+STOPPED: Final = "stopped (Ctrl-C / SIGTERM)"
+STOPPED_IN_START_RAMP: Final = "stopped (Ctrl-C / SIGTERM) during the start ramp"
+INPUT_GONE: Final = "the MIDI input disappeared"
+TIME_UP: Final = "time is up (--duration)"
+END_OF_INPUT: Final = "end of input"
+SAFETY_STOP: Final = "safety stop"
 
 
 class PerformanceStopped(MidiDancerError):

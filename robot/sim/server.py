@@ -5,7 +5,7 @@ fault injection and recording.
 with the time its last byte would leave a real servo — the instruction's own wire time (starting when
 the wire is free: one packet at a time), then per reply the servo's Return Delay Time and the reply's
 wire time at the servo's baud rate (10 bits per byte).
-`serve_pty()` runs that on a pty in a thread (the SDK opens the slave path like /dev/ttyUSB0);
+`PtyServer` runs that on a pty in a thread (the SDK opens the slave path like /dev/ttyUSB0);
 `LoopbackSerial` is the same for platforms without ptys.
 """
 
