@@ -444,6 +444,41 @@ def test_a_simulator_starved_while_answering_does_not_trip_the_watchdog_of_a_con
     assert max(server.stalls, default=0.0) >= 0.25
 
 
+def test_a_controller_waiting_for_a_late_reply_is_not_silent(monkeypatch):
+    # The simulator reads a request, then is starved 300 ms before it answers; the controller's port
+    # waits for that reply (the simulator's heartbeat says it was starved: not a silent servo) and the
+    # next goal goes out as soon as it comes. Neither a failed read nor a tripped 100 ms watchdog.
+    import midi_dancer.robot.sim.server as server_module
+    from midi_dancer.robot.bus.port import BlockingPort
+
+    real_sleep_until = server_module._sleep_until
+    held = {"once": False}
+
+    def starved_sleep_until(deadline, clock):
+        if held["once"]:
+            held["once"] = False
+            time.sleep(0.3)
+        real_sleep_until(deadline, clock)
+
+    monkeypatch.setattr(server_module, "_sleep_until", starved_sleep_until)
+    sim = SimulatedBus.from_servos(CHAIN)
+    server = PtyServer(sim).start()
+    port = BlockingPort(server.path)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    ph = PacketHandler(2.0)
+    try:
+        ph.write1ByteTxRx(port, 1, TORQUE, 1)
+        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+        held["once"] = True
+        assert ph.read1ByteTxRx(port, 1, LED)[1] == COMM_SUCCESS  # answered 300 ms late, waited for
+        assert port.starvation_excused_s > 0.2
+        assert ph.write4ByteTxRx(port, 1, GOAL, 2100) == (COMM_SUCCESS, 0)  # accepted: not tripped
+        assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5
+    finally:
+        port.closePort()
+        server.stop()
+
+
 def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watchdog(monkeypatch):
     # The thread finds the pty empty, then is starved 300 ms before it steps its servos, while the
     # controller goes on writing. Before: the 300 ms were stepped as silence and a 100 ms watchdog tripped.
