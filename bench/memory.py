@@ -24,10 +24,10 @@ import mido
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
-from track_truth import available_songs  # noqa: E402
+
+from devtools.track_truth import available_songs  # noqa: E402
 
 HOURS = (1.0, 5.5)
 COMMANDS = {"plan": ["plan"], "retarget": ["retarget", "-o", "{tmp}/out.csv"],

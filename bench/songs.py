@@ -10,12 +10,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
 
-from melodies import melody_from  # noqa: E402
 from midi_dancer.planner.music import Melody, load_song, melody_of, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
-from track_truth import available_songs  # noqa: E402
+
+from devtools.melodies import melody_from  # noqa: E402
+from devtools.track_truth import available_songs  # noqa: E402
 
 
 @functools.cache

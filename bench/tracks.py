@@ -12,9 +12,9 @@ import sys
 from datetime import date
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: devtools/
 
-from track_truth import NO_TRUTH, available_songs, judge_choice, truth_songs  # noqa: E402
+from devtools.track_truth import NO_TRUTH, available_songs, judge_choice, truth_songs  # noqa: E402
 
 
 def main() -> None:

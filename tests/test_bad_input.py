@@ -24,7 +24,7 @@ from midi_dancer.robot.cli.progress import ProgressLine
 from midi_dancer.robot.output_file import replacing
 from midi_dancer.robot.rig import CALIBRATION_DIR
 
-from tests.conftest import conductor, note_track
+from tests.helpers import conductor, note_track
 
 
 def error_line(capsys) -> str:

@@ -8,7 +8,7 @@ import pytest
 from midi_dancer.planner.music import load_song
 from midi_dancer.robot.cli import main
 
-from tests.conftest import SCALE, conductor, make_midi, note_track
+from tests.helpers import SCALE, conductor, make_midi, note_track
 
 
 def test_demo_runs_on_the_bundled_song(capsys):

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.rig import CALIBRATION_DIR
 
-from tests.conftest import conductor, note_track
+from tests.helpers import conductor, note_track
 
 RUN_LIMIT_S = 30  # one CLI run on a fuzzed input (they are small: a few seconds of music)
 FUZZ = settings(max_examples=150, deadline=None, database=None,

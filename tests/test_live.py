@@ -22,11 +22,10 @@ from midi_dancer.robot.midi.schedule import midi_schedule, schedule_with_clock
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.sim import PtyServer, Recorder, simulated_rig
 
-from tests.conftest import PolledJackInput, note_events
+from tests.helpers import PolledJackInput, note_events, pty_only
 from tests.test_perform import check_never_outside_limits
 
 RIG = load_rig("upper-body-8")
-pty_only = pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
 
 
 def demo_schedule(seconds: float = 20.0, clock: bool = True):

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from midi_dancer.planner.music import GRID, SongError, melody_of, song_from_midi
 from midi_dancer.planner.music.melody import REST_PITCH
 
-from tests.conftest import SCALE, conductor, make_midi, note_track
+from tests.helpers import SCALE, conductor, make_midi, note_track
 
 
 def song_of(*tracks, tempos=((0, 120),), signatures=((0, 4, 4),)):

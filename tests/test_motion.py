@@ -10,7 +10,7 @@ from midi_dancer.planner.music import melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.style import Style, preset
 
-from tests.melodies import REST, melody_from, random_melody
+from devtools.melodies import REST, melody_from, random_melody
 
 EPS = 1e-7  # seconds: "just before / just after" a key
 

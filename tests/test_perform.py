@@ -25,7 +25,7 @@ from midi_dancer.robot.retarget import retarget
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
 
-from tests.conftest import PolledJackInput, conductor, make_midi, note_events, note_track
+from tests.helpers import PolledJackInput, conductor, make_midi, note_events, note_track
 
 pytestmark = [pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS"), pytest.mark.realtime]
 

@@ -11,7 +11,7 @@ from midi_dancer.planner.music import load_song, melody_of
 from midi_dancer.planner.style import preset
 from midi_dancer.robot.cli import main
 
-from tests.track_truth import MELODY_TRUTH, NO_TRUTH, available_songs, judge_choice, truth_songs
+from devtools.track_truth import MELODY_TRUTH, NO_TRUTH, available_songs, judge_choice, truth_songs
 
 SONGS = available_songs()
 needs_songs = pytest.mark.skipif(not SONGS, reason="no real MIDI songs on this machine (see tests/track_truth.py)")

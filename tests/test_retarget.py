@@ -14,7 +14,7 @@ from midi_dancer.robot.retarget import accent_offsets, retarget, rig_wrist_path,
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.trajectory import TrajectoryError, load_trajectory
 
-from tests.melodies import random_melody
+from devtools.melodies import random_melody
 
 RIGS = {name: load_rig(name) for name in ("upper-body-8", "arm-torso-4")}
 TOL = 1e-9

@@ -8,7 +8,7 @@ from midi_dancer.planner.segment import Objective, SegmentLimits, SegmentScorer,
 from midi_dancer.planner.segment.optimal import optimal_bounds
 from midi_dancer.planner.segment.paper import paper_bounds
 
-from tests.melodies import REST, melody_from, random_melody
+from devtools.melodies import REST, melody_from, random_melody
 
 # Entries: C4 (beat, 1 beat), E4 (½), C5 (beat, ½), a rest (1), G4 (beat, 6 beats → clamped to 4).
 WORKED = melody_from([60, 64, 72, REST, 67], [1, 0.5, 0.5, 1, 6], [1, 0, 1, 0, 1])

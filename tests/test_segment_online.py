@@ -5,7 +5,7 @@ import pytest
 from midi_dancer.planner.segment import SegmentScorer, segment_melody
 from midi_dancer.planner.segment.online import OnlineSegmenter
 
-from tests.melodies import random_melody
+from devtools.melodies import random_melody
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -461,22 +461,12 @@ def test_a_controller_waiting_for_a_late_reply_is_not_silent(monkeypatch):
         real_sleep_until(deadline, clock)
 
     monkeypatch.setattr(server_module, "_sleep_until", starved_sleep_until)
-    sim = SimulatedBus.from_servos(CHAIN)
-    server = PtyServer(sim).start()
-    port = BlockingPort(server.path)
-    assert port.openPort() and port.setBaudRate(1_000_000)
-    ph = PacketHandler(2.0)
-    try:
-        ph.write1ByteTxRx(port, 1, TORQUE, 1)
-        assert ph.write1ByteTxRx(port, 1, WATCHDOG, 5) == (COMM_SUCCESS, 0)  # 100 ms
+    with watchdog_armed(BlockingPort) as (_, _, port, ph):
         held["once"] = True
         assert ph.read1ByteTxRx(port, 1, LED)[1] == COMM_SUCCESS  # answered 300 ms late, waited for
         assert port.starvation_excused_s > 0.2
         assert ph.write4ByteTxRx(port, 1, GOAL, 2100) == (COMM_SUCCESS, 0)  # accepted: not tripped
         assert ph.read1ByteTxRx(port, 1, WATCHDOG)[0] == 5
-    finally:
-        port.closePort()
-        server.stop()
 
 
 def test_a_simulator_starved_after_finding_the_pty_empty_does_not_trip_the_watchdog(monkeypatch):
@@ -518,11 +508,12 @@ def keep_writing_goals(held: dict, read_first: bool) -> PtyServer:
 
 
 @contextlib.contextmanager
-def watchdog_armed():
-    """CHAIN served on a pty, servo 1 torque on with a 100 ms Bus Watchdog: (sim, server, port, handler)."""
+def watchdog_armed(port_class=PortHandler):
+    """CHAIN served on a pty, servo 1 torque on with a 100 ms Bus Watchdog: (sim, server, port, handler);
+    the port a `port_class` (the SDK's, or the driver's BlockingPort)."""
     sim = SimulatedBus.from_servos(CHAIN)
     server = PtyServer(sim).start()
-    port = PortHandler(server.path)
+    port = port_class(server.path)
     assert port.openPort() and port.setBaudRate(1_000_000)
     ph = PacketHandler(2.0)
     try:

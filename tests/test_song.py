@@ -4,7 +4,7 @@ import mido
 import pytest
 from midi_dancer.planner.music import SongError, load_song, song_from_midi
 
-from tests.conftest import SCALE, conductor, make_midi, note_track
+from tests.helpers import SCALE, conductor, make_midi, note_track
 
 
 def test_tracks_have_their_statistics(write_midi):

@@ -3,7 +3,7 @@ import pytest
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.timing import MeterMap, TempoMap, TimeSignature
 
-from tests.conftest import SCALE, TPQ, conductor, make_midi, note_track
+from tests.helpers import SCALE, TPQ, conductor, make_midi, note_track
 
 
 def test_tempo_map_honours_every_change():
