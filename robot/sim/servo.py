@@ -58,6 +58,7 @@ class SimServo:
                  baud_index: int = 1) -> None:
         self.table, self.spec = table, spec
         self.memory = bytearray(table.size)
+        self._values: dict[str, int] = {}  # decoded items, by name: stepping reads a few every millisecond
         self._defaults()
         self.set("id", servo_id)
         self.set("baud_rate", baud_index)
@@ -92,14 +93,21 @@ class SimServo:
 
     def _store(self, address: int, size: int, value: int, signed: bool = False) -> None:
         self.memory[address : address + size] = int(value).to_bytes(size, "little", signed=signed)
+        self._values.clear()
 
     def get(self, name: str) -> int:
-        item = self.table.item(name)
-        return int.from_bytes(self.memory[item.address : item.address + item.size], "little", signed=item.signed)
+        value = self._values.get(name)
+        if value is None:
+            item = self.table.item(name)
+            value = int.from_bytes(self.memory[item.address : item.address + item.size], "little", signed=item.signed)
+            self._values[name] = value
+        return value
 
     def set(self, name: str, value: int) -> None:
         item = self.table.item(name)
-        self._store(item.address, item.size, value, item.signed)
+        self.memory[item.address : item.address + item.size] = int(value).to_bytes(item.size, "little",
+                                                                                   signed=item.signed)
+        self._values[name] = int(value)
 
     @property
     def servo_id(self) -> int:
@@ -163,6 +171,7 @@ class SimServo:
             return error
         before_torque = self.torque
         self.memory[address : address + len(data)] = data
+        self._values.clear()
         touched = {i.name for i in self.table.items if address <= i.address < address + len(data)}
         if "torque_enable" in touched and self.torque and not before_torque:
             self.goal = self.traj = self.motor  # torque on holds where the joint is
