@@ -12,7 +12,8 @@ from .check import RAM_BLOCK, decode_block
 from .driver import BusError, open_port
 from .packets import CheckedPacketHandler, read_bytes
 
-ALL_BAUDS = (FACTORY_BAUD, 1_000_000, *(b for b in PORT_BAUDS if b not in (FACTORY_BAUD, 1_000_000)))  # likeliest first
+_LIKELIEST = (FACTORY_BAUD, 1_000_000)  # a new servo's, and the usual performing rate
+ALL_BAUDS = (*_LIKELIEST, *(b for b in PORT_BAUDS if b not in _LIKELIEST and b != min(PORT_BAUDS)), min(PORT_BAUDS))
 
 
 @dataclass(frozen=True)

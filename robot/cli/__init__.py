@@ -17,22 +17,15 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from . import bringup, character, demo, live, motion, music, perform, retarget, segment, sim
-from .common import OneLineParser
+from .common import command_parser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
 COMMAND_GROUPS = (demo, perform, live, music, segment, motion, character, retarget, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = OneLineParser(
-        prog="midi-dancer",
-        description="Make a Dynamixel robot (or a character) perform music from MIDI.",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    for group in COMMAND_GROUPS:
-        group.register(sub)
-    return parser
+    return command_parser(COMMAND_GROUPS,
+                          description="Make a Dynamixel robot (or a character) perform music from MIDI.")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

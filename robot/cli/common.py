@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import mido
 from midi_dancer.planner.inputs import printable, read_text_file
@@ -22,6 +23,16 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {printable(message)} (see {self.prog} --help)\n")
+
+
+def command_parser(groups: Sequence[Any], **kwargs: Any) -> OneLineParser:
+    """The `midi-dancer COMMAND …` parser for these command groups (modules with `register(subparsers)`)."""
+    parser = OneLineParser(prog="midi-dancer", **kwargs)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for group in groups:
+        group.register(sub)
+    return parser
 
 
 def number(low: float, high: float, unit: str = "", integer: bool = False) -> Callable[[str], float]:

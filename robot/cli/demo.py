@@ -15,7 +15,7 @@ from midi_dancer.planner.music import extract_melody, pick_tracks, song_from_mid
 from midi_dancer.planner.music.demo import TITLE, demo_midi
 from midi_dancer.planner.style import Style
 
-from .common import DEMO_SOURCE, OneLineParser
+from .common import DEMO_SOURCE, command_parser
 from .motion import plan_summary
 from .music import format_melody_table, format_track_table, melody_summary, track_rows
 from .segment import format_segment_table, segmentation_rows
@@ -85,8 +85,4 @@ def _command_line(argv: list[str]) -> argparse.Namespace:
     them as a user would)."""
     from . import live, perform
 
-    parser = OneLineParser(prog="midi-dancer")
-    commands = parser.add_subparsers(dest="command", required=True)
-    for group in (perform, live):
-        group.register(commands)
-    return parser.parse_args(argv)
+    return command_parser((perform, live)).parse_args(argv)

@@ -146,8 +146,11 @@ TABLES: dict[str, ModelTable] = {
 
 
 # ---- the vocabulary the driver, the bring-up tools and the simulator share -------------------------------
+_COMMON = {item.name: item for item in _common()}
+
+
 def _address(name: str) -> int:
-    return next(item.address for item in _common() if item.name == name)
+    return _COMMON[name].address
 
 
 # Addresses (the same in the three models; each stated once, in the table above)
@@ -176,7 +179,7 @@ ACCELERATION_UNIT_RPM2 = 214.577  # Profile Acceleration, rev/min²
 WATCHDOG_UNIT_S = 0.020  # Bus Watchdog
 RETURN_DELAY_UNIT_S = 2e-6  # Return Delay Time
 WATCHDOG_TRIPPED = 0xFF  # Bus Watchdog reads this after it stopped the servo
-WATCHDOG_MAX = next(item.high for item in _common() if item.name == "bus_watchdog")  # 127 units: 2.54 s
+WATCHDOG_MAX = _COMMON["bus_watchdog"].high  # 127 units: 2.54 s
 
 # Operating Mode (11) and Drive Mode (10) values
 POSITION_MODE, EXTENDED_POSITION_MODE = 3, 4

@@ -111,10 +111,10 @@ def run_live(
             _run_session(show, engine, inbox, latency_compensation, duration_s, status, now, report)
     except PerformanceStopped as exc:
         report.ended = report.performance.ended
-        _summarise(report, engine, bus)
+        _summarise(report, engine)
         exc.report = report
         raise
-    _summarise(report, engine, bus)
+    _summarise(report, engine)
     return report
 
 
@@ -164,7 +164,7 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     perf.performance_start = start
 
 
-def _summarise(report: LiveReport, engine: LiveEngine, bus: DynamixelBus) -> None:
+def _summarise(report: LiveReport, engine: LiveEngine) -> None:
     """The engine's counts into the report."""
     stats = engine.stats
     beat_map = engine.planner.beats.beat_map()
@@ -174,4 +174,3 @@ def _summarise(report: LiveReport, engine: LiveEngine, bus: DynamixelBus) -> Non
     report.clocks = stats.clocks
     report.replan_ms = [s * 1000.0 for s in stats.replan_cpu_s]
     report.performance.ended = report.ended
-    report.performance.bytes_written = bus.bytes_written

@@ -173,8 +173,7 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
         stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
         if music is not None:  # after the ramp: the song's last messages are out by then
             music.stop()
-        report.bytes_written = bus.bytes_written
-        report.longest_silence_ms = round(bus.longest_silence_s * 1000.0, 1)
+        _bus_figures(report, bus, bus.longest_silence_s)
 
 
 def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:
@@ -315,10 +314,15 @@ def _with_report(exc: PerformanceStopped, report: PerformanceReport | None, bus:
                  silence_s: float) -> PerformanceStopped:
     if report is not None:
         report.ended = f"{SAFETY_STOP}: {exc}"
-        report.bytes_written = bus.bytes_written
-        report.longest_silence_ms = round(silence_s * 1000.0, 1)
+        _bus_figures(report, bus, silence_s)
         exc.report = report
     return exc
+
+
+def _bus_figures(report: PerformanceReport, bus: DynamixelBus, silence_s: float) -> None:
+    """What the bus saw of the show, into its report: bytes written, the longest silence (`silence_s`)."""
+    report.bytes_written = bus.bytes_written
+    report.longest_silence_ms = round(silence_s * 1000.0, 1)
 
 
 def _recover_to_rest(bus: DynamixelBus, music: Music | None, watchdog_20ms: int) -> None:

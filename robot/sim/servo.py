@@ -91,8 +91,12 @@ class SimServo:
         for name, value in saved.items():
             self.set(name, value)
 
-    def _store(self, address: int, size: int, value: int, signed: bool = False) -> None:
+    def _put(self, address: int, size: int, value: int, signed: bool) -> None:
         self.memory[address : address + size] = int(value).to_bytes(size, "little", signed=signed)
+
+    def _store(self, address: int, size: int, value: int, signed: bool = False) -> None:
+        """Write by address (which items it covers is not looked up: every decoded item is dropped)."""
+        self._put(address, size, value, signed)
         self._values.clear()
 
     def get(self, name: str) -> int:
@@ -105,8 +109,7 @@ class SimServo:
 
     def set(self, name: str, value: int) -> None:
         item = self.table.item(name)
-        self.memory[item.address : item.address + item.size] = int(value).to_bytes(item.size, "little",
-                                                                                   signed=item.signed)
+        self._put(item.address, item.size, value, item.signed)
         self._values[name] = int(value)
 
     @property
