@@ -8,6 +8,6 @@
 
 from __future__ import annotations
 
-from .plan import MotionFrames, MotionPlan, plan_motion, segment_with_style
+from .plan import MotionFrames, MotionPlan, plan_motion, plan_song, segment_with_style
 
-__all__ = ["MotionFrames", "MotionPlan", "plan_motion", "segment_with_style"]
+__all__ = ["MotionFrames", "MotionPlan", "plan_motion", "plan_song", "segment_with_style"]

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..music import Melody
+from ..music import Melody, Song, melody_of
 from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
 from ..style import Style
 from .body import RETURN, SWING, sway_keys
@@ -87,6 +87,13 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     right = right_hand_curves(keys, style, duration)
     sway = sway_curves(*sway_keys(melody, style.sway_min_beats))
     return MotionPlan(right, left_hand_curves(melody, style), sway, keys, segmentation, style, duration)
+
+
+def plan_song(song: Song, style: Style | None = None, melody_track: int | str | None = None,
+              rhythm_track: int | str | None = None) -> MotionPlan:
+    """The performance of a whole song: its melody (the tracks as named, or chosen automatically) planned
+    with the style."""
+    return plan_motion(melody_of(song, melody_track, rhythm_track), style)
 
 
 def left_hand_curves(melody: Melody, style: Style) -> Curves:

@@ -28,13 +28,19 @@ MAX_SONG_SECONDS = 6 * 3600.0  # longer than this is a broken file, not a song
 MAX_MIDI_FILE_BYTES = 8 << 20  # 8 MiB: mido keeps ~0.2 kB per event, so this stays near 0.5 GB at worst
 MAX_NOTES = 500_000  # a four-hour orchestral file has ~100k; the planner keeps a few arrays per note
 MAX_DENOMINATOR = 64  # time signatures x/128 and beyond are broken events (a beat would be a 128th note)
+VOLUME, EXPRESSION = 7, 11  # the control changes that set a channel's loudness (CC7 volume, CC11 expression)
+CONTROL_DEFAULTS = {VOLUME: 100, EXPRESSION: 127}  # General MIDI's values before any control change
+# Channel events as (tick, value) lists: program changes under the channel, VOLUME and EXPRESSION
+# changes under (channel, controller).
+ChannelEvents = dict[int | tuple[int, int], list[tuple[int, int]]]
 
 
 @dataclass(frozen=True)
 class NoteArray:
     """The notes of one track as parallel arrays, sorted by onset (then pitch, highest first).
 
-    pitch: MIDI note number; velocity: 1–127; channel: 0–15; start/end in ticks, seconds and beats.
+    pitch: MIDI note number; velocity: 1–127; channel: 0–15; start/end in ticks, seconds and beats;
+    level: the channel's volume × expression (CC7/127 · CC11/127, in [0, 1]) at the note's onset.
     """
 
     pitch: np.ndarray
@@ -46,6 +52,7 @@ class NoteArray:
     end_s: np.ndarray
     start_beat: np.ndarray
     end_beat: np.ndarray
+    level: np.ndarray
 
     def __len__(self) -> int:
         return len(self.pitch)
@@ -201,7 +208,7 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>", warnings: Sequen
 
     tempo_changes: list[tuple[int, int]] = []
     signatures: list[TimeSignature] = []
-    raw_tracks: list[tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]] = []
+    raw_tracks: list[tuple[str, dict[str, list[int]], ChannelEvents, int]] = []
     warnings = list(warnings)
     end_tick = notes_read = 0
     for track in midi.tracks:
@@ -222,10 +229,10 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>", warnings: Sequen
     if duration_s > MAX_SONG_SECONDS:
         raise SongError(source, f"song lasts {duration_s / 3600:.1f} hours; the file is probably broken")
 
-    all_programs: dict[int, list[tuple[int, int]]] = {}
+    all_programs: ChannelEvents = {}  # every track's: a channel's state is shared by the tracks
     for _, _, programs, _ in raw_tracks:
-        for channel, changes in programs.items():
-            all_programs.setdefault(channel, []).extend(changes)
+        for key, changes in programs.items():
+            all_programs.setdefault(key, []).extend(changes)
     tracks = tuple(
         _build_track(i, name, notes, all_programs, tempo_map, meter, end_tick)
         for i, (name, notes, _, _) in enumerate(raw_tracks)
@@ -255,11 +262,11 @@ def _read_track(
     tempo_changes: list[tuple[int, int]],
     signatures: list[TimeSignature],
     warnings: list[str],
-) -> tuple[str, dict[str, list[int]], dict[int, list[tuple[int, int]]], int]:
+) -> tuple[str, dict[str, list[int]], ChannelEvents, int]:
     """One pass over a track: its notes (as columns), program changes, and global tempo/meter events."""
     name = ""
     cols: dict[str, list[int]] = {k: [] for k in ("pitch", "velocity", "channel", "start", "end")}
-    programs: dict[int, list[tuple[int, int]]] = {}
+    programs: ChannelEvents = {}
     sounding: dict[tuple[int, int], list[tuple[int, int]]] = {}  # (channel, pitch) → [(start, velocity)]
     tick = 0
 
@@ -284,6 +291,8 @@ def _read_track(
                 close(key, tick)
         elif kind == "program_change":
             programs.setdefault(msg.channel, []).append((tick, msg.program))
+        elif kind == "control_change" and msg.control in CONTROL_DEFAULTS:
+            programs.setdefault((msg.channel, msg.control), []).append((tick, msg.value))
         elif kind == "set_tempo":
             tempo_changes.append((tick, msg.tempo))
         elif kind == "time_signature":
@@ -305,7 +314,7 @@ def _build_track(
     index: int,
     name: str,
     cols: dict[str, list[int]],
-    programs: dict[int, list[tuple[int, int]]],
+    programs: ChannelEvents,
     tempo: TempoMap,
     meter: MeterMap,
     song_end_tick: int,
@@ -327,6 +336,7 @@ def _build_track(
         end_s=tempo.seconds(end),
         start_beat=meter.beats(start),
         end_beat=meter.beats(end),
+        level=_levels(channel, start, programs),
     )
     channels = tuple(int(c) for c in np.unique(channel))
     is_drum = bool(len(channel)) and float(np.mean(channel == DRUM_CHANNEL)) >= 0.5
@@ -339,6 +349,23 @@ def _build_track(
         program = before[-1] if before else (changes[0][1] if changes else None)
     polyphony, occupation = _sounding_stats(start, end, song_end_tick)
     return Track(index, name, channels, program, notes, is_drum, polyphony, occupation)
+
+
+def _levels(channel: np.ndarray, start: np.ndarray, controls: ChannelEvents) -> np.ndarray:
+    """Volume × expression (in [0, 1]) of each note's channel at its onset tick (a change at the onset counts)."""
+    level = np.ones(len(channel))
+    for controller, default in CONTROL_DEFAULTS.items():
+        value = np.full(len(channel), float(default))
+        for ch in np.unique(channel):
+            changes = sorted(controls.get((int(ch), controller), []))
+            if not changes:
+                continue
+            ticks = np.array([t for t, _ in changes])
+            values = np.array([default] + [v for _, v in changes], dtype=np.float64)
+            mine = channel == ch
+            value[mine] = values[np.searchsorted(ticks, start[mine], side="right")]
+        level *= value / 127.0
+    return level
 
 
 def _sounding_stats(start: np.ndarray, end: np.ndarray, song_end: int) -> tuple[float, float]:
