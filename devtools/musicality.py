@@ -4,7 +4,8 @@ The character is animated from the plan (`animate`, the same joint rotations the
 figure is taken in the world frame: a wrist's path includes the torso's lean and twist under it.
 Shared by bench/musicality.py and the tests, so both measure the same thing.
 
-- coverage: share of the song's 1-s windows in which notes sound during which the figure moves (a wrist
+- coverage: share of the song's 1-s windows (a last one at least half in the song) in which notes sound
+  during which the figure moves (a wrist
   faster than MOVING_MM_S or the waist or head turning faster than TURNING_DPS);
 - body bars: share of the bars in which notes sound in which the waist or the head turns by more than
   BODY_DEG from its pose at the bar's start;
@@ -82,7 +83,7 @@ def coverage(motion: WorldMotion, texture: Texture) -> float:
     moving = ((s["right"] > MOVING_MM_S) | (s["left"] > MOVING_MM_S) | (s["waist"] > TURNING_DPS)
               | (s["head"] > TURNING_DPS))
     window = np.floor(motion.t).astype(int)
-    count = int(np.ceil(texture.duration_s))
+    count = int(np.floor(texture.duration_s + 0.5))  # (a last window counts when half of it is in the song)
     sounding = np.zeros(count, dtype=bool)
     beat_windows = np.floor(texture.start_s[texture.sounding]).astype(int)
     ends = np.floor(texture.start_s[texture.sounding] + texture.period_s[texture.sounding] - 1e-9).astype(int)

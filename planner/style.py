@@ -31,6 +31,11 @@ def _param(default: Any, unit: str, low: float, high: float, doc: str) -> Any:
     return field(default=default, metadata={"unit": unit, "range": (low, high), "doc": doc})
 
 
+def _choice(default: str, choices: tuple[str, ...], doc: str) -> Any:
+    """A style field that names one of `choices`."""
+    return field(default=default, metadata={"unit": "", "range": choices, "doc": doc, "choices": choices})
+
+
 EASE = (0.0, 1.0)  # easing control point coordinates stay in [0, 1]
 
 
@@ -83,6 +88,25 @@ class Style:
     swing: float = _param(7.0, "deg", 0, 45, "waist yaw amplitude (sway)")
     nod: float = _param(10.0, "deg", 0, 45, "head pitch amplitude (nod)")
     sway_min_beats: float = _param(1.0, "beats", 0, 16, "a beat note at least this long sways and nods")
+    waist_motion: str = _choice("lean", ("lean", "twist"),
+                                "the waist leans side to side (vl5 about z, the paper) or twists about the vertical")
+
+    # Dancing the whole song (docs/motion.md): beyond the paper; the paper presets switch each one off.
+    lead_switch_bars: int = _param(
+        2, "bars", 0, 64, "the tune passes to another track that plays this many bars in a row (0: one track)")
+    groove: float = _param(
+        0.5, "", 0, 1, "size of the hands' motion where no lead plays but other tracks do (0: no groove)")
+    groove_gap_beats: float = _param(
+        2.0, "beats", 0.5, 64, "a rest of the lead at least this long is danced to the other tracks")
+    body_rhythm: str = _choice("meter", ("meter", "long-notes"),
+                               "sway and nod on every beat by metrical weight, or on long beat notes (the paper)")
+    dynamics: float = _param(
+        0.7, "", 0, 1, "loudness sizes the motion: the quietest passage is (1 − dynamics) of the loudest (0: off)")
+    min_accent_s: float = _param(
+        0.3, "s", 0, 2, "beats closer than this are accented every second beat or every bar (0: every beat)")
+    left_pulse: float = _param(
+        60.0, "mm", 0, 300, "the left hand marks the strong beats of bars with no long or staccato note (0: off)")
+    breath: float = _param(8.0, "mm", 0, 50, "the wrists rise and fall this much while nothing sounds (0: still)")
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -118,6 +142,11 @@ class Style:
 
 
 def _check(f: dataclasses.Field, value: Any) -> None:
+    if "choices" in f.metadata:
+        if value not in f.metadata["choices"]:
+            raise StyleError(f"{f.name}: must be one of {', '.join(f.metadata['choices'])} "
+                             f"(got {printable(repr(value))})")
+        return
     low, high = f.metadata["range"]
     if isinstance(value, tuple) != isinstance(f.default, tuple):
         what = f"a list of {len(f.default)} numbers" if isinstance(f.default, tuple) else "one number"
@@ -135,8 +164,10 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
+PAPER_ONLY = {"lead_switch_bars": 0, "groove": 0.0, "body_rhythm": "long-notes", "dynamics": 0.0,
+              "min_accent_s": 0.0, "left_pulse": 0.0, "breath": 0.0}  # what the paper does not do: off
 PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
-           "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0}
+           "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0, **PAPER_ONLY}
 PAPER_B = {**PAPER_A, "y_scale": 3.0, "smooth": 11.0, "reflectance": 12.0, "l1": 26.0, "l2": 58.0}
 PRESETS: dict[str, dict[str, Any]] = {"default": {}, "paper-a": PAPER_A, "paper-b": PAPER_B}
 
@@ -182,9 +213,10 @@ def style_to_toml(style: Style) -> str:
 
 
 def describe_parameters() -> list[dict[str, Any]]:
-    """Every parameter with its default, unit, range and meaning (for docs and `--help`)."""
+    """Every parameter with its default, unit, range (for a choice: `choices`) and meaning (for docs and
+    `--help`)."""
     return [
-        {"name": f.name, "default": f.default, "unit": f.metadata["unit"], "range": f.metadata["range"],
-         "doc": f.metadata["doc"]}
+        {"name": f.name, "default": f.default, "unit": f.metadata["unit"], "doc": f.metadata["doc"],
+         **({"choices": f.metadata["choices"]} if "choices" in f.metadata else {"range": f.metadata["range"]})}
         for f in dataclasses.fields(Style)
     ]

@@ -74,7 +74,7 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
     channels = [
         (grid[1, 0], "right wrist (mm)", [(frames.right[:, 0], "x"), (frames.right[:, 1], "y")]),
         (grid[1, 1], "left wrist (mm)", [(frames.left[:, 0], "x"), (frames.left[:, 1], "y")]),
-        (grid[2, 0], "waist yaw (deg)", [(frames.waist_yaw, "yaw")]),
+        (grid[2, 0], "waist (deg)", [(frames.waist_lean, "lean"), (frames.waist_yaw, "twist")]),
         (grid[2, 1], "head pitch (deg)", [(frames.head_pitch, "pitch")]),
     ]
     beats = plan.beat_times[plan.beat_times <= t_end]

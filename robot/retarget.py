@@ -5,7 +5,8 @@
    path keeps its shape): p_rig = shoulder_rig + k · (p − shoulder_character). k is the rig's
    `workspace_scale`, or by default the largest scale that puts the style's whole reach area within
    90 % of the arm's reach.
-3. Closed-form arm IK (robot.kinematics); the waist yaw and head pitch channels map directly.
+3. Closed-form arm IK (robot.kinematics); the waist and head channels map directly (a rig without a
+   `waist_roll` joint turns its `waist_yaw` joint for the plan's lean as well as its twist).
 4. Beat accents: the plan stops dead on a beat; a servo cannot. The plan is sampled on a warped clock
    near each beat (robot.feasibility.stop_warp) so the arm brakes at its acceleration limit along the
    same path and comes to rest exactly on the beat.
@@ -159,7 +160,11 @@ def _joint_targets(plan: MotionPlan, rig: Rig, plan_times: np.ndarray) -> tuple[
         for k, part in enumerate(ARM_ROLES):
             wanted[f"{side}_{part}"] = ik.angles[:, k]
         scales[side], unreachable[side] = scale, int(ik.unreachable.sum())
-    wanted["waist_yaw"] = np.radians(frames.waist_yaw)
+    if rig.joint("waist_roll") is not None:
+        wanted["waist_roll"] = np.radians(frames.waist_lean)
+        wanted["waist_yaw"] = np.radians(frames.waist_yaw)
+    else:  # a rig with only a yaw servo twists where the plan leans
+        wanted["waist_yaw"] = np.radians(frames.waist_yaw + frames.waist_lean)
     wanted["head_pitch"] = np.radians(frames.head_pitch)
     return wanted, scales, unreachable
 

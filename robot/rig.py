@@ -22,7 +22,7 @@ from .dynamixel.protocol import MAX_ID, wire_time_s
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")
-ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "head_pitch")
+ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "waist_roll", "head_pitch")
 STREAMING = ("dense", "profiled")
 CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
 MAX_NAME_CHARS = 64

@@ -58,10 +58,12 @@ def check_feasible(engine: LiveEngine, positions: np.ndarray, goals: np.ndarray)
     assert np.all(np.abs(np.diff(step, axis=0)) <= limits.acceleration * dt * dt + 1e-9)
 
 
-def turnarounds(times: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    v = np.diff(angle)
-    flips = (np.sign(v[:-1]) != np.sign(v[1:])) & (np.abs(v[:-1]) + np.abs(v[1:]) > 1e-6)
-    return times[1:-1][flips]
+def stops(times: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Times at which a joint holds still for an instant: a local minimum of its speed, below a fifth of
+    its top speed (the waist steps from beat to beat and holds on each)."""
+    v = np.abs(np.diff(angle))
+    low = (v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:]) & (v[1:-1] < 0.2 * v.max())
+    return times[1:-2][low]
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.5])
@@ -73,9 +75,9 @@ def test_a_clock_driven_song_moves_within_limits_and_sways_on_the_heard_beats(de
     # It dances: the right wrist's joints move a good deal while the music plays.
     arm = [k for k, j in enumerate(engine.joints) if j.role.startswith("right_")]
     assert np.degrees(np.ptp(positions[(times > 2) & (times < 18)][:, arm], axis=0)).max() > 15
-    # The waist turns at the beats as the audience hears them (arrival + delay), within one period.
+    # The waist holds on the beats as the audience hears them (arrival + delay), within one period.
     waist = next(k for k, j in enumerate(engine.joints) if j.role == "waist_yaw")
-    turns = turnarounds(times, positions[:, waist])
+    turns = stops(times, positions[:, waist])
     grid = song_from_midi(demo_midi()).grid.seconds
     heard = grid[(grid > 3) & (grid < 17)] + delay_s
     error = np.array([np.min(np.abs(turns - b)) for b in heard])

@@ -8,11 +8,16 @@ from midi_dancer.planner.motion import plan_motion
 from midi_dancer.planner.motion.easing import Easing
 from midi_dancer.planner.music import melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
-from midi_dancer.planner.style import Style, preset
+from midi_dancer.planner.style import PAPER_ONLY, Style, preset
 
 from devtools.melodies import REST, melody_from, random_melody
 
 EPS = 1e-7  # seconds: "just before / just after" a key
+
+
+def paper_core(**changes) -> Style:
+    """The default style's parameters with the choreography beyond the paper switched off."""
+    return Style(**{**PAPER_ONLY, **changes})
 
 
 def demo_melody():
@@ -30,7 +35,8 @@ def travelled(curves, t0: float, t1: float) -> float:
 
 
 def check_plan_properties(melody, style: Style) -> None:
-    plan = plan_motion(melody, style)
+    source, plan = melody, plan_motion(melody, style)
+    melody = plan.melody  # what the right hand danced (with any groove entries)
     keys = plan.keys
     times = keys.times_s
 
@@ -83,19 +89,20 @@ def check_plan_properties(melody, style: Style) -> None:
             assert turn == pytest.approx(2 * np.arctan2(w * l1, (1 - w) * style.l2), abs=1e-6)
 
     # Waist and head: continuous and within ±swing, ±nod.
-    assert np.all(np.abs(frames.waist_yaw) <= style.swing + 1e-9)
+    assert np.all(np.abs(frames.waist_lean) + np.abs(frames.waist_yaw) <= style.swing + 1e-9)
     assert np.all(np.abs(frames.head_pitch) <= style.nod + 1e-9)
-    sway_times = plan.sway.t0[1:]
-    if len(sway_times):
-        jump = np.abs(plan.sway.sample(sway_times + EPS) - plan.sway.sample(sway_times - EPS))
-        assert jump.max() < 1e-4
+    for channel in (plan.waist, plan.head):
+        inner_keys = channel.t0[1:]
+        if len(inner_keys):
+            jump = np.abs(channel.sample(inner_keys + EPS) - channel.sample(inner_keys - EPS))
+            assert jump.max() < 1e-4
     left_keys = plan.left.t0[1:]
     if len(left_keys):
         jump = np.linalg.norm(plan.left.sample(left_keys + EPS) - plan.left.sample(left_keys - EPS), axis=1)
         assert jump.max() < 1e-2
 
     # Deterministic.
-    again = plan_motion(melody, style).sample(t)
+    again = plan_motion(source, style).sample(t)
     assert np.array_equal(again.right, frames.right) and np.array_equal(again.waist_yaw, frames.waist_yaw)
 
 
@@ -123,7 +130,7 @@ def test_properties_on_random_melodies_and_styles(seed, n, style, bpm):
 def test_keys_follow_the_spec_equations():
     # One segment of 4 notes, 1 beat each: x sweeps x_available linearly, y = (pitch − mean) · Y_scale.
     melody = melody_from([60, 64, 67, 72], [1, 1, 1, 1], [1, 0, 0, 1])
-    style = Style(y_scale=5.0, max_segment_notes=0, max_segment_beats=0, v=4)
+    style = paper_core(y_scale=5.0, max_segment_notes=0, max_segment_beats=0, v=4)
     plan = plan_motion(melody, style)
     assert len(plan.segmentation) == 1
     x = plan.keys.positions[:, 0]
@@ -135,7 +142,7 @@ def test_keys_follow_the_spec_equations():
 
 def test_direction_flips_at_each_segment_and_rests_keep_height():
     melody = melody_from([60, 62, 64, REST, 65, 67, 69, 71], [1] * 8, [1, 0, 1, 0, 1, 0, 1, 1])
-    plan = plan_motion(melody, Style(max_segment_notes=4, max_segment_beats=0))
+    plan = plan_motion(melody, paper_core(max_segment_notes=4, max_segment_beats=0))
     keys = plan.keys
     assert len(plan.segmentation) >= 2
     for s_index, s in enumerate(plan.segmentation):
@@ -147,7 +154,7 @@ def test_direction_flips_at_each_segment_and_rests_keep_height():
 
 def test_out_of_reach_segment_is_scaled_to_fit():
     melody = melody_from([40, 100, 40, 100], [1, 1, 1, 1], [1, 0, 1, 1])
-    style = Style(y_scale=60, max_segment_notes=0, max_segment_beats=0, v=4)
+    style = paper_core(y_scale=60, max_segment_notes=0, max_segment_beats=0, v=4)
     plan = plan_motion(melody, style)
     y = plan.keys.positions[:, 1]
     assert plan.keys.y_factor[0] < 1
@@ -156,9 +163,9 @@ def test_out_of_reach_segment_is_scaled_to_fit():
 
 def test_beat_control_points_follow_intensity():
     # A loud beat pulls P2 toward G1 (straight above), a soft one toward G2 (toward the previous key).
-    loud = plan_motion(melody_from([60, 62, 64, 65], [1] * 4, [0, 0, 1, 0], intensity=120), Style()).keys
-    soft = plan_motion(melody_from([60, 62, 64, 65], [1] * 4, [0, 0, 1, 0], intensity=0), Style()).keys
-    style = Style()
+    loud = plan_motion(melody_from([60, 62, 64, 65], [1] * 4, [0, 0, 1, 0], intensity=120), paper_core()).keys
+    soft = plan_motion(melody_from([60, 62, 64, 65], [1] * 4, [0, 0, 1, 0], intensity=0), paper_core()).keys
+    style = paper_core()
     assert loud.incoming[2] - loud.positions[2] == pytest.approx([0, style.l1 * 1.0, 0])
     assert abs(soft.incoming[2, 0] - soft.positions[2, 0]) == pytest.approx(style.l2)
     assert soft.incoming[2, 1] == pytest.approx(soft.positions[2, 1])
@@ -185,7 +192,7 @@ def test_paper_a_is_larger_and_rounder_than_paper_b():
 
 def test_left_hand_lifts_on_staccato_and_stretches_on_long_notes():
     melody = melody_from([60, 62, 64, 65], [0.5, 2, 1, 1], [1, 0, 1, 0], staccato=[1, 0, 0, 0])
-    style = Style()
+    style = paper_core()
     plan = plan_motion(melody, style)
     rest = np.array(style.left_rest)
     onset = melody.onset_s
@@ -199,15 +206,17 @@ def test_left_hand_lifts_on_staccato_and_stretches_on_long_notes():
 
 def test_waist_and_head_alternate_on_long_beats():
     melody = melody_from([60, 62, 64, 65, 67], [1, 0.5, 0.5, 2, 1], [1, 1, 0, 1, 1], intensity=60)
-    style = Style(swing=8, nod=12)
+    style = paper_core(swing=8, nod=12)
     plan = plan_motion(melody, style)
     ends = melody.onset_s + melody.sound_s
     # Beats of >= 1 beat: entries 0, 3, 4 → +, −, + at half intensity; the ½-beat beat (1) does not sway.
     frames = plan.sample(ends[[0, 3, 4]] - 1e-9)
-    assert frames.waist_yaw == pytest.approx([4, -4, 4], abs=1e-3)
+    assert frames.waist_lean == pytest.approx([4, -4, 4], abs=1e-3)  # the paper: vl5 about z, a lean
     assert frames.head_pitch == pytest.approx([6, -6, 6], abs=1e-3)
     # Between the first sway and the next long beat, the waist returns to rest at that beat's onset.
-    assert plan.sample(melody.onset_s[3]).waist_yaw[0] == pytest.approx(0, abs=1e-9)
+    assert plan.sample(melody.onset_s[3]).waist_lean[0] == pytest.approx(0, abs=1e-9)
+    twist = plan_motion(melody, paper_core(swing=8, nod=12, waist_motion="twist")).sample(ends[[0, 3, 4]] - 1e-9)
+    assert twist.waist_yaw == pytest.approx([4, -4, 4], abs=1e-3) and not twist.waist_lean.any()
 
 
 def test_easing_rates():

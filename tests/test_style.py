@@ -62,7 +62,11 @@ def test_every_parameter_is_described():
     params = describe_parameters()
     assert {p["name"] for p in params} >= {"weights", "v", "swing", "nod", "y_scale", "smooth", "reflectance", "l1",
                                            "l2", "x_available"}
-    assert all(p["doc"] and p["range"][0] <= p["range"][1] for p in params)
+    numeric = [p for p in params if "choices" not in p]
+    assert all(p["doc"] and p["range"][0] <= p["range"][1] for p in numeric)
+    choices = {p["name"]: p["choices"] for p in params if "choices" in p}
+    assert choices == {"waist_motion": ("lean", "twist"), "body_rhythm": ("meter", "long-notes")}
+    assert all(p["doc"] and p["default"] in p["choices"] for p in params if "choices" in p)
 
 
 def test_style_file_from_the_cli(tmp_path, capsys):

@@ -1,6 +1,7 @@
 """The character's joint rotations at a frame rate, from a MotionPlan (paper §10).
 
-Per frame: vl5 turns about the vertical by the waist yaw, skullbase about x by the head pitch; each
+Per frame: vl5 leans about z by the waist lean and turns about the vertical by the waist yaw (lean
+applied after the twist: R = Rz(lean) · Ry(yaw)), skullbase about x by the head pitch; each
 arm's shoulder and elbow come from the analytic IK of the planned wrist position (in the torso's
 frame: the plan's body frame moves with vl5); wrists, hips, knees and ankles stay at rest.
 """
@@ -24,6 +25,12 @@ def rotation_y(angle: np.ndarray) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     z, o = np.zeros_like(c), np.ones_like(c)
     return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], axis=1)
+
+
+def rotation_z(angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], axis=1)
 
 
 def rotation_x(angle: np.ndarray) -> np.ndarray:
@@ -66,7 +73,8 @@ def animate(plan: MotionPlan, fps: float = DEFAULT_FPS, scale: float = 1.0, time
     k = len(times)
     identity = np.broadcast_to(np.eye(3), (k, 3, 3))  # one read-only view for every joint at rest
     rotations = {j.name: identity for j in skeleton}
-    rotations["vl5"] = rotation_y(np.radians(frames.waist_yaw))
+    rotations["vl5"] = np.einsum("kij,kjl->kil", rotation_z(np.radians(frames.waist_lean)),
+                                 rotation_y(np.radians(frames.waist_yaw)))
     rotations["skullbase"] = rotation_x(np.radians(frames.head_pitch))
     centre = shoulder_centre(skeleton)
     planned, out = {}, {}

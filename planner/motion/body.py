@@ -1,4 +1,5 @@
-"""Waist sway and head nod (paper §5.6.2, Fig. 10–12): rotations only, alternating sides on long beats.
+"""Waist sway and head nod: the paper's (§5.6.2, Fig. 10–12: rotations only, alternating sides on long
+beats), or on the meter (`meter_body_keys`).
 
 For each entry: a beat note of at least `sway_min_beats` beats plans a return from the current angle
 to rest over the beats accumulated since the last sway (Fig. 11), then a rotation to
@@ -14,8 +15,11 @@ import numpy as np
 
 from ..music import Melody
 from ..music.melody import INTENSITY_MAX
+from ..music.texture import Texture
+from ..style import Style
 
-RETURN, SWING = 0, 1  # easing kinds (index into the plan's body EasingSet)
+RETURN, SWING, HIT = 0, 1, 2  # easing kinds (index into the plan's body EasingSet): ease in and out, ease
+# out (a quick start, a gentle settle), and into a beat (arrive fast, stop dead)
 
 
 def sway_keys(melody: Melody, min_beats: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -41,3 +45,65 @@ def sway_keys(melody: Melody, min_beats: float) -> tuple[np.ndarray, np.ndarray,
         angles.append(0.0)
         kinds.append(RETURN)
     return np.array(times), np.array(angles), np.array(kinds)
+
+
+def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, style: Style
+                    ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The body on the meter (style `body_rhythm = "meter"`): ((times, waist (k, 2) degrees lean and twist,
+    kinds), (times, head (k, 1) degrees, kinds)) for a texture, its accented beats and the motion's size
+    at each beat.
+
+    Waist: one side-to-side move per bar, alternating: the downbeat at the extreme (`swing`), each accented
+    beat a step of the way to the other side, held at the beat (an ease in and out between accents), so
+    the torso is still when the hands stop. Head: a nod down at each accented beat, `nod` times its
+    metrical weight (the downbeat strongest), arriving fast and stopping dead, then back up halfway to the
+    next accent. Beats in which nothing sounds bring both back to rest.
+    """
+    waist_t, waist_v, waist_k, head_t, head_v, head_k = [], [], [], [], [], []
+    twist = style.waist_motion == "twist"
+    beats = np.flatnonzero(accented)
+    weight = texture.weight
+    for n, i in enumerate(beats):
+        t = float(texture.start_s[i])
+        sounding = bool(texture.sounding[i])
+        side = 1.0 if texture.bar[i] % 2 == 0 else -1.0
+        travel = 1.0 - 2.0 * texture.in_bar[i] / texture.bar_beats[i]  # +1 at the downbeat, toward −1
+        angle = side * travel * style.swing * size[i] if sounding else 0.0
+        waist_t.append(t)
+        waist_v.append((0.0, angle) if twist else (angle, 0.0))
+        waist_k.append(RETURN)
+        if head_t and t <= head_t[-1]:
+            continue
+        head_t.append(t)
+        head_v.append((style.nod * weight[i] * size[i] if sounding else 0.0,))
+        head_k.append(HIT if sounding else RETURN)
+        following = float(texture.start_s[beats[n + 1]]) if n + 1 < len(beats) else texture.duration_s
+        if sounding and following > t + 1e-3:
+            head_t.append((t + following) / 2)
+            head_v.append((0.0,))
+            head_k.append(SWING)
+    for times, values, kinds in ((waist_t, waist_v, waist_k), (head_t, head_v, head_k)):
+        end = max(texture.duration_s, (times[-1] if times else 0.0) + 1e-3)
+        if not times or end > times[-1] + 1e-6:
+            times.append(end)
+            values.append((0.0,) * (2 if values is waist_v else 1))
+            kinds.append(RETURN)
+    return ((np.array(waist_t), np.array(waist_v), np.array(waist_k)),
+            (np.array(head_t), np.array(head_v), np.array(head_k)))
+
+
+def paper_body_keys(melody: Melody, style: Style
+                    ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The paper's body (style `body_rhythm = "long-notes"`): `sway_keys` as ((times, waist (k, 2) degrees
+    lean and twist, kinds), (times, head (k, 1) degrees, kinds))."""
+    times, unit, kinds = sway_keys(melody, style.sway_min_beats)
+    return body_from_unit(times, unit, kinds, style)
+
+
+def body_from_unit(times: np.ndarray, unit: np.ndarray, kinds: np.ndarray, style: Style
+                   ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Waist and head keys from one unit sway angle in [−1, 1]: the waist `swing` times it (leaning or
+    twisting, as the style says), the head `nod` times it."""
+    zero = np.zeros(len(unit))
+    waist = np.stack([zero, style.swing * unit] if style.waist_motion == "twist" else [style.swing * unit, zero], 1)
+    return (times, waist, kinds), (times, style.nod * unit[:, None], kinds)

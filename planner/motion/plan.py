@@ -1,4 +1,12 @@
-"""The MotionPlan: every channel of the performance as timed curves, sampled vectorised at any times."""
+"""The MotionPlan: every channel of the performance as timed curves, sampled vectorised at any times.
+
+`plan_motion` is the paper's method (§5) at its core — segments, keys, Bézier paths and speed functions
+of the right hand, the left hand's stretch and lift — and, as the style asks, the choreography around it
+that dances the whole song (docs/motion.md): the groove fills the lead's long rests (`groove`), the
+accents move to a slower metrical level on fast music (`meter`), loudness sizes the motion
+(`dynamics`), the body moves on the meter (`body`), the left hand pulses in bars it would spend still
+(`left_hand.with_pulse`) and silences breathe (`breath`).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +15,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..music import Melody, Song, melody_of
+from ..music.texture import Texture, melody_texture, song_texture
 from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
 from ..style import Style
-from .body import RETURN, SWING, sway_keys
+from . import body
+from .breath import breath_keys, with_held_rests
 from .curves import Curves
+from .dynamics import motion_size, size_at
 from .easing import LINEAR, EasingSet, easing
+from .groove import with_groove
 from .keyframes import keyframe_curves
-from .left_hand import HIT, SMOOTH, left_hand_keys
+from .left_hand import HIT, SMOOTH, left_hand_keys, with_pulse
+from .meter import accented_beats, thin_accents
 from .right_hand import AFTER_BEAT, BEAT_TO_BEAT, TO_BEAT, UNIFORM, RightHandKeys, plan_right_hand
 
 EASE_IN_OUT = (0.42, 0.0, 0.58, 1.0)  # smooth start and stop (left hand, body return)
@@ -22,39 +35,58 @@ EASE_OUT = (0.2, 0.6, 0.35, 1.0)  # quick start, gentle settle (body swing, Fig.
 
 @dataclass(frozen=True)
 class MotionFrames:
-    """Samples of a plan: times (k,) s; right, left (k, 3) mm; waist_yaw, head_pitch (k,) degrees."""
+    """Samples of a plan: times (k,) s; right, left (k, 3) mm; waist_lean (side to side, vl5 about z;
+    positive to the character's right), waist_yaw (twist about the vertical), head_pitch (positive nods
+    down): (k,) degrees."""
 
     t: np.ndarray
     right: np.ndarray
     left: np.ndarray
+    waist_lean: np.ndarray
     waist_yaw: np.ndarray
     head_pitch: np.ndarray
 
 
 @dataclass(frozen=True)
 class MotionPlan:
-    """The performance: right and left wrist paths, waist yaw and head pitch, with their key events."""
+    """The performance: right and left wrist paths, the waist's lean and twist, the head's nod, a breath
+    on both wrists, and the key events; `melody` is what the right hand danced (the lead line with any
+    groove entries)."""
 
     right: Curves  # 3-D, mm
     left: Curves  # 3-D, mm
-    sway: Curves  # 1-D, unit angle in [−1, 1]; waist = swing·sway, head = nod·sway
+    waist: Curves  # 2-D, degrees: lean, twist
+    head: Curves  # 1-D, degrees: nod
+    breath: Curves  # 1-D, mm added to both wrists' height
     keys: RightHandKeys
     segmentation: Segmentation
     style: Style
     duration_s: float
+    melody: Melody | None = None
 
     def sample(self, t: np.ndarray) -> MotionFrames:
         """Every channel at times t (seconds); before the start and after the end the pose holds."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        sway = self.sway.sample(t)[:, 0]
-        return MotionFrames(t, self.right.sample(t), self.left.sample(t),
-                            self.style.swing * sway, self.style.nod * sway)
+        waist = self.waist.sample(t)
+        right, left = self.right.sample(t), self.left.sample(t)
+        breath = self.breath.sample(t)[:, 0]
+        if np.any(breath):  # the breath never takes a wrist out of its reach
+            right[:, 1] = np.clip(right[:, 1] + breath, *self.style.reach_y)
+            left[:, 1] = np.clip(left[:, 1] + breath, *self.style.reach_y)
+        return MotionFrames(t, right, left, waist[:, 0], waist[:, 1], self.head.sample(t)[:, 0])
 
     @property
     def key_times_s(self) -> np.ndarray:
-        """Every time (s, sorted, unique) at which a channel has a key: the right hand's keys, the left
-        hand's and the sway's segment starts (profiled streaming plans its moves between these)."""
-        return np.unique(np.concatenate([self.keys.times_s, self.left.t0, self.sway.t0]))
+        """Every time (s, sorted, unique) at which a channel has a key: the right hand's keys, and the
+        segment starts of the other channels (profiled streaming plans its moves between these)."""
+        return np.unique(np.concatenate([self.keys.times_s, self.left.t0, self.waist.t0, self.head.t0,
+                                         self.breath.t0]))
+
+    @property
+    def last_key_s(self) -> float:
+        """When the last channel reaches its last key (s)."""
+        return float(max(self.keys.times_s[-1], *(c.t1[-1] for c in (self.left, self.waist, self.head,
+                                                                       self.breath))))
 
     @property
     def beat_times(self) -> np.ndarray:
@@ -78,35 +110,71 @@ def segment_with_style(melody: Melody, style: Style) -> Segmentation:
     return segment_melody(melody, Objective(style.weights, style.v), "optimal", limits)
 
 
-def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmentation | None = None) -> MotionPlan:
-    """Plan every channel for a melody (segmented with the style unless a segmentation is given)."""
+def dance_melody(melody: Melody, texture: Texture, style: Style) -> Melody:
+    """What the right hand dances: the melody with groove entries in its long sounding rests, its accents
+    at the style's metrical level, and its long silent rests held (the melody itself for the paper
+    presets)."""
+    return with_held_rests(thin_accents(with_groove(melody, texture, style), texture, style.min_accent_s), style)
+
+
+def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmentation | None = None,
+                texture: Texture | None = None) -> MotionPlan:
+    """Plan every channel for a melody and the song's texture (`song_texture`; from the melody alone,
+    in 4/4, when not given). The right hand dances `dance_melody`, segmented with the style unless a
+    segmentation of that melody is given. The plan lasts as long as the texture (the song)."""
     style = style or Style()
-    segmentation = segmentation or segment_with_style(melody, style)
-    keys = plan_right_hand(melody, segmentation, style)
-    duration = float(melody.onset_s[-1] + melody.sound_s[-1])
+    texture = texture or melody_texture(melody)
+    melody = dance_melody(melody, texture, style)
+    if segmentation is None:
+        segmentation = segment_with_style(melody, style)
+    elif segmentation.segments[-1].stop != len(melody):
+        raise ValueError("the segmentation is not of the danced melody (see dance_melody)")
+    size = motion_size(melody, texture, style)
+    keys = plan_right_hand(melody, segmentation, style, size=size)
+    duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
     right = right_hand_curves(keys, style, duration)
-    sway = sway_curves(*sway_keys(melody, style.sway_min_beats))
-    return MotionPlan(right, left_hand_curves(melody, style), sway, keys, segmentation, style, duration)
+    accented = accented_beats(texture, style.min_accent_s)
+    beat_size = size_at(texture, texture.start_s, style)
+    if style.body_rhythm == "meter":
+        waist, head = body.meter_body_keys(texture, accented, beat_size, style)
+    else:
+        waist, head = body.paper_body_keys(melody, style)
+    left = with_pulse(left_hand_keys(melody, style, size), texture, accented, beat_size, style)
+    breath = keyframe_curves(*breath_keys(texture, style), EasingSet([easing(EASE_IN_OUT)]))
+    return MotionPlan(right, left_hand_curves(*left, style), body_curves(*waist, style), body_curves(*head, style),
+                      breath, keys, segmentation, style, duration, melody)
 
 
 def plan_song(song: Song, style: Style | None = None, melody_track: int | str | None = None,
               rhythm_track: int | str | None = None) -> MotionPlan:
-    """The performance of a whole song: its melody (the tracks as named, or chosen automatically) planned
-    with the style."""
-    return plan_motion(melody_of(song, melody_track, rhythm_track), style)
+    """The performance of a whole song: its lead line (the tracks as named, or chosen automatically; one
+    track throughout when the style's `lead_switch_bars` is 0) planned with the style and the texture of
+    every track."""
+    style = style or Style()
+    melody = melody_of(song, melody_track, rhythm_track, switch_bars=style.lead_switch_bars)
+    return plan_motion(melody, style, texture=song_texture(song))
 
 
-def left_hand_curves(melody: Melody, style: Style) -> Curves:
-    """The left wrist's path (mm) for a melody."""
+def left_hand_curves(times: np.ndarray, positions: np.ndarray, kinds: np.ndarray, style: Style | None = None
+                     ) -> Curves:
+    """The left wrist's path (mm) through its keys (kinds SMOOTH or HIT, `left_hand`)."""
     assert (SMOOTH, HIT) == (0, 1)
-    return keyframe_curves(*left_hand_keys(melody, style), EasingSet([easing(EASE_IN_OUT), easing(style.ease_to_beat)]))
+    hit = (style or Style()).ease_to_beat
+    return keyframe_curves(times, positions, kinds, EasingSet([easing(EASE_IN_OUT), easing(hit)]))
 
 
-def sway_curves(times: np.ndarray, angles: np.ndarray, kinds: np.ndarray) -> Curves:
-    """The unit sway angle's path from its keys (times s, angles in [−1, 1], kinds RETURN / SWING)."""
-    assert (RETURN, SWING) == (0, 1)
-    easings = EasingSet([easing(EASE_IN_OUT), easing(EASE_OUT)])
-    return keyframe_curves(times, np.asarray(angles)[:, None], kinds, easings)
+def body_curves(times: np.ndarray, angles: np.ndarray, kinds: np.ndarray, style: Style | None = None) -> Curves:
+    """A body channel's path (degrees, (k, D) keys) with kinds RETURN, SWING or HIT (`body`)."""
+    assert (body.RETURN, body.SWING, body.HIT) == (0, 1, 2)
+    hit = (style or Style()).ease_to_beat
+    easings = EasingSet([easing(EASE_IN_OUT), easing(EASE_OUT), easing(hit)])
+    return keyframe_curves(times, np.asarray(angles).reshape(len(times), -1), kinds, easings)
+
+
+def still_curve(t_s: float = 0.0, dimensions: int = 1) -> Curves:
+    """A channel that stays at 0 (a plan without breath, for instance)."""
+    return keyframe_curves(np.array([t_s]), np.zeros((1, dimensions)), np.zeros(1, dtype=np.int64),
+                           EasingSet([easing(EASE_IN_OUT)]))
 
 
 def right_hand_curves(keys: RightHandKeys, style: Style, duration: float) -> Curves:

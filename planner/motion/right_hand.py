@@ -23,6 +23,7 @@ from ..music import Melody
 from ..music.melody import INTENSITY_MAX
 from ..segment import Segmentation
 from ..style import Style
+from .breath import is_held_rest
 
 # Easing kinds of the right-hand curves (index into the plan's EasingSet).
 UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)
@@ -52,12 +53,16 @@ class RightHandKeys:
 
 
 def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
-                    open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None) -> RightHandKeys:
+                    open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None,
+                    size: np.ndarray | None = None) -> RightHandKeys:
     """Keys and control points of the right wrist for a melody.
 
     For a live window of a longer melody: `first_segment` is the global index of the first segment (it
     sets the sweep directions), a last segment still open sweeps as if it lasted at least
     `open_end_beats`, and `fixed` keeps the positions of keys already drawn (entry index → xyz mm).
+    `size` (n,), when given, scales each entry's motion (`dynamics.motion_size`): its key about the
+    sweep's centre, and its accent handles (L1, L2). A held rest (`breath.with_held_rests`) is at the
+    sweep's centre.
     """
     n = len(melody)
     seg_of = np.zeros(n, dtype=np.int64)
@@ -69,10 +74,14 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     positions[:, 0] = _sweep_x(melody, segmentation, style, first_segment, open_end_beats)
     positions[:, 1], y_factor = _heights(melody, segmentation, style)
     positions[:, 2] = style.plane_z
+    size = np.ones(n) if size is None else np.asarray(size, dtype=np.float64)
+    centre = np.array([*style.sweep_centre, style.plane_z])
+    positions = centre + (positions - centre) * size[:, None]
+    positions[is_held_rest(melody)] = centre  # a long silence waits at the pose
     for i, position in (fixed or {}).items():
         positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
-    incoming, outgoing = _control_points(melody, positions, is_beat, direction, style)
+    incoming, outgoing = _control_points(melody, positions, is_beat, direction, style, size)
     return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
 
 
@@ -115,9 +124,9 @@ def _heights(melody: Melody, segmentation: Segmentation, style: Style) -> tuple[
 
 
 def _control_points(
-    melody: Melody, keys: np.ndarray, is_beat: np.ndarray, direction: np.ndarray, style: Style
+    melody: Melody, keys: np.ndarray, is_beat: np.ndarray, direction: np.ndarray, style: Style, size: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(incoming P2, outgoing P1) of every key."""
+    """(incoming P2, outgoing P1) of every key (the accent handles scaled by each key's `size`)."""
     n = len(keys)
     prev_key = np.vstack([keys[:1], keys[:-1]])
     next_key = np.vstack([keys[1:], keys[-1:]])
@@ -136,12 +145,12 @@ def _control_points(
 
     # Beat keys: G1 above (L1 · beats of the incoming curve), G2 toward the previous key (L2).
     beats_in = np.concatenate([[melody.rhythm_beats[0]], melody.rhythm_beats[:-1]])
-    l1 = style.l1 * np.minimum(beats_in, style.l1_max_beats)
+    l1 = style.l1 * np.minimum(beats_in, style.l1_max_beats) * size
     toward_prev = np.sign(prev_key[:, 0] - keys[:, 0])
     toward_prev = np.where(toward_prev == 0, -direction, toward_prev)
     weight = np.clip(melody.intensity / INTENSITY_MAX, 0.0, 1.0)
     beat_in = keys.copy()
-    beat_in[:, 0] += (1.0 - weight) * toward_prev * style.l2  # G2 + w · (G1 − G2)
+    beat_in[:, 0] += (1.0 - weight) * toward_prev * style.l2 * size  # G2 + w · (G1 − G2)
     beat_in[:, 1] += weight * l1
     reflex = beat_in.copy()
     reflex[:, 0] = 2 * keys[:, 0] - beat_in[:, 0]  # mirror about the vertical line through the key

@@ -9,12 +9,18 @@ Typical use::
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
+
 from ..errors import SongError
+from .lead import SWITCH_BARS, LeadSpan, lead_line, lead_notes
 from .melody import (
     Melody,
     MelodyOptions,
     RhythmSource,
     extract_melody,
+    melody_from_notes,
     rhythm_from_grid,
     rhythm_from_track,
 )
@@ -24,8 +30,9 @@ from .song import NoteArray, Song, Track, load_song, song_from_midi
 GRID = "grid"  # rhythm choice meaning "take the beats from the beat grid"
 
 __all__ = [
-    "GRID", "Melody", "MelodyOptions", "NoteArray", "RhythmSource", "Song", "SongError", "Track", "TrackRoles",
-    "extract_melody", "gm_family", "load_song", "melody_of", "pick_tracks", "score_tracks", "song_from_midi",
+    "GRID", "LeadSpan", "Melody", "MelodyOptions", "NoteArray", "RhythmSource", "Song", "SongError", "Track",
+    "TrackRoles", "extract_melody", "gm_family", "lead_melody", "load_song", "melody_of", "pick_tracks",
+    "score_tracks", "song_from_midi",
 ]
 
 
@@ -58,7 +65,33 @@ def melody_of(
     melody: int | str | None = None,
     rhythm: int | str | None = None,
     options: MelodyOptions | None = None,
+    switch_bars: int = SWITCH_BARS,
 ) -> Melody:
-    """The melody configuration of a song, with tracks as named or chosen automatically."""
-    track, source, _ = pick_tracks(song, melody, rhythm)
-    return extract_melody(song, track, source, options)
+    """The melody configuration of a song: the lead line (`music.lead`: the tune passes between the
+    candidate tracks bar by bar, each new lead playing at least `switch_bars` bars in a row), or the one
+    track named; with `switch_bars` 0, one track throughout (the paper: the automatic choice, or as named)."""
+    track, source, roles = pick_tracks(song, melody, rhythm)
+    if switch_bars <= 0:
+        return extract_melody(song, track, source, options)
+    spans = lead_line(song, roles, track if melody is not None else None, switch_bars)
+    return lead_melody(song, spans, source, options) if any(s.track for s in spans) else extract_melody(
+        song, track, source, options)
+
+
+def lead_melody(song: Song, spans: tuple[LeadSpan, ...], rhythm: RhythmSource,
+                options: MelodyOptions | None = None) -> Melody:
+    """The melody configuration of a lead line (at least one span with a track); `Melody.track` is the
+    track that leads the most bars."""
+    notes = lead_notes(spans)
+    bars: dict[int, int] = {}
+    for span in spans:
+        if span.track is not None:
+            bars[span.track.index] = bars.get(span.track.index, 0) + span.stop_bar - span.start_bar
+    main = song.tracks[max(bars, key=bars.__getitem__)]
+
+    def seconds_at(beats: np.ndarray) -> np.ndarray:
+        return song.tempo.seconds(song.meter.ticks(beats))
+
+    found = melody_from_notes(notes["pitch"], notes["velocity"], notes["start_beat"], notes["end_beat"],
+                              seconds_at, rhythm, options, main, notes["track"])
+    return dataclasses.replace(found, lead=spans)

@@ -25,6 +25,7 @@ from .song import BEAT_CARRYING_DRUMS, Song, Track
 
 INTENSITY_MAX = 120.0  # the paper's intensity range is 0–120
 REST_PITCH = -1
+NO_VOICE = -1  # `Melody.voice` of a rest
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,8 @@ class Melody:
     track: Track | None  # None for a live melody
     rhythm: RhythmSource
     options: MelodyOptions = field(default_factory=MelodyOptions)
+    voice: np.ndarray | None = None
+    lead: tuple = ()
 
     def __len__(self) -> int:
         return len(self.pitch)
@@ -119,6 +122,7 @@ class Melody:
                     "onset_s": round(float(self.onset_s[i]), 6),
                     "onset_beat": round(float(self.onset_beat[i]), 6),
                     "sound_beats": round(float(self.sound_beats[i]), 6),
+                    **({} if self.voice is None or rest else {"track": int(self.voice[i])}),
                 }
             )
         return out
@@ -163,9 +167,11 @@ def melody_from_notes(
     rhythm: RhythmSource,
     options: MelodyOptions | None = None,
     track: Track | None = None,
+    voice: np.ndarray | None = None,
 ) -> Melody:
     """The melody configuration of notes given in beats (sorted by onset, then pitch highest first, at least
-    one); `seconds_at` maps beats to seconds (a song's tempo map, or a live beat clock)."""
+    one); `seconds_at` maps beats to seconds (a song's tempo map, or a live beat clock); `voice`, when
+    given, is each note's track index (kept for the notes the skyline keeps)."""
     opt = options or MelodyOptions()
     # Skyline: group onsets within chord_beats of each other, keep the highest pitch of each group.
     group = np.concatenate([[0], np.cumsum(np.diff(start_beat) > opt.chord_beats)])
@@ -173,6 +179,7 @@ def melody_from_notes(
     group_end = np.append(first[1:], len(group))
     top = np.array([s + int(np.argmax(pitch[s:e])) for s, e in zip(first, group_end, strict=True)])
     pitch, velocity = np.asarray(pitch)[top], np.asarray(velocity)[top]
+    voices = None if voice is None else np.asarray(voice, dtype=np.int64)[top]
 
     onset_b = np.asarray(start_beat, dtype=np.float64)[first]
     end_b = np.asarray(end_beat, dtype=np.float64)[top]
@@ -225,6 +232,7 @@ def melody_from_notes(
         track=track,
         rhythm=rhythm,
         options=opt,
+        voice=None if voices is None else interleave(voices, np.full(n, NO_VOICE)),
     )
 
 

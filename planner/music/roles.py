@@ -61,11 +61,14 @@ class TrackRoles:
 
 
 def _rank(values: np.ndarray) -> np.ndarray:
-    """Rank of each value scaled to [0, 1] (0 = lowest); 0.5 for a single value."""
+    """Rank of each value scaled to [0, 1] (0 = lowest; equal values share their mean rank); 0.5 for a
+    single value."""
     if len(values) == 1:
         return np.array([0.5])
-    order = np.argsort(np.argsort(values, kind="stable"), kind="stable")
-    return order / (len(values) - 1)
+    ordered = np.sort(values)
+    low = np.searchsorted(ordered, values, side="left")
+    high = np.searchsorted(ordered, values, side="right") - 1
+    return (low + high) / 2 / (len(values) - 1)
 
 
 def _stepwise(track: Track) -> float:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .melody import INTENSITY_MAX, Melody
 from .song import Song
 
 MIN_SOUND_S = 0.1  # a drum hit (often one tick long) sounds at least this long
@@ -26,14 +27,17 @@ LOUD_PERCENTILE = 90  # the song's "loud" level: energy 1 at or above this perce
 class Texture:
     """Per metrical beat i (from `start_s[i]` to `start_s[i + 1]`, the last to the song's end).
 
-    start_s: beat times (s); period_s: beat lengths (s); bar: bar number of each beat (0 = first bar);
-    in_bar: beat number within its bar (0 = downbeat); bar_beats: beats in that bar; sounding: anything
-    sounds during the beat; loudness: RMS note loudness in [0, 1] (0 when silent); onsets: note onsets in
-    the beat (all tracks); energy: loudness smoothed over about a bar, relative to the song's loud level,
-    in [0, 1]; duration_s: the song's length.
+    start_s: beat times (s); start_beat: the same in beats; period_s: beat lengths (s); bar: bar
+    number of each beat (0 = first bar); in_bar: beat number within its bar (0 = downbeat); bar_beats:
+    beats in that bar; sounding: anything sounds during the beat; loudness: RMS note loudness in [0, 1]
+    (0 when silent); onsets: note onsets in the beat (all tracks); energy: loudness smoothed over about
+    a bar, relative to the song's loud level, in [0, 1]; low_pitch: the lowest pitch sounding in the
+    beat (drums aside; -1 when none: the bass);
+    duration_s: the song's length.
     """
 
     start_s: np.ndarray
+    start_beat: np.ndarray
     period_s: np.ndarray
     bar: np.ndarray
     in_bar: np.ndarray
@@ -42,6 +46,7 @@ class Texture:
     loudness: np.ndarray
     onsets: np.ndarray
     energy: np.ndarray
+    low_pitch: np.ndarray
     duration_s: float
 
     def __len__(self) -> int:
@@ -72,8 +77,10 @@ def song_texture(song: Song) -> Texture:
     """The texture of every track of a song on its beat grid."""
     grid = song.grid
     start, bar_start = grid.seconds.astype(np.float64), grid.bar_start.astype(bool)
+    start_beat = grid.beats.astype(np.float64)
     if start[0] > 0:  # (the grid starts at tick 0; kept safe for grids that do not)
         start, bar_start = np.concatenate([[0.0], start]), np.concatenate([[True], bar_start])
+        start_beat = np.concatenate([[0.0], start_beat])
     bar_start[0] = True
     end = np.append(start[1:], max(song.duration_s, start[-1] + 1e-3))
     bar = np.cumsum(bar_start) - 1
@@ -85,15 +92,20 @@ def song_texture(song: Song) -> Texture:
     n_end = np.maximum(np.concatenate([n.end_s for n in notes]), n_start + MIN_SOUND_S)
     amplitude = np.concatenate([n.velocity / 127.0 * n.level for n in notes])
     sounding, loudness = _sound_per_beat(start, end, n_start, n_end, amplitude)
+    pitched = [t.notes for t in song.note_tracks if not t.is_drum]
+    low_pitch = _lowest_per_beat(start, np.concatenate([n.start_s for n in pitched] or [np.zeros(0)]),
+                                 np.concatenate([n.end_s for n in pitched] or [np.zeros(0)]),
+                                 np.concatenate([n.pitch for n in pitched] or [np.zeros(0, np.int64)]))
     onsets = np.bincount(np.clip(np.searchsorted(start, np.unique(n_start), side="right") - 1, 0, len(start) - 1),
                          minlength=len(start))
-    return Texture(start, end - start, bar, in_bar, bar_beats, sounding, loudness, onsets,
-                   relative_energy(loudness, sounding), float(song.duration_s))
+    return Texture(start, start_beat, end - start, bar, in_bar, bar_beats, sounding, loudness, onsets,
+                   relative_energy(loudness, sounding), low_pitch, float(song.duration_s))
 
 
-def _sound_per_beat(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_end: np.ndarray,
-                    amplitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(anything sounds, RMS amplitude weighted by overlap) for each beat span [start, end)."""
+def _overlaps(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_end: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (note, beat) pair that overlap, as (note index, beat index, overlap s) arrays, for beat spans
+    [start, end) and notes [n_start, n_end)."""
     first = np.clip(np.searchsorted(start, n_start, side="right") - 1, 0, len(start) - 1)
     last = np.clip(np.searchsorted(start, n_end, side="left") - 1, 0, len(start) - 1)
     spans = np.maximum(last - first + 1, 1)
@@ -101,7 +113,22 @@ def _sound_per_beat(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_e
     beat = np.repeat(first, spans) + (np.arange(len(index)) - np.repeat(np.cumsum(spans) - spans, spans))
     overlap = np.minimum(n_end[index], end[beat]) - np.maximum(n_start[index], start[beat])
     keep = overlap > 0
-    index, beat, overlap = index[keep], beat[keep], overlap[keep]
+    return index[keep], beat[keep], overlap[keep]
+
+
+def _lowest_per_beat(start: np.ndarray, n_start: np.ndarray, n_end: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """The lowest pitch sounding in each beat (-1 where none)."""
+    end = np.append(start[1:], np.inf)
+    index, beat, _ = _overlaps(start, end, n_start, np.maximum(n_end, n_start + MIN_SOUND_S))
+    low = np.full(len(start), 1 << 30)
+    np.minimum.at(low, beat, pitch[index])
+    return np.where(low == 1 << 30, -1, low)
+
+
+def _sound_per_beat(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_end: np.ndarray,
+                    amplitude: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(anything sounds, RMS amplitude weighted by overlap) for each beat span [start, end)."""
+    index, beat, overlap = _overlaps(start, end, n_start, n_end)
     time = np.bincount(beat, overlap, minlength=len(start))
     power = np.bincount(beat, overlap * amplitude[index] ** 2, minlength=len(start))
     sounding = time > 0
@@ -114,8 +141,55 @@ def relative_energy(loudness: np.ndarray, sounding: np.ndarray) -> np.ndarray:
     if not sounding.any():
         return np.zeros(len(loudness))
     kernel = np.hanning(SMOOTH_BEATS + 2)[1:-1]
-    weight = np.convolve(sounding.astype(float), kernel, mode="same")
-    smooth = np.divide(np.convolve(loudness * sounding, kernel, mode="same"), weight,
-                       out=np.zeros(len(loudness)), where=weight > 0)
+    offset = (len(kernel) - 1) // 2
+
+    def centred(x: np.ndarray) -> np.ndarray:  # np.convolve's "same", for signals shorter than the kernel too
+        return np.convolve(x, kernel, mode="full")[offset : offset + len(x)]
+
+    weight = centred(sounding.astype(float))
+    smooth = np.divide(centred(loudness * sounding), weight, out=np.zeros(len(loudness)), where=weight > 0)
     loud = float(np.percentile(smooth[sounding], LOUD_PERCENTILE))
     return np.where(sounding, np.clip(smooth / max(loud, 1e-9), 0.0, 1.0), 0.0)
+
+
+def melody_texture(melody: Melody, beats_per_bar: int = 4, duration_s: float | None = None) -> Texture:
+    """A texture from a melody alone (no song: a live window, a melody built in code): whole beats from
+    beat 0 on, `beats_per_bar` to the bar, sounding where the melody's notes sound, loudness from their
+    intensity; seconds from the melody's own onsets (the last tempo continues)."""
+    notes = ~melody.is_rest
+    end_beat = float(np.max(melody.onset_beat + melody.sound_beats))
+    beats = np.arange(0.0, max(np.ceil(end_beat - 1e-9), 1.0) + 1.0)
+    start = beats_to_seconds(beats, np.concatenate([melody.onset_beat, melody.onset_beat + melody.sound_beats]),
+                             np.concatenate([melody.onset_s, melody.onset_s + melody.sound_s]))
+    duration = float(max(duration_s or 0.0, melody.onset_s[-1] + melody.sound_s[-1], start[-1]))
+    index = np.arange(len(beats))
+    bar, in_bar = index // beats_per_bar, index % beats_per_bar
+    bar_beats = np.bincount(bar)[bar]
+    end = np.append(start[1:], max(duration, start[-1] + 1e-3))
+    n_start = melody.onset_s[notes]
+    n_end = n_start + np.maximum(melody.sound_s[notes], MIN_SOUND_S)
+    sounding, loudness = _sound_per_beat(start, end, n_start, n_end, melody.intensity[notes] / INTENSITY_MAX)
+    low = _lowest_per_beat(start, n_start, n_end, melody.pitch[notes])
+    onsets = np.bincount(np.clip(np.searchsorted(start, np.unique(n_start), side="right") - 1, 0, len(start) - 1),
+                         minlength=len(start))
+    return Texture(start, beats, end - start, bar, in_bar, bar_beats, sounding, loudness, onsets,
+                   relative_energy(loudness, sounding), low, duration)
+
+
+def beats_to_seconds(beats: np.ndarray, known_beats: np.ndarray, known_s: np.ndarray) -> np.ndarray:
+    """Seconds at `beats` by linear interpolation through known (beat, second) pairs, extended at both
+    ends with the nearest known tempo (one beat a second with a single pair)."""
+    order = np.argsort(known_beats, kind="stable")
+    kb, ks = np.asarray(known_beats)[order], np.asarray(known_s)[order]
+    keep = np.concatenate([[True], np.diff(kb) > 1e-9])
+    kb, ks = kb[keep], ks[keep]
+    if len(kb) == 1:
+        return ks[0] + (beats - kb[0])
+    # The tempo at each end: over at least a beat (two pairs a hair apart would give any slope).
+    a = min(int(np.searchsorted(kb, kb[0] + 1.0)), len(kb) - 1)
+    b = max(int(np.searchsorted(kb, kb[-1] - 1.0, side="right")) - 1, 0)
+    first = (ks[a] - ks[0]) / (kb[a] - kb[0])
+    last = (ks[-1] - ks[b]) / (kb[-1] - kb[b])
+    out = np.interp(beats, kb, ks)
+    out = np.where(beats < kb[0], ks[0] + (beats - kb[0]) * first, out)
+    return np.where(beats > kb[-1], ks[-1] + (beats - kb[-1]) * last, out)

@@ -22,7 +22,7 @@ MIN_DIRECTION_TICKS = 20  # the "a little in the positive direction" move must b
 
 POSITIVE = {"shoulder_pitch": "raise the arm forward", "shoulder_roll": "lift the arm out to its side",
             "elbow": "bend the elbow", "waist_yaw": "turn the torso to the robot's left",
-            "head_pitch": "nod the head down"}
+            "waist_roll": "lean the torso to the robot's right", "head_pitch": "nod the head down"}
 
 
 @dataclass(frozen=True)

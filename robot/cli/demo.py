@@ -10,8 +10,8 @@ import argparse
 from pathlib import Path
 
 from midi_dancer.planner.errors import MidiDancerError
-from midi_dancer.planner.motion import plan_motion, segment_with_style
-from midi_dancer.planner.music import extract_melody, pick_tracks, song_from_midi
+from midi_dancer.planner.motion import plan_song
+from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi
 from midi_dancer.planner.music.demo import TITLE, demo_midi
 from midi_dancer.planner.style import Style
 
@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_demo(args: argparse.Namespace) -> int:
     song = song_from_midi(demo_midi(), DEMO_SOURCE)
     track, rhythm, roles = pick_tracks(song)
-    melody = extract_melody(song, track, rhythm)
+    melody = melody_of(song)
     print(f"== {TITLE}: {song.duration_s:.0f} s, {len(song.grid.bar_seconds)} bars ==")
     print()
     print("Tracks (automatic choice):")
@@ -45,11 +45,11 @@ def run_demo(args: argparse.Namespace) -> int:
     s = melody_summary(melody)
     print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat")
     print()
-    segmentation = segment_with_style(melody, Style())
+    plan = plan_song(song, Style())
+    segmentation = plan.segmentation
     print(f"Segments (one sweep of the hand each; exact optimum, mean score {segmentation.mean_score:.4f}):")
-    print(format_segment_table(segmentation_rows(melody, segmentation)))
+    print(format_segment_table(segmentation_rows(plan.melody, segmentation)))
     print()
-    plan = plan_motion(melody, Style(), segmentation)
     print("Motion plan (style default):")
     for key, value in plan_summary(plan).items():
         print(f"  {key:20s} {value}")

@@ -6,9 +6,9 @@ import argparse
 from typing import Any
 
 import numpy as np
-from midi_dancer.planner.motion import MotionPlan, plan_motion
+from midi_dancer.planner.motion import MotionPlan, plan_song
 
-from .common import add_song_command, melody_from_args, number, style_from_args
+from .common import add_song_command, number, song_from_args, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
@@ -27,8 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:
-    song, melody = melody_from_args(args)
-    return song.source, plan_motion(melody, style_from_args(args))
+    song = song_from_args(args)
+    return song.source, plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
 
 
 def plan_summary(plan: MotionPlan) -> dict[str, Any]:
@@ -46,6 +46,7 @@ def plan_summary(plan: MotionPlan) -> dict[str, Any]:
         "right_speed_mm_s": {"median": round(float(np.median(speed)), 1) if len(speed) else 0.0,
                              "max": round(float(speed.max()), 1) if len(speed) else 0.0},
         "y_scaled_segments": int(np.sum(plan.keys.y_factor < 1)),
+        "waist_lean_deg": [round(float(frames.waist_lean.min()), 2), round(float(frames.waist_lean.max()), 2)],
         "waist_yaw_deg": [round(float(frames.waist_yaw.min()), 2), round(float(frames.waist_yaw.max()), 2)],
         "head_pitch_deg": [round(float(frames.head_pitch.min()), 2), round(float(frames.head_pitch.max()), 2)],
         "left_path_mm": round(float(plan.left.lengths.sum()), 1),

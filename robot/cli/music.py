@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from midi_dancer.planner.music import Melody, Song, TrackRoles, gm_family, pick_tracks
+from midi_dancer.planner.music import LeadSpan, Melody, Song, TrackRoles, gm_family, pick_tracks
+from midi_dancer.planner.music.lead import lead_line
 from midi_dancer.planner.music.pitch import note_name
 
 from ..output_file import replacing
@@ -39,7 +40,8 @@ def song_summary(song: Song) -> dict[str, Any]:
     }
 
 
-def track_rows(roles: list[TrackRoles], melody_index: int, rhythm_index: int | None) -> list[dict[str, Any]]:
+def track_rows(roles: list[TrackRoles], melody_index: int, rhythm_index: int | None,
+               lead: tuple[LeadSpan, ...] = ()) -> list[dict[str, Any]]:
     rows = []
     for r in roles:
         t = r.track
@@ -48,6 +50,7 @@ def track_rows(roles: list[TrackRoles], melody_index: int, rhythm_index: int | N
                 "index": t.index,
                 "name": t.name,
                 "chosen": "melody" if t.index == melody_index else "rhythm" if t.index == rhythm_index else "",
+                "lead_bars": sum(s.stop_bar - s.start_bar for s in lead if s.track is t),
                 "role": r.guess,
                 "scores": r.scores,
                 "notes": t.note_count,
@@ -65,7 +68,7 @@ def track_rows(roles: list[TrackRoles], melody_index: int, rhythm_index: int | N
 
 
 def format_track_table(rows: list[dict[str, Any]]) -> str:
-    headers = ("#", "name", "chosen", "role", "score", "melody", "notes", "range", "ch", "family", "poly")
+    headers = ("#", "name", "chosen", "role", "score", "melody", "leads", "notes", "range", "ch", "family", "poly")
     table = [
         (
             r["index"],
@@ -74,6 +77,7 @@ def format_track_table(rows: list[dict[str, Any]]) -> str:
             r["role"],
             f"{r['scores'][r['role']]:.2f}",
             f"{r['scores']['melody']:.2f}",
+            f"{r['lead_bars']} bars" if r["lead_bars"] else "",
             r["notes"],
             "" if r["is_drum"] else f"{note_name(r['pitch_min'])}–{note_name(r['pitch_max'])}",
             ",".join(str(c) for c in r["channels"]),
@@ -85,15 +89,23 @@ def format_track_table(rows: list[dict[str, Any]]) -> str:
     return format_table(headers, table)
 
 
+def format_lead_line(spans: tuple[LeadSpan, ...]) -> str:
+    """The lead line in one line: which track leads which bars (counted from 1, as musicians do)."""
+    parts = [f"bars {s.start_bar + 1}–{s.stop_bar}: {s.track.label() if s.track else 'no lead'}"
+             for s in spans if s.stop_bar > s.start_bar]
+    return "; ".join(parts)
+
+
 def run_tracks(args: argparse.Namespace) -> int:
     song = song_from_args(args)
     melody_track, rhythm, roles = pick_tracks(song, args.melody_track, args.rhythm_track)
+    lead = lead_line(song, roles, melody_track if args.melody_track is not None else None)
     rhythm_index = rhythm.track.index if rhythm.track is not None else None
-    rows = track_rows(roles, melody_track.index, rhythm_index)
+    rows = track_rows(roles, melody_track.index, rhythm_index, lead)
     if args.json:
         print_json({"song": song_summary(song), "melody_track": melody_track.index,
                     "rhythm": {"kind": rhythm.kind, "track": rhythm_index, "detail": rhythm.detail},
-                    "tracks": rows})
+                    "lead": [s.record() for s in lead], "tracks": rows})
         return 0
     s = song_summary(song)
     print(f"{song.source}: type {s['midi_type']}, {s['duration_s']:.1f} s, {s['bars']} bars, "
@@ -101,6 +113,7 @@ def run_tracks(args: argparse.Namespace) -> int:
           f"meter {', '.join(s['time_signatures']) or '4/4 (default)'}")
     print(format_track_table(rows))
     print(f"melody: {melody_track.label()}; beats from: {rhythm.describe()}")
+    print(f"lead line: {format_lead_line(lead)}")
     return 0
 
 
@@ -116,6 +129,7 @@ def melody_summary(melody: Melody) -> dict[str, Any]:
         "staccato": int(melody.staccato.sum()),
         "pitch_min": int(melody.pitch[notes].min()),
         "pitch_max": int(melody.pitch[notes].max()),
+        "lead": [s.record() for s in melody.lead],
     }
 
 
@@ -132,9 +146,10 @@ def format_melody_table(melody: Melody) -> str:
                 f"{rec['intensity']:.0f}",
                 "beat" if rec["is_beat"] else "",
                 "stacc." if rec["staccato"] else "",
+                rec.get("track", ""),
             )
         )
-    return format_table(("#", "pitch", "onset s", "onset beat", "rhythm", "intens.", "isBeat", ""), rows)
+    return format_table(("#", "pitch", "onset s", "onset beat", "rhythm", "intens.", "isBeat", "", "track"), rows)
 
 
 def run_melody(args: argparse.Namespace) -> int:
@@ -147,6 +162,8 @@ def run_melody(args: argparse.Namespace) -> int:
     print(format_melody_table(melody))
     print(f"{s['notes']} notes, {s['rests']} rests, {s['beats']} on a beat, {s['staccato']} staccato, "
           f"range {note_name(s['pitch_min'])}–{note_name(s['pitch_max'])}")
+    if melody.lead:
+        print(f"lead line: {format_lead_line(melody.lead)}")
     return 0
 
 

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
-from midi_dancer.planner.motion import plan_motion
+from midi_dancer.planner.motion import plan_song
 
 from ..deadlines import DeadlineClock
 from ..midi.player import MidiPlayer
@@ -18,7 +18,7 @@ from ..perform.analysis import analyse_recording
 from ..retarget import retarget
 from ..rig import load_rig
 from ..safety import SafetyOptions
-from .common import add_song_command, melody_from_args, midi_from_args, number, style_from_args
+from .common import add_song_command, midi_from_args, number, style_from_args
 from .progress import ProgressLine
 from .session import (
     add_bus_options,
@@ -65,8 +65,7 @@ def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
     rig = load_rig(args.rig)
     midi, song = midi_from_args(args)
-    _, melody = melody_from_args(args, song)
-    plan = plan_motion(melody, style_from_args(args))
+    plan = plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
     with ProgressLine("retargeting") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
     key_times = plan.key_times_s

@@ -170,7 +170,7 @@ class LiveEngine:
         if self._idle:
             count, blend = int(round(REST_BLEND_S / dt)) + 2, REST_BLEND_S
         else:
-            end = max(plan.duration_s, float(plan.sway.t1[-1]), float(plan.left.t1[-1])) + lag + 0.5
+            end = max(plan.duration_s, plan.last_key_s) + lag + 0.5
             count = int(np.clip(np.ceil((end - t_s) / dt), 2, self.options.horizon_s / dt)) + 1
             blend = self.options.blend_s
         times = t_s - dt + dt * np.arange(count)

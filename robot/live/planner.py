@@ -9,9 +9,13 @@ note. The offline pieces do the work, with live state carried between windows:
 - keys already drawn (up to the current plan time plus `FREEZE_S`) keep their positions;
 - beats: the melody's beats come from the live `BeatMap`; isBeat from the rhythm notes when any arrived
   (drums, the bass side of a split), else from the predicted beat grid;
-- waist sway and head nod: keys on the *predicted* beats, each beat an extreme on alternating sides
-  (by beat number, so every window agrees), back to rest when the melody has been silent for two beats.
-  `body_shift_s` moves them so they land on the beat as the audience hears it.
+- the choreography of a song file on a texture of the *predicted* beats (`_texture`: 4/4 from beat 0
+  — the clock's start, or the first note —, sounding while the melody plays and for two beats after it,
+  loudness from the last notes' intensity against the loudest heard so far): the body on the meter (or
+  the paper's sway on alternating beats), the accents' metrical level, dynamics and the left hand's
+  pulse; bar numbers are absolute, so every window agrees on the sides. `body_shift_s` moves the body
+  so it lands on the beat as the audience hears it. (No groove: live mode hears the melody and the
+  rhythm, not an accompaniment to dance to.)
 """
 
 from __future__ import annotations
@@ -20,10 +24,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from midi_dancer.planner.motion import MotionPlan
-from midi_dancer.planner.motion.body import RETURN, SWING
-from midi_dancer.planner.motion.plan import left_hand_curves, right_hand_curves, sway_curves
+from midi_dancer.planner.motion.body import RETURN, SWING, body_from_unit, meter_body_keys
+from midi_dancer.planner.motion.dynamics import motion_size, size_at
+from midi_dancer.planner.motion.left_hand import left_hand_keys, with_pulse
+from midi_dancer.planner.motion.meter import accented_beats, thin_accents
+from midi_dancer.planner.motion.plan import body_curves, left_hand_curves, right_hand_curves, still_curve
 from midi_dancer.planner.motion.right_hand import plan_right_hand
 from midi_dancer.planner.music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
+from midi_dancer.planner.music.texture import Texture
 from midi_dancer.planner.segment import Objective, SegmentLimits, segmentation_from_bounds
 from midi_dancer.planner.segment.online import OnlineSegmenter
 from midi_dancer.planner.style import Style
@@ -36,6 +44,7 @@ MAX_WINDOW_NOTES = 256  # a flood of notes never makes a window (and a replan) l
 SILENT_BEATS = 2.0  # no melody onset for this long: the body returns to rest
 BODY_AHEAD_BEATS = 2.0  # sway keys are planned this far ahead of now
 RECENT_NOTES = 4  # the sway's amplitude: the mean intensity of the last notes
+BEATS_PER_BAR = 4  # live mode does not know the meter: 4/4 from beat 0
 
 
 @dataclass
@@ -54,6 +63,7 @@ class LivePlanner:
         self._fixed: dict[int, np.ndarray] = {}  # onset (µs) → key position of keys already drawn
         self._segment_beats: list[float] = []  # lengths of committed segments (beats)
         self._counted = 0  # committed segments whose length is in _segment_beats
+        self._loudest = 0.0  # the loudest level heard so far (0–1): dynamics are relative to it
 
     def window_notes(self) -> list[LiveNote]:
         """The melody notes from the window's first on (a window, not the whole show: replans stay cheap)."""
@@ -76,6 +86,9 @@ class LivePlanner:
             self.segmenter.committed, self.segmenter.pending, self._counted = [], [], 0
             notes = notes[-MAX_WINDOW_NOTES:]
         melody = self._melody(notes, now_s, beat_map)
+        sounding = any(n.end_s is None for n in notes)
+        texture = self._texture(melody, now_s, beat_map, sounding)
+        melody = thin_accents(melody, texture, self.style.min_accent_s)
         final = _final_entries(melody, notes)
         self.segmenter.update(melody.entries(0, final))
         pending = list(self.segmenter.pending)
@@ -88,16 +101,25 @@ class LivePlanner:
         open_beats = float(np.mean(self._segment_beats[-8:])) if self._segment_beats else 2.0 * self.style.v
         onset_keys = _onset_keys(melody)
         fixed_index = {i: self._fixed[k] for i, k in enumerate(onset_keys) if k in self._fixed}
-        keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index)
+        keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index,
+                               motion_size(melody, texture, self.style))
         for i, key in enumerate(onset_keys):
             if melody.onset_s[i] <= drawn_s + FREEZE_S:
                 self._fixed.setdefault(key, keys.positions[i].copy())
         duration = float(melody.onset_s[-1] + melody.sound_s[-1])
         right = right_hand_curves(keys, self.style, duration)
-        left = left_hand_curves(melody, self.style)
-        sounding = any(n.end_s is None for n in notes)
-        sway = sway_curves(*self._sway_keys(melody, now_s, beat_map, sounding))
-        plan = MotionPlan(right, left, sway, keys, segmentation, self.style, duration)
+        accented = accented_beats(texture, self.style.min_accent_s)
+        beat_size = size_at(texture, texture.start_s, self.style)
+        left = with_pulse(left_hand_keys(melody, self.style, motion_size(melody, texture, self.style)), texture,
+                          accented, beat_size, self.style)
+        left = left_hand_curves(*left, self.style)
+        if self.style.body_rhythm == "meter":
+            waist, head = meter_body_keys(texture, accented, beat_size, self.style)
+            waist, head = [(t + self.body_shift_s, v, k) for t, v, k in (waist, head)]
+        else:
+            waist, head = body_from_unit(*self._sway_keys(melody, now_s, beat_map, sounding), self.style)
+        plan = MotionPlan(right, left, body_curves(*waist, self.style), body_curves(*head, self.style),
+                          still_curve(float(melody.onset_s[0])), keys, segmentation, self.style, duration, melody)
         self._move_window(melody, drawn_s)
         return plan
 
@@ -150,6 +172,29 @@ class LivePlanner:
         self._counted = max(0, self._counted - drop)
         cutoff = _onset_key(drawn_s - 2.0)
         self._fixed = {k: v for k, v in self._fixed.items() if k >= cutoff}
+
+    def _texture(self, melody: Melody, now_s: float, beat_map: BeatMap, sounding: bool) -> Texture:
+        """The predicted beats from a beat before the window to BODY_AHEAD_BEATS after now, as a texture
+        (see the module docstring)."""
+        period = beat_map.period_s
+        start = float(melody.onset_s[0])
+        numbers, times = beat_map.beats_between(start - period, now_s + BODY_AHEAD_BEATS * period)
+        if len(numbers) == 0:
+            numbers = np.array([int(np.floor(beat_map.beat_at(start)))])
+            times = beat_map.seconds_at(numbers)
+        notes = ~melody.is_rest
+        onsets = melody.onset_s[notes]
+        level = float(np.clip(np.mean(melody.intensity[notes][-RECENT_NOTES:]) / INTENSITY_MAX, 0.0, 1.0))
+        self._loudest = max(self._loudest, level)
+        silent_after = max(float(onsets[-1]), now_s if sounding else -np.inf) + SILENT_BEATS * period
+        playing = (times >= float(onsets[0]) - period) & (times <= silent_after)
+        energy = np.where(playing, level / max(self._loudest, 1e-9), 0.0)
+        count = len(numbers)
+        return Texture(start_s=times, start_beat=numbers.astype(np.float64), period_s=np.full(count, period),
+                       bar=numbers // BEATS_PER_BAR, in_bar=numbers % BEATS_PER_BAR,
+                       bar_beats=np.full(count, BEATS_PER_BAR), sounding=playing,
+                       loudness=np.where(playing, level, 0.0), onsets=np.zeros(count, dtype=np.int64),
+                       energy=energy, low_pitch=np.full(count, -1), duration_s=float(times[-1] + period))
 
     def _sway_keys(self, melody: Melody, now_s: float, beat_map: BeatMap,
                    sounding: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
