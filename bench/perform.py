@@ -24,8 +24,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from midi_dancer.planner.motion import plan_motion  # noqa: E402
-from midi_dancer.planner.music import load_song, melody_of, song_from_midi  # noqa: E402
+from midi_dancer.planner.motion import plan_song  # noqa: E402
+from midi_dancer.planner.music import load_song, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
@@ -46,7 +46,7 @@ def songs(count: int) -> list[tuple[str, object]]:
 
 
 def run(song, rig, options: PerformOptions) -> dict:
-    plan = plan_motion(melody_of(song))
+    plan = plan_song(song)
     trajectory, _ = retarget(plan, rig)
     keys = plan.key_times_s
     with SimProcess(rig, record=True) as server:  # as `perform --sim` runs it: a process of its own

@@ -25,6 +25,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from midi_dancer.planner.motion import plan_motion, segment_with_style  # noqa: E402
+from midi_dancer.planner.motion.plan import dance_melody  # noqa: E402
+from midi_dancer.planner.music.texture import melody_texture  # noqa: E402
 from midi_dancer.planner.style import Style  # noqa: E402
 from songs import available_songs, long_melody  # noqa: E402
 
@@ -41,9 +43,11 @@ def main() -> None:
     segment_s, plan_s, sample_s = [], [], []
     for _ in range(RUNS):
         start = time.perf_counter()
-        segmentation = segment_with_style(melody, style)
+        texture = melody_texture(melody)
+        danced = dance_melody(melody, texture, style)
+        segmentation = segment_with_style(danced, style)
         segmented = time.perf_counter()
-        plan = plan_motion(melody, style, segmentation)
+        plan = plan_motion(danced, style, segmentation, texture)
         planned = time.perf_counter()
         plan.sample(t)
         sampled = time.perf_counter()

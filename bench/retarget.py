@@ -16,8 +16,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-from midi_dancer.planner.motion import plan_motion  # noqa: E402
-from midi_dancer.planner.music import load_song, melody_of  # noqa: E402
+from midi_dancer.planner.motion import plan_song  # noqa: E402
+from midi_dancer.planner.music import load_song  # noqa: E402
 from midi_dancer.robot.retarget import accent_offsets, retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
 from songs import available_songs  # noqa: E402
@@ -28,7 +28,7 @@ RIGS = ("upper-body-8", "arm-torso-4")
 def main() -> None:
     rows = []
     for path in available_songs():
-        plan = plan_motion(melody_of(load_song(path)))
+        plan = plan_song(load_song(path))
         for name in RIGS:
             start = time.perf_counter()
             rig = load_rig(name)

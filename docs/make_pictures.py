@@ -28,10 +28,6 @@ def main() -> None:
     print(f"wrote pictures to {IMAGES}")
 
 
-if __name__ == "__main__":
-    main()
-
-
 def retarget_picture() -> None:
     from midi_dancer.robot.plots import plot_retarget
     from midi_dancer.robot.retarget import retarget
@@ -65,6 +61,96 @@ def character_picture() -> None:
         strip.save(IMAGES / "character.png")
 
 
+
+
+def whole_song_picture(path: Path | None = None) -> None:
+    """The paper's choreography against the default on a whole real song, in world space, as the audience
+    sees it (docs/images/whole-song.png): openttd-openmsx's flying_scotsman.mid when it is installed."""
+    import sys
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import load_song
+    from midi_dancer.planner.music.texture import song_texture
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from devtools.musicality import speeds, world_motion
+    from devtools.track_truth import OPENMSX
+
+    path = path or OPENMSX / "flying_scotsman.mid"
+    song = load_song(path)
+    texture = song_texture(song)
+    fig, axes = plt.subplots(4, 1, figsize=(12, 8.5), sharex=True)
+    for name, colour in (("paper-a", "0.55"), ("default", "crimson")):
+        plan = plan_song(song, preset(name))
+        motion = world_motion(plan, texture.duration_s)
+        s = speeds(motion)
+        frames = plan.sample(motion.t)
+        label = f"{name} ({'the paper' if name == 'paper-a' else 'this product'})"
+        axes[0].plot(motion.t, s["right"], color=colour, lw=0.6, label=label)
+        axes[1].plot(motion.t, motion.left[:, 1] - motion.left[0, 1], color=colour, lw=0.8, label=label)
+        axes[2].plot(motion.t, frames.waist_lean + frames.waist_yaw, color=colour, lw=0.8, label=label)
+        axes[3].plot(motion.t, frames.head_pitch, color=colour, lw=0.8, label=label)
+    loud = texture.loudness
+    for ax in axes:
+        ax.fill_between(texture.start_s, 0, 1, where=texture.sounding, step="post", color="tab:blue", alpha=0.06,
+                        transform=ax.get_xaxis_transform(), label="music sounds")
+    axes[0].plot(texture.start_s, loud * axes[0].get_ylim()[1], color="tab:blue", lw=0.7, ls=":",
+                 label="loudness (scaled)")
+    for ax, title in zip(axes, ("right wrist speed, world (mm/s)", "left wrist height, world (mm from start)",
+                                "waist lean / twist (°)", "head nod (°, + down)"), strict=True):
+        ax.set_ylabel(title, fontsize=8)
+    axes[0].legend(fontsize=7, loc="upper right", ncol=4)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(f"{path.name}: the whole song danced (world-space motion of the character)")
+    fig.tight_layout()
+    fig.savefig(IMAGES / "whole-song.png", dpi=110)
+    plt.close(fig)
+
+
+def meter_picture() -> None:
+    """Waist and head on the meter in 3/4 and 6/8 (docs/images/meter.png): downbeats strongest."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import mido
+    import numpy as np
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import song_from_midi
+
+    fig, axes = plt.subplots(2, 1, figsize=(11, 5), sharex=True)
+    for ax, (num, den) in zip(axes, ((3, 4), (6, 8)), strict=True):
+        tpq, quarter = 480, 1.5 if den == 8 else 1.0
+        per_bar = num // 3 if den == 8 else num
+        track = mido.MidiTrack([mido.MetaMessage("time_signature", numerator=num, denominator=den, time=0),
+                                mido.MetaMessage("set_tempo", tempo=mido.bpm2tempo(100), time=0)])
+        beats = 6 * per_bar
+        for b in range(beats):
+            track.append(mido.Message("note_on", note=60 + b % 5, velocity=90, time=0))
+            track.append(mido.Message("note_off", note=60 + b % 5, time=int(quarter * tpq)))
+        song = song_from_midi(mido.MidiFile(type=0, ticks_per_beat=tpq, tracks=[track]), f"{num}/{den}")
+        plan = plan_song(song, preset("default"))
+        t = np.linspace(0, song.duration_s, 2000)
+        frames = plan.sample(t)
+        ax.plot(t, frames.waist_lean, label="waist lean (°)")
+        ax.plot(t, frames.head_pitch, label="head nod (°, + down)")
+        for k, b in enumerate(song.grid.seconds[:beats]):
+            ax.axvline(b, color="crimson" if k % per_bar == 0 else "0.8", lw=1.2 if k % per_bar == 0 else 0.6)
+        ax.set_title(f"{num}/{den}: red lines downbeats, grey lines beats", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(IMAGES / "meter.png", dpi=110)
+    plt.close(fig)
+
+
 if __name__ == "__main__":
+    main()
     retarget_picture()
     character_picture()
+    whole_song_picture()
+    meter_picture()

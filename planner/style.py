@@ -85,7 +85,7 @@ class Style:
     lift_full_beats: float = _param(1.0, "beats", 0.05, 16, "staccato notes shorter than this lift less")
 
     # Body and head (§5.6.2)
-    swing: float = _param(7.0, "deg", 0, 45, "waist yaw amplitude (sway)")
+    swing: float = _param(7.0, "deg", 0, 45, "waist amplitude: the lean (or twist) of the sway")
     nod: float = _param(10.0, "deg", 0, 45, "head pitch amplitude (nod)")
     sway_min_beats: float = _param(1.0, "beats", 0, 16, "a beat note at least this long sways and nods")
     waist_motion: str = _choice("lean", ("lean", "twist"),

@@ -97,6 +97,30 @@ def workspace_scale(rig: Rig, arm: Arm, style: Style) -> float:
     return REACH_FRACTION * arm.reach_mm / farthest
 
 
+def accent_interval_s(rig: Rig, style: Style) -> float:
+    """The shortest time between accents the rig's arms can show (s): an accent arrives, stops dead and
+    leaves again, each a move of the accent's height (L1 for one beat, at the arm's workspace scale, as an
+    angle of its whole reach) from rest to rest under the arm joints' acceleration limit — two moves of
+    2·√(angle / acceleration) each. 0 for a rig without arms."""
+    times = [0.0]
+    for arm in rig.arms.values():
+        height = style.l1 * workspace_scale(rig, arm, style)  # mm on the rig
+        angle = height / max(arm.reach_mm, 1e-9)  # rad
+        joints = [rig.joint(f"{arm.side}_{part}") for part in ARM_ROLES]
+        acceleration = min(np.radians(j.max_acceleration_dps2) for j in joints if j is not None)
+        times.append(2 * 2 * float(np.sqrt(angle / acceleration)))
+    return max(times)
+
+
+def style_for_rig(style: Style, rig: Rig) -> Style:
+    """The style with its accents no closer than the rig can show them (`accent_interval_s`): on fast music
+    the metrical level moves to every second beat or every bar (planner.motion.meter) rather than asking
+    the servos for stops they cannot make."""
+    if style.min_accent_s <= 0:  # the paper presets accent every beat
+        return style
+    return style.replace(min_accent_s=max(style.min_accent_s, accent_interval_s(rig, style)))
+
+
 def character_shoulder(rig: Rig, side: str) -> np.ndarray:
     return np.array([rig.character_shoulder_mm * (1.0 if side == "left" else -1.0), 0.0, 0.0])
 

@@ -243,3 +243,20 @@ def test_real_songs_are_danced_from_start_to_end(path):
     assert plan.duration_s >= song.duration_s - 1e-9
     assert coverage(motion, texture) >= 0.95
     assert bar_figures(motion, texture)["body_bars"] >= 0.9
+
+
+def test_a_rig_with_slow_arms_gets_fewer_accents():
+    import dataclasses
+
+    from midi_dancer.robot.retarget import accent_interval_s, style_for_rig
+    from midi_dancer.robot.rig import load_rig
+
+    rig = load_rig("upper-body-8")
+    quick = accent_interval_s(rig, Style())
+    assert 0.05 < quick < Style().min_accent_s  # the default rig makes a stop at every 0.3-s beat
+    slow = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, max_acceleration_dps2=200.0)
+                                                 for j in rig.joints))
+    assert accent_interval_s(slow, Style()) == pytest.approx(quick * np.sqrt(2400 / 200))
+    assert style_for_rig(Style(), slow).min_accent_s == pytest.approx(accent_interval_s(slow, Style()))
+    assert style_for_rig(Style(), rig).min_accent_s == Style().min_accent_s
+    assert style_for_rig(preset("paper-a"), slow) == preset("paper-a")  # the paper accents every beat

@@ -79,3 +79,11 @@ def test_style_file_from_the_cli(tmp_path, capsys):
     assert main(["plan", "--style", str(bad)]) == 2
     assert capsys.readouterr().err.strip() == f"midi-dancer: error: {bad}: nod: 99 deg is outside 0…45 deg"
     assert main(["plan", "--style", "nope"]) == 2
+
+
+def test_docs_list_every_parameter_with_its_default():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "motion.md").read_text()
+    for p in describe_parameters():
+        assert f"| `{p['name']}` |" in text, f"docs/motion.md does not list {p['name']}"

@@ -17,6 +17,7 @@ from ..live.runner import LiveReport, run_live
 from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
 from ..midi.ports import MidiPortError, input_names, open_output
 from ..midi.schedule import schedule_with_clock
+from ..retarget import style_for_rig
 from ..rig import load_rig
 from ..safety import INPUT_GONE, SafetyOptions
 from .common import add_style_option, number, style_from_args, warn_skipped
@@ -107,7 +108,7 @@ def run_live_command(args: argparse.Namespace) -> int:
     check_sim_options(args)
     rig = load_rig(args.rig)
     options = _options(args)
-    engine = LiveEngine(rig, style_from_args(args), options, _split(args))
+    engine = LiveEngine(rig, style_for_rig(style_from_args(args), rig), options, _split(args))
     inbox = _inbox(args)  # the input first: without it there is no show
     if args.midi_thru:
         port = open_output(args.midi_thru)

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 from midi_dancer.planner.motion import MotionPlan, plan_song
 
+from ..retarget import style_for_rig
+from ..rig import Rig
 from .common import add_song_command, number, song_from_args, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
@@ -26,9 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="segments to draw (default 4)")
 
 
-def plan_from_args(args: argparse.Namespace) -> tuple[str, MotionPlan]:
+def plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[str, MotionPlan]:
+    """The song the command names and its plan with the style it names (fitted to `rig` when given:
+    `style_for_rig`)."""
     song = song_from_args(args)
-    return song.source, plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
+    style = style_from_args(args)
+    if rig is not None:
+        style = style_for_rig(style, rig)
+    return song.source, plan_song(song, style, args.melody_track, args.rhythm_track)
 
 
 def plan_summary(plan: MotionPlan) -> dict[str, Any]:

@@ -15,7 +15,7 @@ from ..midi.ports import input_names, open_output, output_names
 from ..midi.schedule import midi_schedule
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording
-from ..retarget import retarget
+from ..retarget import retarget, style_for_rig
 from ..rig import load_rig
 from ..safety import SafetyOptions
 from .common import add_song_command, midi_from_args, number, style_from_args
@@ -65,7 +65,7 @@ def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
     rig = load_rig(args.rig)
     midi, song = midi_from_args(args)
-    plan = plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
+    plan = plan_song(song, style_for_rig(style_from_args(args), rig), args.melody_track, args.rhythm_track)
     with ProgressLine("retargeting") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
     key_times = plan.key_times_s

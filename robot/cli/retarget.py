@@ -41,7 +41,7 @@ def format_report(report: RetargetReport) -> str:
 def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.output, (".csv", ".npz"))
     rig = load_rig(args.rig)
-    source, plan = plan_from_args(args)
+    source, plan = plan_from_args(args, rig)
     with ProgressLine("retargeting") as progress:
         trajectory, report = retarget(plan, rig, progress)
     written = trajectory.save(args.output) if args.output else None
