@@ -2,7 +2,10 @@
 
 Figures from the character's world-space motion (devtools/musicality.py says how each is taken), per
 song and summarised (median, min), for a style (default: `default`; `--style paper-a` for the paper's),
-plus two test songs whose loudness swells (velocity, CC11). Prints JSON.
+plus two test songs whose loudness swells (velocity, CC11). And the speed budget on upper-body-8: the
+arm's largest joint speed the plan asks for (99th percentile of |dθ/dt| over the joint's limit, the
+largest joint) and the share of beat accents kept, with accents on every beat (min_accent_s 0) against
+the style fitted to the rig (`style_for_rig`). Prints JSON.
 Run: `.venv/bin/python bench/musicality.py [--style NAME] [--songs N]`.
 """
 
@@ -23,6 +26,8 @@ from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.planner.music import load_song, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.texture import song_texture  # noqa: E402
 from midi_dancer.planner.style import preset  # noqa: E402
+from midi_dancer.robot.retarget import plan_angles, style_for_rig  # noqa: E402
+from midi_dancer.robot.rig import load_rig  # noqa: E402
 
 from devtools.musicality import dynamics_midi, musicality  # noqa: E402
 from devtools.track_truth import available_songs  # noqa: E402
@@ -41,6 +46,30 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
+def speed_demand(plan, rig) -> float:
+    """The largest joint's 99th-percentile speed the plan asks of the rig, over that joint's limit."""
+    t = np.arange(0.0, plan.duration_s, 1.0 / rig.control_hz)
+    wanted, _ = plan_angles(plan, rig, t)
+    limit = {j.role: np.radians(j.max_velocity_dps) for j in rig.joints}
+    return max(float(np.percentile(np.abs(np.diff(v)) * rig.control_hz / limit[r], 99)) for r, v in wanted.items())
+
+
+def speed_budget(songs, style, rig_name: str = "upper-body-8") -> dict:
+    rig = load_rig(rig_name)
+    rows = []
+    for path, song in songs:
+        every = plan_song(song, style.replace(min_accent_s=0.0))
+        fitted = plan_song(song, style_for_rig(style, rig))
+        rows.append({"file": path.name, "demand_every_beat": round(speed_demand(every, rig), 3),
+                     "demand_fitted": round(speed_demand(fitted, rig), 3),
+                     "accents_kept": round(len(fitted.beat_times) / max(len(every.beat_times), 1), 3)})
+    med = {k: round(float(np.median([r[k] for r in rows])), 3) for k in ("demand_every_beat", "demand_fitted",
+                                                                       "accents_kept")}
+    return {"rig": rig_name, "min_accent_s_fitted": round(style_for_rig(style, rig).min_accent_s, 3),
+            "median": med, "max_demand_every_beat": max(r["demand_every_beat"] for r in rows),
+            "max_demand_fitted": max(r["demand_fitted"] for r in rows), "songs": rows}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--style", default="default")
@@ -48,9 +77,9 @@ def main() -> None:
     args = parser.parse_args()
     style = preset(args.style)
     paths = available_songs()[: args.songs or None]
+    songs = [(path, load_song(path)) for path in paths]
     rows = []
-    for path in paths:
-        song = load_song(path)
+    for path, song in songs:
         figures = musicality(plan_song(song, style), song_texture(song))
         rows.append({"file": path.name, **{k: (round(v, 3) if isinstance(v, float) else v)
                                            for k, v in figures.items()}})
@@ -64,6 +93,7 @@ def main() -> None:
         "machine": f"{platform.machine()} Python {platform.python_version()}",
         "style": args.style,
         "real_songs": summary(rows),
+        "speed_budget": speed_budget(songs, style) if style.min_accent_s > 0 else None,
         "swelling_songs": [{k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()} for r in swelling],
         "songs": rows,
     }, indent=1))

@@ -11,8 +11,9 @@ Shared by bench/musicality.py and the tests, so both measure the same thing.
   BODY_DEG from its pose at the bar's start;
 - left-hand bars: likewise, the left wrist moving more than LEFT_MM from where it was at the bar's start;
 - loudness r: Pearson correlation of per-bar motion energy (the wrists' mean world speed) with per-bar
-  loudness (the texture's), over sounding bars, on songs whose loudness varies (coefficient of
-  variation above VARYING_LOUDNESS).
+  loudness (the texture's), over sounding bars, on songs whose loudness varies: the quietest tenth of
+  the bars at most VARYING_LOUDNESS of the loudest tenth's level (10th against 90th percentile) — a
+  fade-in or fade-out alone does not make a song's loudness vary.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ MOVING_MM_S = 20.0
 TURNING_DPS = 1.0
 BODY_DEG = 1.0
 LEFT_MM = 20.0
-VARYING_LOUDNESS = 0.1
+VARYING_LOUDNESS = 0.8
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,7 @@ def bar_figures(motion: WorldMotion, texture: Texture) -> dict[str, float]:
         sounding = beats[texture.sounding[beats]]
         loud.append(float(np.average(texture.loudness[sounding], weights=texture.period_s[sounding])))
     loud_a, energy_a = np.array(loud), np.array(energy)
-    varies = len(loud_a) > 2 and loud_a.std() > VARYING_LOUDNESS * loud_a.mean()
+    varies = len(loud_a) > 2 and np.percentile(loud_a, 10) <= VARYING_LOUDNESS * np.percentile(loud_a, 90)
     r = float(np.corrcoef(energy_a, loud_a)[0, 1]) if varies and energy_a.std() > 0 else None
     return {"body_bars": float(np.mean(body)) if body else 1.0, "left_bars": float(np.mean(left)) if left else 1.0,
             "loudness_r": r}

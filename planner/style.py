@@ -103,7 +103,7 @@ class Style:
     dynamics: float = _param(
         0.7, "", 0, 1, "loudness sizes the motion: the quietest passage is (1 − dynamics) of the loudest (0: off)")
     min_accent_s: float = _param(
-        0.3, "s", 0, 2, "beats closer than this are accented every second beat or every bar (0: every beat)")
+        0.4, "s", 0, 2, "beats closer than this are accented every second beat or every bar (0: every beat)")
     left_pulse: float = _param(
         60.0, "mm", 0, 300, "the left hand marks the strong beats of bars with no long or staccato note (0: off)")
     breath: float = _param(8.0, "mm", 0, 50, "the wrists rise and fall this much while nothing sounds (0: still)")
