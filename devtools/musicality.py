@@ -165,3 +165,111 @@ def dynamics_midi(kind: str, bars: int = 24, bpm: float = 100.0, tpq: int = 480)
                                 mido.MetaMessage("time_signature", numerator=4, denominator=4, time=0)])
     midi.tracks.extend([conductor, track(0, 73, melody), track(1, 33, bass), track(2, 0, chords)])
     return midi
+
+
+# ---- readability of the melody, the beat and the phrase (issue "Make the melody … readable") --------------
+VALLEY_S = 0.05  # a beat's valley must lie within ±50 ms of its onset
+APPROACH_S = 0.25  # … and be this deep against the speed within ±0.25 s
+VALLEY_DEPTH = 0.25  # the valley's speed at most this share of the surrounding peak
+HOLD_SHARE = 0.1  # a hold: the speed stays under this share of the surrounding peak
+MOTIF_NOTES = 8
+MOTIF_MM = 15.0  # two occurrences draw the same shape when their keys differ by less (RMS, mm)
+
+
+def _valleys(t: np.ndarray, speed: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each time in `at`: whether the speed has a clear valley within ±VALLEY_S, and how long (s) it
+    holds under HOLD_SHARE of the surrounding peak there (0 without a valley)."""
+    dt = float(t[1] - t[0])
+    has, hold = np.zeros(len(at), dtype=bool), np.zeros(len(at))
+    for n, a in enumerate(at):
+        near = np.flatnonzero(np.abs(t - a) <= VALLEY_S + 1e-9)
+        around = np.flatnonzero(np.abs(t - a) <= APPROACH_S)
+        if len(near) == 0 or len(around) == 0:
+            continue
+        peak = speed[around].max()
+        k = near[np.argmin(speed[near])]
+        if peak <= 0 or speed[k] > VALLEY_DEPTH * peak:
+            continue
+        has[n] = True
+        low = speed <= HOLD_SHARE * peak
+        if low[k]:
+            left = k
+            while left > 0 and low[left - 1]:
+                left -= 1
+            right = k
+            while right < len(t) - 1 and low[right + 1]:
+                right += 1
+            hold[n] = (right - left + 1) * dt
+    return has, hold
+
+
+def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None = None,
+                workspace_scale: float = 0.385) -> dict[str, float | None]:
+    """What an audience can read of the melody (the lead's notes, not the groove), in world space:
+    pitch_r — r(right wrist height, absolute pitch) at the notes' onsets; boundary_steps — share of steps
+    between segments whose height moves the way the pitch does; beat_valleys — share of beat notes with a
+    clear speed valley of the right wrist within ±50 ms; false_accents — the same at non-beat notes, and
+    chance — at random sounding times; hold_ms — median hold at the beats; motif_consistency — share of
+    repeats of an 8-note motif (same intervals and rhythm) whose keys draw the first occurrence's shape
+    (up to translation and a mirror in x); octave_mm_rig — wrist height per octave on a rig of
+    `workspace_scale` (upper-body-8's)."""
+    from midi_dancer.planner.motion.groove import is_groove
+
+    motion = motion or world_motion(plan, texture.duration_s)
+    melody = plan.melody
+    lead = ~melody.is_rest & ~is_groove(melody)
+    t, speed = motion.t, speeds(motion)["right"]
+    height = np.interp(melody.onset_s, t, motion.right[:, 1])
+    out: dict[str, float | None] = {}
+    if lead.sum() > 2 and np.ptp(melody.pitch[lead]) > 0:
+        out["pitch_r"] = float(np.corrcoef(height[lead], melody.pitch[lead])[0, 1])
+        slope = np.polyfit(melody.pitch[lead], height[lead], 1)[0]
+        out["octave_mm_rig"] = float(12 * slope * workspace_scale)
+    seg = plan.keys.segment
+    index = np.flatnonzero(lead)
+    steps = [(i, j) for i, j in zip(index[:-1], index[1:], strict=True)
+             if seg[i] != seg[j] and melody.pitch[i] != melody.pitch[j]]
+    if steps:
+        out["boundary_steps"] = float(np.mean([np.sign(height[j] - height[i]) == np.sign(melody.pitch[j] - melody.pitch[i])
+                                               for i, j in steps]))
+    beat = lead & melody.is_beat
+    has, hold = _valleys(t, speed, melody.onset_s[beat])
+    out["beat_valleys"] = float(has.mean()) if len(has) else None
+    out["hold_ms"] = float(np.median(hold[has]) * 1000) if has.any() else None
+    off = lead & ~melody.is_beat
+    false, _ = _valleys(t, speed, melody.onset_s[off])
+    out["false_accents"] = float(false.mean()) if len(false) else None
+    rng = np.random.default_rng(0)
+    sounding = texture.start_s[texture.sounding]
+    random_t = rng.choice(sounding, 400) + rng.random(400) * texture.period_s[texture.sounding][0]
+    chance, _ = _valleys(t, speed, random_t)
+    out["chance"] = float(chance.mean())
+    out["motif_consistency"] = _motif_consistency(melody, lead, motion)
+    return out
+
+
+def _motif_consistency(melody, lead: np.ndarray, motion: WorldMotion) -> float | None:
+    notes = np.flatnonzero(lead)
+    if len(notes) < 2 * MOTIF_NOTES:
+        return None
+    pitch = melody.pitch[notes]
+    onset = melody.onset_beat[notes]
+    keys = np.stack([np.interp(melody.onset_s[notes], motion.t, motion.right[:, k]) for k in range(3)], axis=1)
+    groups: dict[tuple, list[int]] = {}
+    for a in range(len(notes) - MOTIF_NOTES + 1):
+        b = a + MOTIF_NOTES
+        shape = (tuple(np.diff(pitch[a:b])), tuple(np.round(np.diff(onset[a:b]) * 16).astype(int)))
+        starts = groups.setdefault(shape, [])
+        if not starts or a >= starts[-1] + MOTIF_NOTES:  # occurrences that do not overlap
+            starts.append(a)
+    same = []
+    for starts in groups.values():
+        if len(starts) < 2:
+            continue
+        first = keys[starts[0] : starts[0] + MOTIF_NOTES] - keys[starts[0]]
+        for a in starts[1:]:
+            other = keys[a : a + MOTIF_NOTES] - keys[a]
+            mirrored = other * np.array([-1.0, 1.0, 1.0])
+            d = min(np.sqrt(np.mean(np.sum((other - first) ** 2, 1))), np.sqrt(np.mean(np.sum((mirrored - first) ** 2, 1))))
+            same.append(d < MOTIF_MM)
+    return float(np.mean(same)) if same else None

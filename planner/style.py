@@ -52,7 +52,9 @@ class Style:
 
     # Right hand: keys (§5.1–5.2)
     x_available: float = _param(300.0, "mm", 20, 1000, "width of one sweep of the right wrist")
-    y_scale: float = _param(10.0, "mm/semitone", 0, 60, "Y_scale: height per semitone from the segment mean")
+    y_scale: float = _param(14.0, "mm/semitone", 0, 60, "Y_scale: height per semitone from the reference pitch")
+    register: float = _param(
+        1.0, "", 0, 1, "the height's reference pitch: 0 each segment's mean (the paper), 1 the whole melody's")
     sweep_centre: tuple[float, float] = _param(
         (-180.0, -100.0), "mm", -1000, 1000, "x, y of the centre of the sweep (the right shoulder's side)")
     plane_z: float = _param(300.0, "mm", 50, 800, "distance of the wrist's plane in front of the shoulders")
@@ -164,7 +166,7 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
-PAPER_ONLY = {"lead_switch_bars": 0, "groove": 0.0, "body_rhythm": "long-notes", "dynamics": 0.0,
+PAPER_ONLY = {"register": 0.0, "lead_switch_bars": 0, "groove": 0.0, "body_rhythm": "long-notes", "dynamics": 0.0,
               "min_accent_s": 0.0, "left_pulse": 0.0, "breath": 0.0}  # what the paper does not do: off
 PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
            "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0, **PAPER_ONLY}

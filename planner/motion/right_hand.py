@@ -99,28 +99,49 @@ def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style, first_seg
 
 
 def _heights(melody: Melody, segmentation: Segmentation, style: Style) -> tuple[np.ndarray, np.ndarray]:
-    """y of every key, and the per-segment scale factor that kept it in reach."""
+    """y of every key, and the per-segment scale factor that kept it in reach.
+
+    The paper (eq. 8, `register` 0): y = centre + (pitch − the segment's mean pitch) · y_scale, each
+    segment's offsets scaled down to fit the reach if they must. With `register` r > 0 the reference is
+    (1 − r) · the segment's mean + r · the whole melody's mean pitch, so a higher phrase sits higher;
+    then one factor for the whole melody fits its 1st–99th percentile offsets into the reach (the order
+    of heights across segments survives) and the rare note beyond is held at the reach's edge.
+    """
     y = np.full(len(melody), np.nan)
     centre = style.sweep_centre[1]
     low, high = style.reach_y
     factors = np.ones(len(segmentation))
+    all_notes = ~melody.is_rest
+    song_mean = float(np.mean(melody.pitch[all_notes])) if all_notes.any() else 0.0
     for k, s in enumerate(segmentation):
         notes = ~melody.is_rest[s.first : s.stop]
         if not notes.any():
             continue
         pitch = melody.pitch[s.first : s.stop].astype(np.float64)
-        offset = (pitch - pitch[notes].mean()) * style.y_scale
-        reach = np.where(offset > 0, high - centre, centre - low)
-        needed = np.abs(offset[notes])
-        factor = float(min(1.0, np.min(np.where(needed > 0, reach[notes] / np.maximum(needed, 1e-12), np.inf))))
+        reference = (1.0 - style.register) * pitch[notes].mean() + style.register * song_mean
+        offset = (pitch - reference) * style.y_scale
+        factor = 1.0
+        if style.register == 0:
+            factor = _fit(offset[notes], high - centre, centre - low)
         factors[k] = factor
         y[s.first : s.stop] = np.where(notes, centre + factor * offset, np.nan)
+    if style.register > 0 and all_notes.any():
+        offset = y[all_notes] - centre
+        factor = _fit(np.percentile(offset, [1, 99]), high - centre, centre - low)
+        y = np.clip(centre + factor * (y - centre), low, high)
+        factors[:] = factor
     # Rests (and a first entry without a note) keep the previous height.
     filled = np.flatnonzero(~np.isnan(y))
     if len(filled) == 0:
         return np.full(len(melody), centre), factors
     index = np.maximum.accumulate(np.where(~np.isnan(y), np.arange(len(y)), -1))
     return np.where(index >= 0, y[np.maximum(index, 0)], centre), factors
+
+
+def _fit(offsets: np.ndarray, up: float, down: float) -> float:
+    """The largest factor ≤ 1 that keeps every offset (mm) within `up` above and `down` below."""
+    needed = np.where(offsets > 0, offsets / max(up, 1e-12), -offsets / max(down, 1e-12))
+    return float(1.0 / max(1.0, needed.max(initial=0.0)))
 
 
 def _control_points(
