@@ -230,8 +230,8 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     steps = [(i, j) for i, j in zip(index[:-1], index[1:], strict=True)
              if seg[i] != seg[j] and melody.pitch[i] != melody.pitch[j]]
     if steps:
-        out["boundary_steps"] = float(np.mean([np.sign(height[j] - height[i]) == np.sign(melody.pitch[j] - melody.pitch[i])
-                                               for i, j in steps]))
+        agree = [np.sign(height[j] - height[i]) == np.sign(melody.pitch[j] - melody.pitch[i]) for i, j in steps]
+        out["boundary_steps"] = float(np.mean(agree))
     beat = lead & melody.is_beat
     has, hold = _valleys(t, speed, melody.onset_s[beat])
     out["beat_valleys"] = float(has.mean()) if len(has) else None
@@ -246,6 +246,10 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     out["chance"] = float(chance.mean())
     out["motif_consistency"] = _motif_consistency(melody, lead, motion)
     return out
+
+
+def _rms(d: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
 
 
 def _motif_consistency(melody, lead: np.ndarray, motion: WorldMotion) -> float | None:
@@ -270,6 +274,5 @@ def _motif_consistency(melody, lead: np.ndarray, motion: WorldMotion) -> float |
         for a in starts[1:]:
             other = keys[a : a + MOTIF_NOTES] - keys[a]
             mirrored = other * np.array([-1.0, 1.0, 1.0])
-            d = min(np.sqrt(np.mean(np.sum((other - first) ** 2, 1))), np.sqrt(np.mean(np.sum((mirrored - first) ** 2, 1))))
-            same.append(d < MOTIF_MM)
+            same.append(min(_rms(other - first), _rms(mirrored - first)) < MOTIF_MM)
     return float(np.mean(same)) if same else None

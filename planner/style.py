@@ -49,6 +49,8 @@ class Style:
     v: float = _param(2.0, "beats", 0.25, 64, "preferred segment length")
     max_segment_beats: float = _param(8.0, "beats", 0, 1000, "longest segment (0: no limit)")
     max_segment_notes: int = _param(32, "entries", 0, 10000, "longest segment (0: no limit; else >= 3)")
+    segmentation: str = _choice("optimal", ("optimal", "paper"),
+                                "the exact optimum of the objective, or the paper's interval DP (Fig. 2)")
 
     # Right hand: keys (§5.1–5.2)
     x_available: float = _param(300.0, "mm", 20, 1000, "width of one sweep of the right wrist")
@@ -66,9 +68,11 @@ class Style:
     reflectance: float = _param(60.0, "%", 0, 100, "how far the outgoing control point is mirrored at a beat")
     l1: float = _param(60.0, "mm/beat", 0, 300, "L1: height of G1 above a beat key, per beat of the curve")
     l2: float = _param(50.0, "mm", 0, 300, "L2: distance of G2 from a beat key toward the previous key")
-    l1_max_beats: float = _param(2.0, "beats", 0.25, 16, "L1 scales with the curve's length up to this")
+    l1_max_beats: float = _param(2.0, "beats", 0, 16, "L1 scales with the curve's length up to this (0: no cap)")
+    hold_beats: float = _param(
+        0.12, "beats", 0, 1, "the hand holds this long at a beat before it leaves (0: the paper)")
     handle_fraction: float = _param(
-        0.6, "", 0.05, 2, "a control point is at most this fraction of its curve's chord from its key")
+        0.6, "", 0, 2, "a control point is at most this fraction of its curve's chord from its key (0: no cap)")
 
     # Speed functions (§5.4): cubic easings (x1, y1, x2, y2), normalised time → fraction of arc length
     ease_to_beat: tuple[float, float, float, float] = _param(
@@ -82,7 +86,7 @@ class Style:
     left_rest: tuple[float, float, float] = _param(
         (200.0, -280.0, 220.0), "mm", -1000, 1000, "left wrist's rest position")
     stretch: float = _param(150.0, "mm", 0, 400, "outward stretch on a note longer than `long_note`")
-    long_note: float = _param(1.0, "beats", 0.25, 16, "a note at least this long stretches the left hand")
+    long_note: float = _param(1.0, "beats", 0.25, 16, "a note longer than this stretches the left hand")
     lift: float = _param(70.0, "mm", 0, 300, "height of the piano-like lift on a staccato note")
     lift_full_beats: float = _param(1.0, "beats", 0.05, 16, "staccato notes shorter than this lift less")
 
@@ -166,10 +170,13 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
-PAPER_ONLY = {"register": 0.0, "lead_switch_bars": 0, "groove": 0.0, "body_rhythm": "long-notes", "dynamics": 0.0,
-              "min_accent_s": 0.0, "left_pulse": 0.0, "breath": 0.0}  # what the paper does not do: off
+PAPER_ONLY = {"register": 0.0, "hold_beats": 0.0, "lead_switch_bars": 0, "groove": 0.0,
+              "body_rhythm": "long-notes", "dynamics": 0.0, "min_accent_s": 0.0, "left_pulse": 0.0,
+              "breath": 0.0}  # what the paper does not do: off
+PAPER_EXACT = {"segmentation": "paper", "max_segment_beats": 0.0, "max_segment_notes": 0, "handle_fraction": 0.0,
+               "l1_max_beats": 0.0}  # the paper's segmentation and curves, without the product's caps
 PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
-           "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0, **PAPER_ONLY}
+           "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0, **PAPER_ONLY, **PAPER_EXACT}
 PAPER_B = {**PAPER_A, "y_scale": 3.0, "smooth": 11.0, "reflectance": 12.0, "l1": 26.0, "l2": 58.0}
 PRESETS: dict[str, dict[str, Any]] = {"default": {}, "paper-a": PAPER_A, "paper-b": PAPER_B}
 

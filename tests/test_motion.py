@@ -234,3 +234,33 @@ def test_tiny_melodies(n):
     plan = plan_motion(melody, Style())
     frames = plan.sample(np.linspace(-1, plan.duration_s + 1, 50))
     assert np.all(np.isfinite(frames.right)) and np.all(np.isfinite(frames.waist_yaw))
+
+
+@pytest.mark.parametrize("name", ["paper-a", "paper-b"])
+def test_the_paper_presets_segment_and_draw_as_the_paper_wrote(name):
+    from midi_dancer.planner.segment import Objective, SegmentLimits, segment_melody
+
+    melody, style = demo_melody(), preset(name)
+    plan = plan_motion(melody, style)
+    paper = segment_melody(melody, Objective(style.weights, style.v), "paper", SegmentLimits.none())
+    assert plan.segmentation.method == "paper"
+    assert [(s.first, s.stop) for s in plan.segmentation] == [(s.first, s.stop) for s in paper]
+    assert plan.melody is melody or len(plan.melody) == len(melody)  # no groove, no held rests
+    # No handle cap: every non-beat handle is smooth/2 long (the paper), however close the keys.
+    keys = plan.keys
+    inner = np.flatnonzero(~keys.is_beat)[1:-1]
+    handles = np.linalg.norm(keys.outgoing[inner] - keys.positions[inner], axis=1)
+    reach = (np.linalg.norm(keys.outgoing[inner] - keys.positions[inner], axis=1) > 0)
+    assert np.allclose(handles[reach], style.smooth / 2, atol=1e-6)
+
+
+def test_the_left_hand_stretches_on_notes_longer_than_a_beat_only():
+    melody = melody_from([60, 62, 64, 65], [1, 1.5, 1, 1], [1, 0, 1, 0])
+    style = preset("paper-a")
+    plan = plan_motion(melody, style)
+    rest = np.array(style.left_rest)
+    onset = melody.onset_s
+    one_beat = plan.left.sample(onset[0] + 0.7 * (onset[1] - onset[0]))[0]
+    longer = plan.left.sample(onset[1] + 0.7 * (onset[2] - onset[1]))[0]
+    assert one_beat == pytest.approx(rest)
+    assert longer == pytest.approx(rest + [style.stretch, 0, 0])

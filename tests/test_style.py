@@ -65,7 +65,8 @@ def test_every_parameter_is_described():
     numeric = [p for p in params if "choices" not in p]
     assert all(p["doc"] and p["range"][0] <= p["range"][1] for p in numeric)
     choices = {p["name"]: p["choices"] for p in params if "choices" in p}
-    assert choices == {"waist_motion": ("lean", "twist"), "body_rhythm": ("meter", "long-notes")}
+    assert choices == {"waist_motion": ("lean", "twist"), "body_rhythm": ("meter", "long-notes"),
+                       "segmentation": ("optimal", "paper")}
     assert all(p["doc"] and p["default"] in p["choices"] for p in params if "choices" in p)
 
 

@@ -3,7 +3,8 @@
 A `Curves` holds k curves in D dimensions: control points (k, 4, D), start and end times (seconds),
 and an easing kind per curve. Position at time t: find the curve, normalise t to tau ∈ [0, 1], map
 tau through the curve's easing to a fraction of arc length, and find the Bézier parameter with that
-arc length (a per-curve table). Before the first curve and after the last the path holds still.
+arc length (a per-curve table). Before the first curve, after the last and between a curve's end and
+the next one's later start (a hold) the path holds still.
 Everything is vectorised over arrays of times; pieces concatenate (`Curves.join`), which is how a live
 plan grows.
 """
@@ -64,7 +65,7 @@ class Curves:
 
     points: np.ndarray  # (k, 4, D)
     t0: np.ndarray  # (k,) seconds
-    t1: np.ndarray  # (k,) seconds, > t0, and t1[i] == t0[i + 1]
+    t1: np.ndarray  # (k,) seconds, > t0, and t1[i] <= t0[i + 1] (between them the path holds)
     kinds: np.ndarray  # (k,) index into `easings`
     easings: EasingSet
 

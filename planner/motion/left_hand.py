@@ -6,7 +6,7 @@ Keys per melody note (seconds, mm):
   dead, like a key struck);
 - a staccato note: the lift, `lift` mm above rest (less for notes shorter than `lift_full_beats`, in
   proportion), halfway to the next onset, reached with an accelerate-then-stop curve;
-- a note sounding at least `long_note` beats: the stretch, `stretch` mm outward (to the character's
+- a note sounding longer than `long_note` beats: the stretch, `stretch` mm outward (to the character's
   left), reached at 70 % of the note's interval with a smooth ease, then back to rest by the next onset.
 Beyond the paper, `with_pulse` gives it a job in bars where those keys leave it at rest.
 """
@@ -49,7 +49,7 @@ def left_hand_keys(melody: Melody, style: Style, size: np.ndarray | None = None
             positions.append(rest + up * min(1.0, beats / style.lift_full_beats) * size[i])
             kinds.append(HIT)
             dropping = True
-        elif melody.sound_beats[i] >= style.long_note and interval > 0:
+        elif melody.sound_beats[i] > style.long_note and interval > 0:
             times.append(start + STRETCH_AT * interval)
             positions.append(rest + outward * size[i])
             kinds.append(SMOOTH)

@@ -17,6 +17,7 @@ import numpy as np
 from ..music import Melody, Song, melody_of
 from ..music.texture import Texture, melody_texture, song_texture
 from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
+from ..segment.paper import PAPER_MAX_ENTRIES
 from ..style import Style
 from . import body
 from .breath import breath_keys, with_held_rests
@@ -31,6 +32,7 @@ from .right_hand import AFTER_BEAT, BEAT_TO_BEAT, TO_BEAT, UNIFORM, RightHandKey
 
 EASE_IN_OUT = (0.42, 0.0, 0.58, 1.0)  # smooth start and stop (left hand, body return)
 EASE_OUT = (0.2, 0.6, 0.35, 1.0)  # quick start, gentle settle (body swing, Fig. 12)
+HOLD_MAX_SHARE = 0.3  # a beat's hold takes at most this share of the curve after it
 
 
 @dataclass(frozen=True)
@@ -77,10 +79,11 @@ class MotionPlan:
 
     @property
     def key_times_s(self) -> np.ndarray:
-        """Every time (s, sorted, unique) at which a channel has a key: the right hand's keys, and the
-        segment starts of the other channels (profiled streaming plans its moves between these)."""
-        return np.unique(np.concatenate([self.keys.times_s, self.left.t0, self.waist.t0, self.head.t0,
-                                         self.breath.t0]))
+        """Every time (s, sorted, unique) at which a channel has a key: the right hand's keys and the ends
+        of its holds, and the segment starts of the other channels (profiled streaming plans its moves
+        between these)."""
+        return np.unique(np.concatenate([self.keys.times_s, self.right.t0, self.left.t0, self.waist.t0,
+                                         self.head.t0, self.breath.t0]))
 
     @property
     def last_key_s(self) -> float:
@@ -105,9 +108,12 @@ class MotionPlan:
 
 
 def segment_with_style(melody: Melody, style: Style) -> Segmentation:
-    """The exact-optimal segmentation under the style's objective and limits."""
+    """The segmentation under the style's objective and limits, by the style's method: the exact optimum,
+    or the paper's interval DP (which stands down for the exact optimum beyond PAPER_MAX_ENTRIES entries:
+    its table would not fit)."""
     limits = SegmentLimits(max_notes=style.max_segment_notes or None, max_beats=style.max_segment_beats or None)
-    return segment_melody(melody, Objective(style.weights, style.v), "optimal", limits)
+    method = style.segmentation if len(melody) <= PAPER_MAX_ENTRIES else "optimal"
+    return segment_melody(melody, Objective(style.weights, style.v), method, limits)
 
 
 def dance_melody(melody: Melody, texture: Texture, style: Style) -> Melody:
@@ -132,7 +138,7 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     size = motion_size(melody, texture, style)
     keys = plan_right_hand(melody, segmentation, style, size=size)
     duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
-    right = right_hand_curves(keys, style, duration)
+    right = right_hand_curves(keys, style, duration, texture.period_s[texture.beat_at(keys.times_s)])
     accented = accented_beats(texture, style.min_accent_s)
     beat_size = size_at(texture, texture.start_s, style)
     if style.body_rhythm == "meter":
@@ -177,8 +183,11 @@ def still_curve(t_s: float = 0.0, dimensions: int = 1) -> Curves:
                            EasingSet([easing(EASE_IN_OUT)]))
 
 
-def right_hand_curves(keys: RightHandKeys, style: Style, duration: float) -> Curves:
-    """The right wrist's path (mm) through its keys, with the speed function of each curve."""
+def right_hand_curves(keys: RightHandKeys, style: Style, duration: float, beat_s: np.ndarray | float = 0.0
+                      ) -> Curves:
+    """The right wrist's path (mm) through its keys, with the speed function of each curve. At a beat key
+    the hand holds `hold_beats` beats (`beat_s`: the beat's length in s at each key, or one for all) —
+    at most HOLD_MAX_SHARE of the curve after it — before the curve out of it starts."""
     easings = [None] * 4
     easings[UNIFORM] = easing(LINEAR)
     easings[TO_BEAT] = easing(style.ease_to_beat)
@@ -188,4 +197,7 @@ def right_hand_curves(keys: RightHandKeys, style: Style, duration: float) -> Cur
         points = np.repeat(keys.positions[:1, None, :], 4, axis=1)
         return Curves(points, keys.times_s[:1], np.array([max(duration, keys.times_s[0] + 1e-3)]),
                       np.array([UNIFORM]), EasingSet(easings))
-    return Curves(keys.curve_points(), keys.times_s[:-1], keys.times_s[1:], keys.curve_kinds(), EasingSet(easings))
+    t0, t1 = keys.times_s[:-1], keys.times_s[1:]
+    hold = np.where(keys.is_beat[:-1], style.hold_beats * np.broadcast_to(beat_s, keys.times_s.shape)[:-1], 0.0)
+    t0 = t0 + np.minimum(hold, HOLD_MAX_SHARE * (t1 - t0))
+    return Curves(keys.curve_points(), t0, t1, keys.curve_kinds(), EasingSet(easings))

@@ -161,12 +161,13 @@ def _control_points(
     fallback[:, 0] = direction  # no neighbours apart: along the sweep
     tangent = np.where(tangent_norm[:, None] > 1e-9, tangent / np.maximum(tangent_norm, 1e-12)[:, None], fallback)
     half = style.smooth / 2
-    incoming = keys - tangent * np.minimum(half, style.handle_fraction * chord_in)[:, None]
-    outgoing = keys + tangent * np.minimum(half, style.handle_fraction * chord_out)[:, None]
+    cap = style.handle_fraction  # 0: no cap (the paper)
+    incoming = keys - tangent * (np.minimum(half, cap * chord_in) if cap else np.full(n, half))[:, None]
+    outgoing = keys + tangent * (np.minimum(half, cap * chord_out) if cap else np.full(n, half))[:, None]
 
     # Beat keys: G1 above (L1 · beats of the incoming curve), G2 toward the previous key (L2).
     beats_in = np.concatenate([[melody.rhythm_beats[0]], melody.rhythm_beats[:-1]])
-    l1 = style.l1 * np.minimum(beats_in, style.l1_max_beats) * size
+    l1 = style.l1 * np.minimum(beats_in, style.l1_max_beats or np.inf) * size  # 0: no cap (the paper)
     toward_prev = np.sign(prev_key[:, 0] - keys[:, 0])
     toward_prev = np.where(toward_prev == 0, -direction, toward_prev)
     weight = np.clip(melody.intensity / INTENSITY_MAX, 0.0, 1.0)

@@ -16,6 +16,8 @@ import numpy as np
 from .limits import SegmentLimits
 from .objective import SegmentScorer
 
+PAPER_MAX_ENTRIES = 3000  # the paper's O(n²)-memory table: 3000 entries ≈ 150 MB, minutes of work
+
 
 def paper_bounds(scorer: SegmentScorer, limits: SegmentLimits | None = None,
                  progress: Callable[[float], None] | None = None) -> list[tuple[int, int]]:

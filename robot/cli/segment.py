@@ -10,13 +10,12 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music import Melody
 from midi_dancer.planner.music.pitch import note_name
 from midi_dancer.planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody
+from midi_dancer.planner.segment.paper import PAPER_MAX_ENTRIES
 from midi_dancer.planner.style import Style, StyleError
 
 from .common import add_song_command, melody_from_args
 from .output import format_table, print_json
 from .progress import ProgressLine
-
-PAPER_MAX_ENTRIES = 3000  # the paper's O(n²)-memory table: 3000 entries ≈ 150 MB, minutes of work
 
 
 def register(sub: argparse._SubParsersAction) -> None:

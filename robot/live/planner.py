@@ -107,7 +107,7 @@ class LivePlanner:
             if melody.onset_s[i] <= drawn_s + FREEZE_S:
                 self._fixed.setdefault(key, keys.positions[i].copy())
         duration = float(melody.onset_s[-1] + melody.sound_s[-1])
-        right = right_hand_curves(keys, self.style, duration)
+        right = right_hand_curves(keys, self.style, duration, beat_map.period_s)
         accented = accented_beats(texture, self.style.min_accent_s)
         beat_size = size_at(texture, texture.start_s, self.style)
         left = with_pulse(left_hand_keys(melody, self.style, motion_size(melody, texture, self.style)), texture,
