@@ -210,9 +210,10 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     between segments whose height moves the way the pitch does; beat_valleys — share of beat notes with a
     clear speed valley of the right wrist within ±50 ms; false_accents — the same at non-beat notes, and
     chance — at random sounding times; hold_ms — median hold at the beats; motif_consistency — share of
-    repeats of an 8-note motif (same intervals and rhythm) whose keys draw the first occurrence's shape
-    (up to translation and a mirror in x); octave_mm_rig — wrist height per octave on a rig of
-    `workspace_scale` (upper-body-8's)."""
+    repeats of an 8-note motif (same intervals and rhythm) whose world positions draw the first
+    occurrence's shape (up to translation and a mirror in x), and motif_consistency_torso — the same in
+    the torso's frame (the plan's keys: the figure without the body's lean under it); octave_mm_rig —
+    wrist height per octave on a rig of `workspace_scale` (upper-body-8's)."""
     from midi_dancer.planner.motion.groove import is_groove
 
     motion = motion or world_motion(plan, texture.duration_s)
@@ -244,7 +245,9 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     random_t = rng.choice(sounding, 400) + rng.random(400) * texture.period_s[texture.sounding][0]
     chance, _ = _valleys(t, speed, random_t)
     out["chance"] = float(chance.mean())
-    out["motif_consistency"] = _motif_consistency(melody, lead, motion)
+    world = np.stack([np.interp(melody.onset_s, motion.t, motion.right[:, k]) for k in range(3)], axis=1)
+    out["motif_consistency"] = _motif_consistency(melody, lead, world)
+    out["motif_consistency_torso"] = _motif_consistency(melody, lead, plan.keys.positions)
     return out
 
 
@@ -252,27 +255,17 @@ def _rms(d: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
 
 
-def _motif_consistency(melody, lead: np.ndarray, motion: WorldMotion) -> float | None:
-    notes = np.flatnonzero(lead)
-    if len(notes) < 2 * MOTIF_NOTES:
-        return None
-    pitch = melody.pitch[notes]
-    onset = melody.onset_beat[notes]
-    keys = np.stack([np.interp(melody.onset_s[notes], motion.t, motion.right[:, k]) for k in range(3)], axis=1)
-    groups: dict[tuple, list[int]] = {}
-    for a in range(len(notes) - MOTIF_NOTES + 1):
-        b = a + MOTIF_NOTES
-        shape = (tuple(np.diff(pitch[a:b])), tuple(np.round(np.diff(onset[a:b]) * 16).astype(int)))
-        starts = groups.setdefault(shape, [])
-        if not starts or a >= starts[-1] + MOTIF_NOTES:  # occurrences that do not overlap
-            starts.append(a)
+def _motif_consistency(melody, lead: np.ndarray, positions: np.ndarray) -> float | None:
+    """Share of motif repeats (music.motif: the same 8 intervals and rhythm) whose wrist positions at the
+    notes' onsets (`positions`, one row per entry) draw the first occurrence's shape within MOTIF_MM RMS,
+    up to translation and a mirror in x."""
+    from midi_dancer.planner.music.motif import motif_groups
+
     same = []
-    for starts in groups.values():
-        if len(starts) < 2:
-            continue
-        first = keys[starts[0] : starts[0] + MOTIF_NOTES] - keys[starts[0]]
-        for a in starts[1:]:
-            other = keys[a : a + MOTIF_NOTES] - keys[a]
+    for occurrences in motif_groups(melody, lead, MOTIF_NOTES):
+        first = positions[occurrences[0]] - positions[occurrences[0][0]]
+        for repeat in occurrences[1:]:
+            other = positions[repeat] - positions[repeat[0]]
             mirrored = other * np.array([-1.0, 1.0, 1.0])
             same.append(min(_rms(other - first), _rms(mirrored - first)) < MOTIF_MM)
     return float(np.mean(same)) if same else None

@@ -69,6 +69,7 @@ class Style:
     l1: float = _param(60.0, "mm/beat", 0, 300, "L1: height of G1 above a beat key, per beat of the curve")
     l2: float = _param(50.0, "mm", 0, 300, "L2: distance of G2 from a beat key toward the previous key")
     l1_max_beats: float = _param(2.0, "beats", 0, 16, "L1 scales with the curve's length up to this (0: no cap)")
+    motif: float = _param(1.0, "", 0, 1, "a repeated 8-note motif draws its first occurrence's shape (0: off)")
     hold_beats: float = _param(
         0.12, "beats", 0, 1, "the hand holds this long at a beat before it leaves (0: the paper)")
     handle_fraction: float = _param(
@@ -170,7 +171,7 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
-PAPER_ONLY = {"register": 0.0, "hold_beats": 0.0, "lead_switch_bars": 0, "groove": 0.0,
+PAPER_ONLY = {"register": 0.0, "hold_beats": 0.0, "motif": 0.0, "lead_switch_bars": 0, "groove": 0.0,
               "body_rhythm": "long-notes", "dynamics": 0.0, "min_accent_s": 0.0, "left_pulse": 0.0,
               "breath": 0.0}  # what the paper does not do: off
 PAPER_EXACT = {"segmentation": "paper", "max_segment_beats": 0.0, "max_segment_notes": 0, "handle_fraction": 0.0,

@@ -47,26 +47,51 @@ def sway_keys(melody: Melody, min_beats: float) -> tuple[np.ndarray, np.ndarray,
     return np.array(times), np.array(angles), np.array(kinds)
 
 
-def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, style: Style
+def bar_sides(texture: Texture, repeats: list[tuple[float, float, float]] = ()) -> np.ndarray:
+    """The side (±1) the waist leans to at each bar's downbeat (index: bar − the first bar): alternating,
+    except that the bars of a repeated motif take the sides of the bars where it was first heard, so the
+    body moves the same way under the same figure. `repeats`: (first start s, repeat start s, length s),
+    in time order."""
+    bar = texture.bar - texture.bar.min()
+    sides = np.where(np.arange(int(bar.max()) + 1) % 2 == 0, 1.0, -1.0)
+    for first_s, repeat_s, length_s in repeats:
+        a, b = bar[texture.beat_at(np.array([first_s, repeat_s]))]
+        count = int(bar[texture.beat_at(np.array([repeat_s + length_s]))][0] - b) + 1
+        if a + count <= b:  # the first occurrence is over before the repeat begins
+            sides[b : b + count] = sides[a : a + count]
+    return sides
+
+
+def lean_side(texture: Texture, t_s: np.ndarray, sides: np.ndarray | None = None) -> np.ndarray:
+    """The side (±1) the waist leans to at the downbeat of the bar holding each time (`bar_sides`;
+    alternating by bar when not given)."""
+    sides = bar_sides(texture) if sides is None else sides
+    return sides[texture.bar[texture.beat_at(t_s)] - texture.bar.min()]
+
+
+def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, style: Style,
+                    sides: np.ndarray | None = None
                     ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The body on the meter (style `body_rhythm = "meter"`): ((times, waist (k, 2) degrees lean and twist,
     kinds), (times, head (k, 1) degrees, kinds)) for a texture, its accented beats and the motion's size
     at each beat.
 
-    Waist: one side-to-side move per bar, alternating: the downbeat at the extreme (`swing`), each accented
+    Waist: one side-to-side move per bar, alternating (or as `sides`, per bar, says: `bar_sides`): the
+    downbeat at the extreme (`swing`), each accented
     beat a step of the way to the other side, held at the beat (an ease in and out between accents), so
     the torso is still when the hands stop. Head: a nod down at each accented beat, `nod` times its
     metrical weight (the downbeat strongest), arriving fast and stopping dead, then back up halfway to the
     next accent. Beats in which nothing sounds bring both back to rest.
     """
     waist_t, waist_v, waist_k, head_t, head_v, head_k = [], [], [], [], [], []
+    side_of = lean_side(texture, texture.start_s, sides)
     twist = style.waist_motion == "twist"
     beats = np.flatnonzero(accented)
     weight = texture.weight
     for n, i in enumerate(beats):
         t = float(texture.start_s[i])
         sounding = bool(texture.sounding[i])
-        side = 1.0 if texture.bar[i] % 2 == 0 else -1.0
+        side = float(side_of[i])
         travel = 1.0 - 2.0 * texture.in_bar[i] / texture.bar_beats[i]  # +1 at the downbeat, toward −1
         angle = side * travel * style.swing * size[i] if sounding else 0.0
         waist_t.append(t)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..music import Melody, Song, melody_of
+from ..music.motif import motif_groups
 from ..music.texture import Texture, melody_texture, song_texture
 from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
 from ..segment.paper import PAPER_MAX_ENTRIES
@@ -24,7 +25,7 @@ from .breath import breath_keys, with_held_rests
 from .curves import Curves
 from .dynamics import motion_size, size_at
 from .easing import LINEAR, EasingSet, easing
-from .groove import with_groove
+from .groove import is_groove, with_groove
 from .keyframes import keyframe_curves
 from .left_hand import HIT, SMOOTH, left_hand_keys, with_pulse
 from .meter import accented_beats, thin_accents
@@ -136,19 +137,32 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     elif segmentation.segments[-1].stop != len(melody):
         raise ValueError("the segmentation is not of the danced melody (see dance_melody)")
     size = motion_size(melody, texture, style)
-    keys = plan_right_hand(melody, segmentation, style, size=size)
+    sides = body.bar_sides(texture, motif_repeats(melody) if style.motif > 0 else [])
+    side = body.lean_side(texture, melody.onset_s, sides) if style.body_rhythm == "meter" else None
+    keys = plan_right_hand(melody, segmentation, style, size=size, side=side)
     duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
     right = right_hand_curves(keys, style, duration, texture.period_s[texture.beat_at(keys.times_s)])
     accented = accented_beats(texture, style.min_accent_s)
     beat_size = size_at(texture, texture.start_s, style)
     if style.body_rhythm == "meter":
-        waist, head = body.meter_body_keys(texture, accented, beat_size, style)
+        waist, head = body.meter_body_keys(texture, accented, beat_size, style, sides)
     else:
         waist, head = body.paper_body_keys(melody, style)
     left = with_pulse(left_hand_keys(melody, style, size), texture, accented, beat_size, style)
     breath = keyframe_curves(*breath_keys(texture, style), EasingSet([easing(EASE_IN_OUT)]))
     return MotionPlan(right, left_hand_curves(*left, style), body_curves(*waist, style), body_curves(*head, style),
                       breath, keys, segmentation, style, duration, melody)
+
+
+def motif_repeats(melody: Melody) -> list[tuple[float, float, float]]:
+    """Every repeat of a motif (`music.motif`) as (first start s, repeat start s, length s), in time order."""
+    notes = ~melody.is_rest & ~is_groove(melody)
+    out = []
+    for occurrences in motif_groups(melody, notes):
+        first = occurrences[0]
+        length = float(melody.onset_s[first[-1]] - melody.onset_s[first[0]])
+        out += [(float(melody.onset_s[first[0]]), float(melody.onset_s[r[0]]), length) for r in occurrences[1:]]
+    return sorted(out, key=lambda r: r[1])
 
 
 def plan_song(song: Song, style: Style | None = None, melody_track: int | str | None = None,

@@ -21,9 +21,11 @@ import numpy as np
 
 from ..music import Melody
 from ..music.melody import INTENSITY_MAX
+from ..music.motif import motif_groups
 from ..segment import Segmentation
 from ..style import Style
 from .breath import is_held_rest
+from .groove import is_groove
 
 # Easing kinds of the right-hand curves (index into the plan's EasingSet).
 UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)
@@ -54,7 +56,7 @@ class RightHandKeys:
 
 def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
                     open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None,
-                    size: np.ndarray | None = None) -> RightHandKeys:
+                    size: np.ndarray | None = None, side: np.ndarray | None = None) -> RightHandKeys:
     """Keys and control points of the right wrist for a melody.
 
     For a live window of a longer melody: `first_segment` is the global index of the first segment (it
@@ -62,7 +64,9 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     `open_end_beats`, and `fixed` keeps the positions of keys already drawn (entry index → xyz mm).
     `size` (n,), when given, scales each entry's motion (`dynamics.motion_size`): its key about the
     sweep's centre, and its accent handles (L1, L2). A held rest (`breath.with_held_rests`) is at the
-    sweep's centre.
+    sweep's centre. `side` (n,), when given, is the side (±1) the body leans to in each entry's bar: a
+    repeated motif is mirrored when the body leans the other way (so the audience sees the same figure,
+    mirrored with the body), else when the sweep runs the other way.
     """
     n = len(melody)
     seg_of = np.zeros(n, dtype=np.int64)
@@ -78,11 +82,34 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     centre = np.array([*style.sweep_centre, style.plane_z])
     positions = centre + (positions - centre) * size[:, None]
     positions[is_held_rest(melody)] = centre  # a long silence waits at the pose
+    if style.motif > 0 and not fixed:
+        positions = _repeat_motifs(melody, positions, direction if side is None else side, style)
     for i, position in (fixed or {}).items():
         positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
     incoming, outgoing = _control_points(melody, positions, is_beat, direction, style, size)
     return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
+
+
+def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, style: Style) -> np.ndarray:
+    """Keys where a motif comes back (`music.motif`) moved toward the first occurrence's shape — its keys
+    relative to its first key, mirrored in x when `side` (±1 per entry) differs at the two starts — by
+    `motif` (1: the same shape), from where the repeat starts; held in the reach box. Repeats are redrawn
+    in time order, each from the keys as already redrawn and leaving keys an earlier repeat redrew, so
+    the overlapping windows of a longer repeated passage agree."""
+    out = positions.copy()
+    notes = ~melody.is_rest & ~is_groove(melody)
+    repeats = [(occurrences[0], repeat) for occurrences in motif_groups(melody, notes) for repeat in occurrences[1:]]
+    redrawn = np.zeros(len(out), dtype=bool)
+    for first, repeat in sorted(repeats, key=lambda pair: int(pair[1][0])):
+        mirror = np.array([side[repeat[0]] * side[first[0]], 1.0, 1.0])
+        wanted = out[repeat[0]] + (out[first] - out[first[0]]) * mirror
+        new = ~redrawn[repeat]  # a key another repeat redrew already keeps that shape
+        out[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
+        redrawn[repeat] = True
+    out[:, 0] = np.clip(out[:, 0], *style.reach_x)
+    out[:, 1] = np.clip(out[:, 1], *style.reach_y)
+    return out
 
 
 def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
