@@ -70,6 +70,8 @@ class Style:
     l2: float = _param(50.0, "mm", 0, 300, "L2: distance of G2 from a beat key toward the previous key")
     l1_max_beats: float = _param(2.0, "beats", 0, 16, "L1 scales with the curve's length up to this (0: no cap)")
     motif: float = _param(1.0, "", 0, 1, "a repeated 8-note motif draws its first occurrence's shape (0: off)")
+    settle: float = _param(
+        50.0, "mm", 0, 200, "at a phrase's end the hands open this much, out and down, and the body calms (0: off)")
     hold_beats: float = _param(
         0.12, "beats", 0, 1, "the hand holds this long at a beat before it leaves (0: the paper)")
     handle_fraction: float = _param(
@@ -104,7 +106,7 @@ class Style:
     groove: float = _param(
         0.5, "", 0, 1, "size of the hands' motion where no lead plays but other tracks do (0: no groove)")
     groove_gap_beats: float = _param(
-        2.0, "beats", 0.5, 64, "a rest of the lead at least this long is danced to the other tracks")
+        4.0, "beats", 0.5, 64, "a rest of the lead at least this long is danced to the other tracks")
     body_rhythm: str = _choice("meter", ("meter", "long-notes"),
                                "sway and nod on every beat by metrical weight, or on long beat notes (the paper)")
     dynamics: float = _param(
@@ -171,7 +173,7 @@ def _check(f: dataclasses.Field, value: Any) -> None:
         raise StyleError(f"{f.name}: must be a whole number (got {value!r})")
 
 
-PAPER_ONLY = {"register": 0.0, "hold_beats": 0.0, "motif": 0.0, "lead_switch_bars": 0, "groove": 0.0,
+PAPER_ONLY = {"register": 0.0, "hold_beats": 0.0, "motif": 0.0, "settle": 0.0, "lead_switch_bars": 0, "groove": 0.0,
               "body_rhythm": "long-notes", "dynamics": 0.0, "min_accent_s": 0.0, "left_pulse": 0.0,
               "breath": 0.0}  # what the paper does not do: off
 PAPER_EXACT = {"segmentation": "paper", "max_segment_beats": 0.0, "max_segment_notes": 0, "handle_fraction": 0.0,

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from midi_dancer.planner.motion import plan_song
+from midi_dancer.planner.motion import plan_motion, plan_song
 from midi_dancer.planner.motion.dynamics import motion_size
 from midi_dancer.planner.motion.groove import is_groove
 from midi_dancer.planner.motion.meter import accented_beats
@@ -139,7 +139,7 @@ def test_the_waist_leans_to_alternate_sides_on_downbeats_and_the_head_nods_harde
     song = song_of(note_track(tune(8, per_bar, 0.5, 0, qpb), channel=0, name="Flute", program=73),
                    note_track(bass(8, per_bar, 0, qpb), channel=1, name="Bass", program=33),
                    signatures=((0, num, den),), bpm=90)
-    style = Style(dynamics=0.0)
+    style = Style(dynamics=0.0, motif=0.0)  # (a repeated tune leans as it first did: see the motif tests)
     plan = plan_song(song, style)
     downbeats = song.grid.bar_seconds[:8]
     lean = plan.sample(downbeats).waist_lean
@@ -221,7 +221,7 @@ def test_no_dynamics_is_one_size():
 def test_the_left_hand_pulses_on_strong_beats_when_the_tune_has_no_long_or_staccato_notes():
     song = song_of(note_track([(p, q, 0.5) for p, q, _ in tune(4, step=0.5)], channel=0, name="Flute",
                               program=73))  # legato eighths: no long note, no staccato
-    style = Style(dynamics=0.0)
+    style = Style(dynamics=0.0, settle=0.0)  # (the tune's last note ends a phrase: it would open the hand)
     plan = plan_song(song, style)
     rest = np.array(style.left_rest)
     strong = song.grid.seconds[:16][np.isin(np.arange(16) % 4, (0, 2))]
@@ -260,3 +260,78 @@ def test_a_rig_with_slow_arms_gets_fewer_accents():
     assert style_for_rig(Style(), slow).min_accent_s == pytest.approx(accent_interval_s(slow, Style()))
     assert style_for_rig(Style(), rig).min_accent_s == Style().min_accent_s
     assert style_for_rig(preset("paper-a"), slow) == preset("paper-a")  # the paper accents every beat
+
+
+# ---- readability: register, accents in world space, motifs, phrases -------------------------------------
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(4, 60), bpm=st.floats(50, 200))
+def test_higher_notes_sit_higher_across_segments(seed, n, bpm):
+    from devtools.melodies import random_melody
+
+    melody = random_melody(np.random.default_rng(seed), n, bpm=bpm)
+    melody = melody.__class__(**{**melody.__dict__, "intensity": np.where(melody.is_rest, 0.0, 100.0)})
+    style = Style(dynamics=0.0, motif=0.0, settle=0.0, groove=0.0, breath=0.0)
+    plan = plan_motion(melody, style)
+    notes = ~plan.melody.is_rest
+    y, pitch = plan.keys.positions[notes, 1], plan.melody.pitch[notes]
+    low, high = style.reach_y
+    inside = (y > low + 1e-6) & (y < high - 1e-6)
+    for a in np.flatnonzero(inside):
+        higher = inside & (pitch > pitch[a])
+        assert np.all(y[higher] > y[a] - 1e-9)  # the order of pitches is the order of heights, song-wide
+
+
+def test_every_beat_is_a_stop_of_the_wrist_in_world_space():
+    from devtools.musicality import readability
+
+    song = song_of(note_track(tune(8, step=0.5), channel=0, name="Flute", program=73),
+                   note_track(bass(8), channel=1, name="Bass", program=33))
+    plan, texture, motion = figures(song)
+    figures_ = readability(plan, texture, motion)
+    assert figures_["beat_valleys"] == 1.0
+    assert figures_["hold_ms"] >= 0.1 * 0.6 * 1000 * 0.5  # a hold of about hold_beats (0.12 of a 0.6-s beat)
+    assert figures_["false_accents"] <= figures_["chance"]
+    paper = readability(plan_song(song, preset("paper-a")), texture)
+    assert paper["hold_ms"] < figures_["hold_ms"]
+
+
+def test_a_repeated_motif_draws_the_same_shape():
+    motif = [72, 74, 76, 79, 77, 74, 72, 71]
+    notes = [(p + shift, 4 * bar + 0.5 * k, 0.45) for bar, shift in ((0, 0), (2, 0), (4, 5), (6, 0))
+             for k, p in enumerate(motif)]  # heard four times (once a fourth up), with a bar of rest between
+    notes += [(60 + k, 4 * bar + 2 + 0.5 * k, 0.45) for bar in (1, 3, 5, 7) for k in range(4)]  # other fill
+    song = song_of(note_track(notes, channel=0, name="Flute", program=73), note_track(bass(8), channel=1,
+                                                                                       name="Bass", program=33))
+    plan = plan_song(song, Style(dynamics=0.0))
+    m, keys = plan.melody, plan.keys.positions
+    starts = [int(np.flatnonzero(np.isclose(m.onset_beat, 4 * bar) & ~m.is_rest)[0]) for bar in (0, 2, 4, 6)]
+    shapes = [keys[s : s + 8] - keys[s : s + 8].mean(axis=0) for s in starts]
+    for shape in shapes[1:]:
+        mirrored = shape * [-1, 1, 1]
+        assert min(np.abs(shape - shapes[0]).max(), np.abs(mirrored - shapes[0]).max()) < 1e-6
+    without = plan_song(song, Style(dynamics=0.0, motif=0.0)).keys.positions
+    plain = [without[s : s + 8] - without[s : s + 8].mean(axis=0) for s in starts]
+    assert max(min(np.abs(p - plain[0]).max(), np.abs(p * [-1, 1, 1] - plain[0]).max()) for p in plain[1:]) > 5
+
+
+def test_a_phrase_end_opens_the_hands_and_calms_the_body():
+    from midi_dancer.planner.music.phrase import phrase_ends
+
+    phrase = [(p, q, 0.45) for p, q, _ in tune(3)]  # three bars of quavers, then two beats of rest, twice
+    later = [(p, q + 14, d) for p, q, d in phrase]
+    song = song_of(note_track(phrase + later, channel=0, name="Flute", program=73),
+                   note_track(bass(8), channel=1, name="Bass", program=33))
+    style = Style(dynamics=0.0, motif=0.0)
+    plan = plan_song(song, style)
+    m = plan.melody
+    ends = phrase_ends(m)
+    last = int(np.flatnonzero(~m.is_rest & (m.onset_beat < 12))[-1])
+    assert ends[last] and m.is_rest[last + 1]
+    opened = plan.keys.positions[last + 1] - plan.keys.positions[last]
+    assert opened == pytest.approx([-style.settle, -style.settle / 2, 0])
+    beat = 60 / 100
+    rest = plan.sample(np.linspace(12 * beat, 14 * beat, 50))
+    playing = plan.sample(np.linspace(4 * beat, 8 * beat, 50))
+    assert np.ptp(rest.waist_lean) < 0.5 * np.ptp(playing.waist_lean)
+    assert np.max(rest.left[:, 0]) > style.left_rest[0] + 0.5 * style.stretch  # the left hand opens
+    assert not phrase_ends(m)[np.flatnonzero(~m.is_rest)[:5]].any()  # inside a phrase: no end

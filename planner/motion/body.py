@@ -18,6 +18,7 @@ from ..music.melody import INTENSITY_MAX
 from ..music.texture import Texture
 from ..style import Style
 
+CALM = 0.35  # a settling phrase's beats move this share of the body's amplitude
 RETURN, SWING, HIT = 0, 1, 2  # easing kinds (index into the plan's body EasingSet): ease in and out, ease
 # out (a quick start, a gentle settle), and into a beat (arrive fast, stop dead)
 
@@ -70,7 +71,7 @@ def lean_side(texture: Texture, t_s: np.ndarray, sides: np.ndarray | None = None
 
 
 def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, style: Style,
-                    sides: np.ndarray | None = None
+                    sides: np.ndarray | None = None, calm: np.ndarray | None = None
                     ) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The body on the meter (style `body_rhythm = "meter"`): ((times, waist (k, 2) degrees lean and twist,
     kinds), (times, head (k, 1) degrees, kinds)) for a texture, its accented beats and the motion's size
@@ -81,10 +82,12 @@ def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, st
     beat a step of the way to the other side, held at the beat (an ease in and out between accents), so
     the torso is still when the hands stop. Head: a nod down at each accented beat, `nod` times its
     metrical weight (the downbeat strongest), arriving fast and stopping dead, then back up halfway to the
-    next accent. Beats in which nothing sounds bring both back to rest.
+    next accent. Beats in which nothing sounds bring both back to rest; beats marked `calm` (a phrase
+    settling) move CALM times as much.
     """
     waist_t, waist_v, waist_k, head_t, head_v, head_k = [], [], [], [], [], []
     side_of = lean_side(texture, texture.start_s, sides)
+    size = size * np.where(np.zeros(len(texture), dtype=bool) if calm is None else calm, CALM, 1.0)
     twist = style.waist_motion == "twist"
     beats = np.flatnonzero(accented)
     weight = texture.weight

@@ -24,12 +24,18 @@ STRETCH_AT = 0.7  # fraction of the note's interval at which the stretch is reac
 LIFT_AT = 0.5  # fraction of the staccato note's interval at which the lift peaks
 
 
-def left_hand_keys(melody: Melody, style: Style, size: np.ndarray | None = None
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def left_hand_keys(melody: Melody, style: Style, size: np.ndarray | None = None,
+                   phrase_end: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times (k,), positions (k, 3), easing kind into each key (k,)) of the left wrist; `size` (per
-    entry, `dynamics.motion_size`) scales the stretch and the lift."""
+    entry, `dynamics.motion_size`) scales the stretch and the lift; a note that ends a phrase
+    (`phrase_end`, when the style settles) opens the left hand as a long note does, through the rest
+    after it (the stretch at 70 % of the way to the next note)."""
     rest = np.array(style.left_rest, dtype=np.float64)
     size = np.ones(len(melody)) if size is None else size
+    opens = np.zeros(len(melody), dtype=bool) if phrase_end is None or style.settle <= 0 else phrase_end
+    song_end = float(melody.onset_s[-1] + melody.sound_s[-1])
+    note_onsets = melody.onset_s[~melody.is_rest]
+    next_note = np.append(note_onsets, song_end)[np.searchsorted(note_onsets, melody.onset_s, side="right")]
     outward = np.array([style.stretch, 0.0, 0.0])
     up = np.array([0.0, style.lift, 0.0])
     notes = np.flatnonzero(~melody.is_rest)
@@ -43,7 +49,11 @@ def left_hand_keys(melody: Melody, style: Style, size: np.ndarray | None = None
             positions.append(rest)
             kinds.append(HIT if dropping else SMOOTH)
         dropping = False
-        if melody.staccato[i] and interval > 0:
+        if opens[i] and next_note[i] > start:  # a phrase's end: open through the rest after it
+            times.append(start + STRETCH_AT * (next_note[i] - start))
+            positions.append(rest + outward * size[i])
+            kinds.append(SMOOTH)
+        elif melody.staccato[i] and interval > 0:
             times.append(start + LIFT_AT * interval)
             beats = melody.rhythm_beats[i]
             positions.append(rest + up * min(1.0, beats / style.lift_full_beats) * size[i])

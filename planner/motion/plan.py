@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..music import Melody, Song, melody_of
-from ..music.motif import motif_groups
+from ..music.motif import repeated_passages
+from ..music.phrase import phrase_ends
 from ..music.texture import Texture, melody_texture, song_texture
 from ..segment import Objective, Segmentation, SegmentLimits, segment_melody
 from ..segment.paper import PAPER_MAX_ENTRIES
@@ -137,32 +138,44 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     elif segmentation.segments[-1].stop != len(melody):
         raise ValueError("the segmentation is not of the danced melody (see dance_melody)")
     size = motion_size(melody, texture, style)
+    ends = phrase_ends(melody, ~melody.is_rest & ~is_groove(melody))
     sides = body.bar_sides(texture, motif_repeats(melody) if style.motif > 0 else [])
     side = body.lean_side(texture, melody.onset_s, sides) if style.body_rhythm == "meter" else None
-    keys = plan_right_hand(melody, segmentation, style, size=size, side=side)
+    keys = plan_right_hand(melody, segmentation, style, size=size, side=side, phrase_end=ends)
     duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
     right = right_hand_curves(keys, style, duration, texture.period_s[texture.beat_at(keys.times_s)])
     accented = accented_beats(texture, style.min_accent_s)
     beat_size = size_at(texture, texture.start_s, style)
     if style.body_rhythm == "meter":
-        waist, head = body.meter_body_keys(texture, accented, beat_size, style, sides)
+        calm = settling_beats(melody, ends, texture) if style.settle > 0 else None
+        waist, head = body.meter_body_keys(texture, accented, beat_size, style, sides, calm)
     else:
         waist, head = body.paper_body_keys(melody, style)
-    left = with_pulse(left_hand_keys(melody, style, size), texture, accented, beat_size, style)
+    left = with_pulse(left_hand_keys(melody, style, size, ends), texture, accented, beat_size, style)
     breath = keyframe_curves(*breath_keys(texture, style), EasingSet([easing(EASE_IN_OUT)]))
     return MotionPlan(right, left_hand_curves(*left, style), body_curves(*waist, style), body_curves(*head, style),
                       breath, keys, segmentation, style, duration, melody)
 
 
+def settling_beats(melody: Melody, ends: np.ndarray, texture: Texture) -> np.ndarray:
+    """The texture's beats that fall after a phrase's last note begins and before the next note (a
+    phrase settling), as a boolean mask."""
+    calm = np.zeros(len(texture), dtype=bool)
+    notes = np.flatnonzero(~melody.is_rest)
+    following = np.append(melody.onset_s[notes[1:]], texture.duration_s)
+    for i, until in zip(notes, following, strict=True):
+        if ends[i]:
+            calm |= (texture.start_s > melody.onset_s[i]) & (texture.start_s < until)
+    return calm
+
+
 def motif_repeats(melody: Melody) -> list[tuple[float, float, float]]:
-    """Every repeat of a motif (`music.motif`) as (first start s, repeat start s, length s), in time order."""
+    """Every repeated passage (`music.motif.repeated_passages`) as (first start s, repeat start s, length
+    s), in time order."""
     notes = ~melody.is_rest & ~is_groove(melody)
-    out = []
-    for occurrences in motif_groups(melody, notes):
-        first = occurrences[0]
-        length = float(melody.onset_s[first[-1]] - melody.onset_s[first[0]])
-        out += [(float(melody.onset_s[first[0]]), float(melody.onset_s[r[0]]), length) for r in occurrences[1:]]
-    return sorted(out, key=lambda r: r[1])
+    return [(float(melody.onset_s[first[0]]), float(melody.onset_s[repeat[0]]),
+             float(melody.onset_s[first[-1]] - melody.onset_s[first[0]]))
+            for first, repeat in repeated_passages(melody, notes)]
 
 
 def plan_song(song: Song, style: Style | None = None, melody_track: int | str | None = None,

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..music import Melody
 from ..music.melody import INTENSITY_MAX
-from ..music.motif import motif_groups
+from ..music.motif import repeated_passages
 from ..segment import Segmentation
 from ..style import Style
 from .breath import is_held_rest
@@ -56,7 +56,8 @@ class RightHandKeys:
 
 def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
                     open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None,
-                    size: np.ndarray | None = None, side: np.ndarray | None = None) -> RightHandKeys:
+                    size: np.ndarray | None = None, side: np.ndarray | None = None,
+                    phrase_end: np.ndarray | None = None) -> RightHandKeys:
     """Keys and control points of the right wrist for a melody.
 
     For a live window of a longer melody: `first_segment` is the global index of the first segment (it
@@ -66,7 +67,9 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     sweep's centre, and its accent handles (L1, L2). A held rest (`breath.with_held_rests`) is at the
     sweep's centre. `side` (n,), when given, is the side (±1) the body leans to in each entry's bar: a
     repeated motif is mirrored when the body leans the other way (so the audience sees the same figure,
-    mirrored with the body), else when the sweep runs the other way.
+    mirrored with the body), else when the sweep runs the other way. `phrase_end` (n,) marks the notes
+    that end a phrase (`music.phrase`): the rest after one opens the hand — `settle` mm out to the
+    character's right and half that down from the note's key (times the size).
     """
     n = len(melody)
     seg_of = np.zeros(n, dtype=np.int64)
@@ -81,9 +84,13 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     size = np.ones(n) if size is None else np.asarray(size, dtype=np.float64)
     centre = np.array([*style.sweep_centre, style.plane_z])
     positions = centre + (positions - centre) * size[:, None]
+    if phrase_end is not None and style.settle > 0:
+        after = np.flatnonzero(phrase_end[:-1] & melody.is_rest[1:]) + 1
+        open_hand = np.array([-style.settle, -style.settle / 2, 0.0])
+        positions[after] = positions[after - 1] + open_hand * size[after, None]
     positions[is_held_rest(melody)] = centre  # a long silence waits at the pose
     if style.motif > 0 and not fixed:
-        positions = _repeat_motifs(melody, positions, direction if side is None else side, style)
+        positions = _repeat_motifs(melody, positions, direction if side is None else side, size, style)
     for i, position in (fixed or {}).items():
         positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
@@ -91,20 +98,29 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
 
 
-def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, style: Style) -> np.ndarray:
-    """Keys where a motif comes back (`music.motif`) moved toward the first occurrence's shape — its keys
-    relative to its first key, mirrored in x when `side` (±1 per entry) differs at the two starts — by
-    `motif` (1: the same shape), from where the repeat starts; held in the reach box. Repeats are redrawn
-    in time order, each from the keys as already redrawn and leaving keys an earlier repeat redrew, so
-    the overlapping windows of a longer repeated passage agree."""
+def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size: np.ndarray, style: Style
+                   ) -> np.ndarray:
+    """Keys where a passage comes back (`music.motif.repeated_passages`) moved toward its first hearing's
+    shape — the keys about their centre, mirrored in x when `side` (±1 per entry) differs at the two
+    starts, scaled by the repeat's mean size over the first's (a quieter repeat draws the same figure
+    smaller: `dynamics`) — by `motif` (1: the same shape), centred where the sweep had put the repeat (so
+    repeats do not walk off across the reach) and moved as a whole into the reach box (held at its edge
+    only if it is larger than the box). Passages are redrawn in time order from the keys as already
+    redrawn (a third hearing copies the first); a passage that overlaps keys an earlier one redrew keeps
+    them and places its own keys to continue from them."""
     out = positions.copy()
-    notes = ~melody.is_rest & ~is_groove(melody)
-    repeats = [(occurrences[0], repeat) for occurrences in motif_groups(melody, notes) for repeat in occurrences[1:]]
     redrawn = np.zeros(len(out), dtype=bool)
-    for first, repeat in sorted(repeats, key=lambda pair: int(pair[1][0])):
+    for first, repeat in repeated_passages(melody, ~melody.is_rest & ~is_groove(melody)):
         mirror = np.array([side[repeat[0]] * side[first[0]], 1.0, 1.0])
-        wanted = out[repeat[0]] + (out[first] - out[first[0]]) * mirror
-        new = ~redrawn[repeat]  # a key another repeat redrew already keeps that shape
+        scale = float(np.mean(size[repeat]) / max(float(np.mean(size[first])), 1e-9))
+        shape = (out[first] - out[first].mean(axis=0)) * mirror * scale
+        new = ~redrawn[repeat]
+        if new.all():
+            wanted = positions[repeat].mean(axis=0) + shape
+            for axis, (low, high) in enumerate((style.reach_x, style.reach_y)):  # moved whole into reach
+                wanted[:, axis] += max(0.0, low - wanted[:, axis].min()) - max(0.0, wanted[:, axis].max() - high)
+        else:  # it overlaps keys a passage redrew already: continue from them
+            wanted = shape + (out[repeat[~new]] - shape[~new]).mean(axis=0)
         out[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
         redrawn[repeat] = True
     out[:, 0] = np.clip(out[:, 0], *style.reach_x)
