@@ -32,7 +32,8 @@ from midi_dancer.robot.rig import load_rig  # noqa: E402
 from devtools.musicality import dynamics_midi, musicality  # noqa: E402
 from devtools.track_truth import available_songs  # noqa: E402
 
-FIGURES = ("coverage", "body_bars", "left_bars", "loudness_r")
+FIGURES = ("coverage", "body_bars", "left_bars", "loudness_r", "pitch_r", "boundary_steps", "beat_valleys",
+           "false_accents", "chance", "hold_ms", "motif_consistency", "motif_consistency_torso", "octave_mm_rig")
 
 
 def summary(rows: list[dict]) -> dict:

@@ -124,9 +124,11 @@ def bar_figures(motion: WorldMotion, texture: Texture) -> dict[str, float]:
 
 
 def musicality(plan: MotionPlan, texture: Texture) -> dict[str, float | None]:
-    """Every figure of one performance (see the module docstring), plus the plan's length against the song's."""
+    """Every figure of one performance (see the module docstring and `readability`), plus the plan's length
+    against the song's."""
     motion = world_motion(plan, texture.duration_s)
     return {"coverage": coverage(motion, texture), **bar_figures(motion, texture),
+            **readability(plan, texture, motion),
             "plan_s": round(plan.duration_s, 2), "song_s": round(texture.duration_s, 2)}
 
 
@@ -204,7 +206,7 @@ def _valleys(t: np.ndarray, speed: np.ndarray, at: np.ndarray) -> tuple[np.ndarr
 
 
 def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None = None,
-                workspace_scale: float = 0.385) -> dict[str, float | None]:
+                workspace_scale: float = 0.385, melody=None) -> dict[str, float | None]:
     """What an audience can read of the melody (the lead's notes, not the groove), in world space:
     pitch_r — r(right wrist height, absolute pitch) at the notes' onsets; boundary_steps — share of steps
     between segments whose height moves the way the pitch does; beat_valleys — share of beat notes with a
@@ -217,7 +219,7 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     from midi_dancer.planner.motion.groove import is_groove
 
     motion = motion or world_motion(plan, texture.duration_s)
-    melody = plan.melody
+    melody = getattr(plan, "melody", None) or melody  # (`melody`: for plans that do not carry theirs)
     lead = ~melody.is_rest & ~is_groove(melody)
     t, speed = motion.t, speeds(motion)["right"]
     height = np.interp(melody.onset_s, t, motion.right[:, 1])

@@ -148,9 +148,64 @@ def meter_picture() -> None:
     plt.close(fig)
 
 
+
+def readability_picture(path: Path | None = None) -> None:
+    """The melody and the beat as the audience reads them, the paper against the default
+    (docs/images/readability.png): world wrist height against absolute pitch at each note, and the world
+    wrist speed around the beats (median over the beats, beat-aligned)."""
+    import sys
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.motion.groove import is_groove
+    from midi_dancer.planner.music import load_song
+    from midi_dancer.planner.music.texture import song_texture
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from devtools.musicality import speeds, world_motion
+    from devtools.track_truth import SHARED_MIDI
+
+    path = path or SHARED_MIDI / "leadSheet__fosterBrownHair_arranged.mid"
+    song = load_song(path)
+    texture = song_texture(song)
+    fig, (pitch_ax, beat_ax) = plt.subplots(1, 2, figsize=(12, 4.5))
+    window = np.linspace(-0.4, 0.4, 81)
+    for name, colour in (("paper-a", "0.55"), ("default", "crimson")):
+        plan = plan_song(song, preset(name))
+        motion = world_motion(plan, texture.duration_s, fps=100.0)
+        m = plan.melody
+        lead = ~m.is_rest & ~is_groove(m)
+        height = np.interp(m.onset_s[lead], motion.t, motion.right[:, 1])
+        r = np.corrcoef(height, m.pitch[lead])[0, 1]
+        pitch_ax.plot(m.pitch[lead] + (0.15 if name == "default" else -0.15), height, ".", color=colour, ms=4,
+                      label=f"{name}: r = {r:.2f}")
+        speed = speeds(motion)["right"]
+        beats = m.onset_s[lead & m.is_beat]
+        around = np.array([np.interp(b + window, motion.t, speed) for b in beats])
+        beat_ax.plot(window * 1000, np.median(around, axis=0), color=colour, label=name)
+    pitch_ax.set_xlabel("MIDI pitch of the note")
+    pitch_ax.set_ylabel("right wrist height, world (mm)")
+    pitch_ax.set_title("the melody: height against absolute pitch", fontsize=10)
+    pitch_ax.legend(fontsize=8)
+    beat_ax.axvline(0, color="0.8")
+    beat_ax.set_xlabel("time from the beat (ms)")
+    beat_ax.set_ylabel("right wrist speed, world (mm/s), median over beats")
+    beat_ax.set_title("the beat: a stop and a hold at each accent", fontsize=10)
+    beat_ax.legend(fontsize=8)
+    fig.suptitle(f"{path.name}: what the audience reads (world space)")
+    fig.tight_layout()
+    fig.savefig(IMAGES / "readability.png", dpi=110)
+    plt.close(fig)
+
+
 if __name__ == "__main__":
     main()
     retarget_picture()
     character_picture()
     whole_song_picture()
     meter_picture()
+    readability_picture()

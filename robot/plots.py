@@ -35,9 +35,32 @@ def _pyplot():
     return plt
 
 
+def _register_and_phrases(ax, plan: MotionPlan, shown: np.ndarray) -> None:
+    """On the wrist-path picture: the height of each C (from the keys' heights against their pitches,
+    when the style keeps the register) and the keys that end a phrase."""
+    from midi_dancer.planner.music.phrase import phrase_ends
+    from midi_dancer.planner.music.pitch import note_name
+
+    melody, keys = plan.melody, plan.keys
+    notes = ~melody.is_rest
+    if plan.style.register > 0 and notes.sum() > 2 and np.ptp(melody.pitch[notes]) > 0:
+        slope, offset = np.polyfit(melody.pitch[notes], keys.positions[notes, 1], 1)
+        low, high = plan.style.reach_y
+        for c in range(0, 128, 12):
+            y = slope * c + offset
+            if low <= y <= high:
+                ax.axhline(y, color="0.75", lw=0.8, ls=":")
+                ax.text(plan.style.reach_x[0], y, f" {note_name(c)}", fontsize=7, color="0.45", va="bottom")
+    ends = np.intersect1d(np.flatnonzero(phrase_ends(melody)), shown)
+    if len(ends):
+        ax.plot(keys.positions[ends, 0], keys.positions[ends, 1], "s", mfc="none", mec="tab:green", ms=11,
+                mew=1.6, label="phrase end")
+
+
 def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str = "") -> Path:
-    """Write a PNG: the right wrist path of the first `segments` segments (keys, control points), and the
-    channels against time for the same stretch, with beat lines. Returns the path written."""
+    """Write a PNG: the right wrist path of the first `segments` segments (keys, control points, phrase
+    ends, the height of each C when the style keeps the register), and the channels against time for
+    the same stretch, with beat lines. Returns the path written."""
     plt = _pyplot()
     segs = list(plan.segmentation)[: max(1, segments)]
     t_end = segs[-1].end_s
@@ -63,6 +86,8 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
     plain = idx[~keys.is_beat[idx]]
     ax.plot(keys.positions[plain, 0], keys.positions[plain, 1], "o", color="k", ms=4, label="key")
     ax.plot(keys.positions[beat, 0], keys.positions[beat, 1], "v", color="crimson", ms=8, label="beat key")
+    if plan.melody is not None and len(plan.melody) == len(keys.times_s):
+        _register_and_phrases(ax, plan, idx)
     (x0, x1), (y0, y1) = plan.style.reach_x, plan.style.reach_y
     ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", color="0.7"))
     ax.set_xlabel("x (mm, to the character's left)")
@@ -161,22 +186,33 @@ def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: 
 def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps: float = 15.0,
                       seconds: float | None = None) -> Path:
     """A 3-D stick figure performing (GIF, or MP4 when the name ends in .mp4 and ffmpeg is present),
-    with a red dot on each beat."""
+    with a red dot on each beat. The head is drawn as a line with a nose (the nod shows) and the
+    shoulders as a bar across the chest (the lean and twist show)."""
     plt = _pyplot()
     from matplotlib import animation as mpl_animation
     from midi_dancer.planner.character import world_positions
 
     positions = world_positions(animation)
+    head_turn = np.einsum("kij,kjl->kil", animation.rotations["vl5"], animation.rotations["skullbase"])
+    by = {j.name: j for j in animation.skeleton}
+    crown = np.array(by["skullbase"].end_site_mm or (0.0, 220.0, 0.0))
+    top = positions["skullbase"] + np.einsum("kij,j->ki", head_turn, crown)
+    eyes = positions["skullbase"] + np.einsum("kij,j->ki", head_turn, crown * 0.6)
+    forward = np.array([0.0, 0.0, 0.5 * crown[1]])
+    nose = positions["skullbase"] + np.einsum("kij,j->ki", head_turn, crown * 0.6 + forward)
     step = max(1, round(animation.fps / fps))
     frames = np.arange(0, animation.frames, step)
     if seconds is not None:
         frames = frames[animation.times_s[frames] <= seconds]
     bones = [(j.parent, j.name) for j in animation.skeleton if j.parent is not None]
+    bones.append(("l_shoulder", "r_shoulder"))  # the chest
     fig = plt.figure(figsize=(5, 6))
     ax = fig.add_subplot(projection="3d")
     lines = [ax.plot([], [], [], color="tab:blue", lw=3)[0] for _ in bones]
-    head, = ax.plot([], [], [], "o", color="tab:blue", ms=14)
+    head, = ax.plot([], [], [], color="tab:blue", lw=7, solid_capstyle="round")
+    face, = ax.plot([], [], [], color="tab:orange", lw=3)
     beat_dot = ax.text2D(0.05, 0.92, "", transform=ax.transAxes, color="crimson", fontsize=20)
+    ax.text2D(0.62, 0.94, "● beat   ― nose", transform=ax.transAxes, fontsize=8, color="0.35")
     caption = ax.text2D(0.05, 0.02, "", transform=ax.transAxes, fontsize=9)
     ax.set_xlim(-700, 700)
     ax.set_ylim(-500, 900)  # plot y = the character's z (forward)
@@ -185,19 +221,20 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     ax.view_init(elev=12, azim=-60)
     ax.set_xticks([]), ax.set_yticks([]), ax.set_zticks([])
 
+    def segment(line, a: np.ndarray, b: np.ndarray) -> None:
+        line.set_data([a[0], b[0]], [a[2], b[2]])
+        line.set_3d_properties([a[1], b[1]])
+
     def draw(k: int):
         for line, (a, b) in zip(lines, bones, strict=True):
-            pa, pb = positions[a][k], positions[b][k]
-            line.set_data([pa[0], pb[0]], [pa[2], pb[2]])
-            line.set_3d_properties([pa[1], pb[1]])
-        top = positions["skullbase"][k] + (positions["skullbase"][k] - positions["vl5"][k]) * 0.25
-        head.set_data([top[0]], [top[2]])
-        head.set_3d_properties([top[1]])
+            segment(line, positions[a][k], positions[b][k])
+        segment(head, positions["skullbase"][k], top[k])
+        segment(face, eyes[k], nose[k])
         t = animation.times_s[k]
         on_beat = np.any((t >= beat_times_s) & (t < beat_times_s + 0.15))
         beat_dot.set_text("●" if on_beat else "")
         caption.set_text(f"{t:5.1f} s")
-        return [*lines, head, beat_dot, caption]
+        return [*lines, head, face, beat_dot, caption]
 
     movie = mpl_animation.FuncAnimation(fig, draw, frames=frames, interval=1000 / fps, blit=False)
     out = Path(path)
