@@ -295,13 +295,19 @@ def test_every_beat_is_a_stop_of_the_wrist_in_world_space():
     assert paper["hold_ms"] < figures_["hold_ms"]
 
 
-def test_a_repeated_motif_draws_the_same_shape():
+def test_a_repeated_motif_draws_the_same_shape(monkeypatch):
+    import midi_dancer.planner.motion.right_hand as right_hand
+
     motif = [72, 74, 76, 79, 77, 74, 72, 71]
     notes = [(p + shift, 4 * bar + 0.5 * k, 0.45) for bar, shift in ((0, 0), (2, 0), (4, 5), (6, 0))
              for k, p in enumerate(motif)]  # heard four times (once a fourth up), with a bar of rest between
     notes += [(60 + k, 4 * bar + 2 + 0.5 * k, 0.45) for bar in (1, 3, 5, 7) for k in range(4)]  # other fill
     song = song_of(note_track(notes, channel=0, name="Flute", program=73), note_track(bass(8), channel=1,
                                                                                        name="Bass", program=33))
+    limited = plan_song(song, Style(dynamics=0.0)).keys.positions  # (the default: no leap of the arm)
+    drawn = plan_song(song, Style(dynamics=0.0, motif=0.0)).keys.positions
+    assert np.abs(limited - drawn).max() <= right_hand.MOTIF_MAX_MOVE * Style().x_available + 1e-6
+    monkeypatch.setattr(right_hand, "MOTIF_MAX_MOVE", 10.0)  # every repeat redrawn
     plan = plan_song(song, Style(dynamics=0.0))
     m, keys = plan.melody, plan.keys.positions
     starts = [int(np.flatnonzero(np.isclose(m.onset_beat, 4 * bar) & ~m.is_rest)[0]) for bar in (0, 2, 4, 6)]

@@ -27,6 +27,8 @@ from ..style import Style
 from .breath import is_held_rest
 from .groove import is_groove
 
+MOTIF_MAX_MOVE = 0.75  # a repeat is redrawn only if no key moves more than this share of x_available
+
 # Easing kinds of the right-hand curves (index into the plan's EasingSet).
 UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)
 
@@ -107,7 +109,9 @@ def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size
     repeats do not walk off across the reach) and moved as a whole into the reach box (held at its edge
     only if it is larger than the box). Passages are redrawn in time order from the keys as already
     redrawn (a third hearing copies the first); a passage that overlaps keys an earlier one redrew keeps
-    them and places its own keys to continue from them."""
+    them and places its own keys to continue from them. A repeat whose figure would land more than
+    MOTIF_MAX_MOVE of the sweep from where the sweep has its keys is left as the sweep drew it: the arm
+    would leap to it and back (on upper-body-8 that asked up to 4× a servo's speed)."""
     out = positions.copy()
     redrawn = np.zeros(len(out), dtype=bool)
     for first, repeat in repeated_passages(melody, ~melody.is_rest & ~is_groove(melody)):
@@ -121,6 +125,8 @@ def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size
                 wanted[:, axis] += max(0.0, low - wanted[:, axis].min()) - max(0.0, wanted[:, axis].max() - high)
         else:  # it overlaps keys a passage redrew already: continue from them
             wanted = shape + (out[repeat[~new]] - shape[~new]).mean(axis=0)
+        if np.abs(wanted[new] - positions[repeat[new]]).max(initial=0.0) > MOTIF_MAX_MOVE * style.x_available:
+            continue  # the figure would land far from where the sweep is: the arm would leap
         out[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
         redrawn[repeat] = True
     out[:, 0] = np.clip(out[:, 0], *style.reach_x)
