@@ -308,6 +308,7 @@ def test_a_repeated_motif_draws_the_same_shape(monkeypatch):
     drawn = plan_song(song, Style(dynamics=0.0, motif=0.0)).keys.positions
     assert np.abs(limited - drawn).max() <= right_hand.MOTIF_MAX_MOVE * Style().x_available + 1e-6
     monkeypatch.setattr(right_hand, "MOTIF_MAX_MOVE", 10.0)  # every repeat redrawn
+    monkeypatch.setattr(right_hand, "MOTIF_MAX_SPEEDUP", 100.0)
     plan = plan_song(song, Style(dynamics=0.0))
     m, keys = plan.melody, plan.keys.positions
     starts = [int(np.flatnonzero(np.isclose(m.onset_beat, 4 * bar) & ~m.is_rest)[0]) for bar in (0, 2, 4, 6)]

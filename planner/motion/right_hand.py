@@ -28,6 +28,7 @@ from .breath import is_held_rest
 from .groove import is_groove
 
 MOTIF_MAX_MOVE = 0.75  # a repeat is redrawn only if no key moves more than this share of x_available
+MOTIF_MAX_SPEEDUP = 1.25  # … and its keys ask at most this much more speed than the sweep's there
 
 # Easing kinds of the right-hand curves (index into the plan's EasingSet).
 UNIFORM, TO_BEAT, BEAT_TO_BEAT, AFTER_BEAT = range(4)
@@ -110,8 +111,10 @@ def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size
     only if it is larger than the box). Passages are redrawn in time order from the keys as already
     redrawn (a third hearing copies the first); a passage that overlaps keys an earlier one redrew keeps
     them and places its own keys to continue from them. A repeat whose figure would land more than
-    MOTIF_MAX_MOVE of the sweep from where the sweep has its keys is left as the sweep drew it: the arm
-    would leap to it and back (on upper-body-8 that asked up to 4× a servo's speed)."""
+    MOTIF_MAX_MOVE of the sweep from where the sweep has its keys, or that would make the hand move from
+    key to key (the passage and the curves into and out of it) faster than MOTIF_MAX_SPEEDUP times the
+    sweep's own fastest there, is left as the sweep drew it: the arm would leap to it and back (on
+    upper-body-8, redrawing every repeat asked up to 10× a servo's speed)."""
     out = positions.copy()
     redrawn = np.zeros(len(out), dtype=bool)
     for first, repeat in repeated_passages(melody, ~melody.is_rest & ~is_groove(melody)):
@@ -127,11 +130,24 @@ def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size
             wanted = shape + (out[repeat[~new]] - shape[~new]).mean(axis=0)
         if np.abs(wanted[new] - positions[repeat[new]]).max(initial=0.0) > MOTIF_MAX_MOVE * style.x_available:
             continue  # the figure would land far from where the sweep is: the arm would leap
-        out[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
+        trial = out.copy()
+        trial[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
+        around = slice(max(int(repeat[0]) - 1, 0), min(int(repeat[-1]) + 2, len(out)))
+        if _peak_speed(melody.onset_s[around], trial[around]) > MOTIF_MAX_SPEEDUP * _peak_speed(
+                melody.onset_s[around], positions[around]):
+            continue  # the figure would make the hand faster than the sweep there: leave it
+        out = trial
         redrawn[repeat] = True
     out[:, 0] = np.clip(out[:, 0], *style.reach_x)
     out[:, 1] = np.clip(out[:, 1], *style.reach_y)
     return out
+
+
+def _peak_speed(times_s: np.ndarray, keys: np.ndarray) -> float:
+    """The fastest key-to-key chord speed (mm/s) through consecutive keys."""
+    if len(keys) < 2:
+        return 0.0
+    return float(np.max(np.linalg.norm(np.diff(keys, axis=0), axis=1) / np.maximum(np.diff(times_s), 1e-3)))
 
 
 def _sweep_x(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
