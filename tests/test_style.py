@@ -88,3 +88,36 @@ def test_docs_list_every_parameter_with_its_default():
     text = (Path(__file__).resolve().parents[1] / "docs" / "motion.md").read_text()
     for p in describe_parameters():
         assert f"| `{p['name']}` |" in text, f"docs/motion.md does not list {p['name']}"
+
+
+def test_style_command_lists_and_dumps_a_style_that_reads_back(tmp_path, capsys):
+    import json
+
+    from midi_dancer.planner.style import preset, style_from_toml
+
+    assert main(["style"]) == 0
+    listing = capsys.readouterr().out
+    assert all(p["name"] in listing for p in describe_parameters())
+    assert main(["style", "--json"]) == 0
+    assert {p["name"] for p in json.loads(capsys.readouterr().out)["parameters"]} == {
+        p["name"] for p in describe_parameters()}
+    assert main(["style", "--dump", "paper-a"]) == 0
+    dumped = capsys.readouterr().out
+    assert style_from_toml(dumped, "dump.toml") == preset("paper-a")
+    mine = tmp_path / "mine.toml"
+    mine.write_text(dumped.replace("swing = 7.0", "swing = 3.0"))
+    assert main(["style", "--dump", str(mine)]) == 0
+    assert style_from_toml(capsys.readouterr().out) == preset("paper-a").replace(swing=3.0)
+    assert main(["style", "--dump", "nosuch"]) == 2
+    assert "no such style file" in capsys.readouterr().err
+
+
+def test_version_and_plot_say_what_they_are(tmp_path, capsys):
+    from midi_dancer import __version__
+
+    assert main(["--version"]) == 0
+    assert f"midi-dancer {__version__}" in capsys.readouterr().out
+    out = tmp_path / "p.png"
+    assert main(["plot", "-o", str(out), "--segments", "2"]) == 0
+    said = capsys.readouterr().out
+    assert f"wrote {out}: segments 1–2 of " in said and "--segments" in said and out.exists()

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import mido
+from midi_dancer import __version__
 from midi_dancer.planner.inputs import printable, read_text_file
 from midi_dancer.planner.music import GRID, Melody, Song, melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
@@ -28,6 +29,7 @@ class OneLineParser(argparse.ArgumentParser):
 def command_parser(groups: Sequence[Any], **kwargs: Any) -> OneLineParser:
     """The `midi-dancer COMMAND …` parser for these command groups (modules with `register(subparsers)`)."""
     parser = OneLineParser(prog="midi-dancer", **kwargs)
+    parser.add_argument("--version", action="version", version=f"midi-dancer {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for group in groups:

@@ -85,5 +85,9 @@ def run_plot(args: argparse.Namespace) -> int:
     checked_output(args, args.output, PICTURE_SUFFIXES)
     source, plan = plan_from_args(args)
     out = plot_plan(plan, args.output, args.segments, title=f"{source} — style {args.style}")
-    print(f"wrote {out}")
+    shown = list(plan.segmentation)[: max(1, args.segments)]
+    total = len(plan.segmentation)
+    more = f"; --segments {total} for the whole song" if len(shown) < total else ""
+    print(f"wrote {out}: segments 1–{len(shown)} of {total}, {shown[0].start_s:.1f}–{shown[-1].end_s:.1f} s "
+          f"of {plan.duration_s:.1f} s{more}")
     return 0

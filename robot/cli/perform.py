@@ -86,7 +86,8 @@ def run_perform(args: argparse.Namespace) -> int:
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
                   f"{plan.duration_s:.1f} s", file=sys.stderr)
-            progress = None if args.quiet else _progress_printer(plan, song.grid)
+            live_line = not args.quiet and sys.stderr.isatty()  # a log or a pipe gets no `\r` status line
+            progress = _progress_printer(plan, song.grid) if live_line else None
             try:
                 return perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
             finally:
@@ -139,12 +140,14 @@ def _progress_printer(plan, grid):
         if t - state["last"] < 0.5:
             return
         state["last"] = t
-        beat_index = int(np.searchsorted(grid.seconds, t, side="right")) - 1
+        beat_index = max(int(np.searchsorted(grid.seconds, t, side="right")) - 1, 0)
         bar = int(np.sum(grid.bar_seconds <= t))
+        bar_start = int(np.searchsorted(grid.seconds, grid.bar_seconds[max(bar - 1, 0)], side="left"))
+        beat_in_bar = beat_index - bar_start + 1
         key = int(np.searchsorted(plan.keys.times_s, t, side="right")) - 1
         segment = int(segments[max(key, 0)]) + 1
         health = "ok" if report.comm_errors == 0 else f"{report.comm_errors} comm errors"
-        print(f"\r{t:6.1f}/{plan.duration_s:.1f} s  bar {bar} beat {max(beat_index, 0) + 1}  "
+        print(f"\r{t:6.1f}/{plan.duration_s:.1f} s  bar {bar} beat {beat_in_bar}  "
               f"segment {segment}/{len(plan.segmentation)}  bus {health}  ", end="", file=sys.stderr, flush=True)
 
     return show
