@@ -146,3 +146,19 @@ def test_absurd_tempo(write_midi, bpm):
 def test_absurd_length(write_midi):
     far = note_track([(60, 0, 1), (62, 10_000_000, 1)])
     _bad(write_midi(make_midi(conductor(tempos=((0, 20),)), far)), "probably broken")
+
+
+def test_a_type_0_file_is_split_by_channel_before_track_choice():
+    from midi_dancer.planner.music import melody_of, score_tracks
+
+    tune = note_track([(72 + step, float(i), 1.0) for i, step in enumerate((0, 2, 4, 5, 7, 9, 11, 12))],
+                      channel=0, program=73)
+    chords = note_track([(p, i + 0.5, 0.25) for i in range(8) for p in (48, 52, 55)], channel=1, program=24)
+    merged = mido.MidiTrack(mido.merge_tracks([tune, chords]))
+    song = song_from_midi(make_midi(merged, midi_type=0), "type0.mid")
+    assert [t.name for t in song.note_tracks] == ["channel 1", "channel 2"]
+    assert [t.channels for t in song.note_tracks] == [(0,), (1,)]
+    assert [t.program for t in song.note_tracks] == [73, 24]
+    assert len(score_tracks(song)) == 2
+    melody = melody_of(song)
+    assert set(melody.pitch[~melody.is_rest]) <= set(range(72, 85))  # no chord tone leaks into the tune

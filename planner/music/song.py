@@ -97,7 +97,8 @@ class Track:
 
 @dataclass(frozen=True)
 class Song:
-    """A loaded MIDI song. `tracks` holds every track of the file, with or without notes."""
+    """A loaded MIDI song. `tracks` holds every track of the file, with or without notes (a type-0 file's
+    one track split into one track per channel that has notes)."""
 
     source: str
     midi_type: int
@@ -229,6 +230,8 @@ def song_from_midi(midi: mido.MidiFile, source: str = "<midi>", warnings: Sequen
     if duration_s > MAX_SONG_SECONDS:
         raise SongError(source, f"song lasts {duration_s / 3600:.1f} hours; the file is probably broken")
 
+    if midi.type == 0:
+        raw_tracks = _split_by_channel(raw_tracks)
     all_programs: ChannelEvents = {}  # every track's: a channel's state is shared by the tracks
     for _, _, programs, _ in raw_tracks:
         for key, changes in programs.items():
@@ -308,6 +311,25 @@ def _read_track(
         while key in sounding:
             close(key, tick)
     return name, cols, programs, tick
+
+
+def _split_by_channel(raw_tracks: list) -> list:
+    """A type-0 file's one track as one track per channel that has notes (named "<name> ch N", or
+    "channel N"; N counted from 1), so that track choice sees the parts apart — a guitar's chords on
+    channel 2 no longer leak into the melody of channel 1. A single-channel track stays as it is."""
+    out = []
+    for name, notes, programs, last_tick in raw_tracks:
+        channels = sorted(set(notes["channel"]))
+        if len(channels) <= 1:
+            out.append((name, notes, programs, last_tick))
+            continue
+        channel = np.array(notes["channel"])
+        for c in channels:
+            mine = np.flatnonzero(channel == c)
+            part = {key: [values[i] for i in mine] for key, values in notes.items()}
+            label = f"{name} ch {c + 1}" if name else f"channel {c + 1}"
+            out.append((label, part, programs, last_tick))
+    return out
 
 
 def _build_track(
