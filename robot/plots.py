@@ -200,10 +200,13 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     eyes = positions["skullbase"] + np.einsum("kij,j->ki", head_turn, crown * 0.6)
     forward = np.array([0.0, 0.0, 0.5 * crown[1]])
     nose = positions["skullbase"] + np.einsum("kij,j->ki", head_turn, crown * 0.6 + forward)
-    step = max(1, round(animation.fps / fps))
-    frames = np.arange(0, animation.frames, step)
-    if seconds is not None:
-        frames = frames[animation.times_s[frames] <= seconds]
+    out = Path(path)
+    # GIF stores each frame's time in hundredths of a second: a frame time it can hold exactly keeps the
+    # preview as long as the song (15 fps would be stored as 60 ms instead of 66.7: 10 % fast).
+    interval = round(100.0 / fps) / 100.0 if out.suffix.lower() == ".gif" else 1.0 / fps
+    end = float(animation.times_s[-1]) if seconds is None else min(float(animation.times_s[-1]), seconds)
+    wanted = np.arange(float(animation.times_s[0]), end + 1e-9, interval)
+    frames = np.clip(np.rint((wanted - animation.times_s[0]) * animation.fps).astype(int), 0, animation.frames - 1)
     bones = [(j.parent, j.name) for j in animation.skeleton if j.parent is not None]
     bones.append(("l_shoulder", "r_shoulder"))  # the chest
     fig = plt.figure(figsize=(5, 6))
@@ -236,12 +239,11 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
         caption.set_text(f"{t:5.1f} s")
         return [*lines, head, face, beat_dot, caption]
 
-    movie = mpl_animation.FuncAnimation(fig, draw, frames=frames, interval=1000 / fps, blit=False)
-    out = Path(path)
+    movie = mpl_animation.FuncAnimation(fig, draw, frames=frames, interval=1000 * interval, blit=False)
     try:
         with replacing(out) as temporary:
             writer = mpl_animation.FFMpegWriter if out.suffix == ".mp4" else mpl_animation.PillowWriter
-            movie.save(temporary, writer=writer(fps=fps))
+            movie.save(temporary, writer=writer(fps=1.0 / interval))
     except RuntimeError as exc:  # no ffmpeg, ...
         raise MidiDancerError(f"{out}: cannot write the preview ({exc})") from exc
     finally:

@@ -145,3 +145,21 @@ def test_animate_command_writes_bvh_and_preview(tmp_path, capsys):
     assert bvh.read_text().startswith("HIERARCHY") and gif.read_bytes()[:3] == b"GIF"
     assert main(["animate"]) == 2
     assert main(["animate", "-o", str(bvh), "--fps", "0"]) == 2
+
+
+@pytest.mark.parametrize("fps", [15.0, 12.0, 25.0])
+def test_a_gif_preview_lasts_as_long_as_what_it_shows(tmp_path, fps):
+    from midi_dancer.robot.plots import preview_animation
+    from PIL import Image
+
+    plan = plan_motion(DEMO)
+    animation = animate(plan, 30.0, times=np.arange(0.0, 3.0, 1 / 30))
+    gif = preview_animation(animation, plan.beat_times, tmp_path / "p.gif", fps=fps)
+    movie = Image.open(gif)
+    durations = []
+    for k in range(movie.n_frames):
+        movie.seek(k)
+        durations.append(movie.info["duration"])
+    frame = durations[0] / 1000
+    assert len(set(durations)) == 1  # one frame time, one GIF can hold exactly
+    assert abs(sum(durations) / 1000 - animation.times_s[-1]) <= frame + 1e-9
