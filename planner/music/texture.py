@@ -15,6 +15,7 @@ import numpy as np
 
 from .melody import INTENSITY_MAX, Melody
 from .song import Song
+from .timing import _segment_index
 
 MIN_SOUND_S = 0.1  # a drum hit (often one tick long) sounds at least this long
 STRONG_WEIGHT = 0.6  # metrical weight of the beat that halves an even bar (beat 3 of 4/4)
@@ -61,8 +62,7 @@ class Texture:
 
     def beat_at(self, t_s: np.ndarray) -> np.ndarray:
         """Index of the beat whose span holds each time (s); times before the first beat get beat 0."""
-        return np.clip(np.searchsorted(self.start_s, np.asarray(t_s, dtype=np.float64), side="right") - 1,
-                       0, len(self) - 1)
+        return _segment_index(self.start_s, np.asarray(t_s, dtype=np.float64))
 
     def sounding_at(self, t_s: np.ndarray) -> np.ndarray:
         """Whether anything sounds in the beat that holds each time (s)."""
@@ -82,31 +82,37 @@ def song_texture(song: Song) -> Texture:
         start, bar_start = np.concatenate([[0.0], start]), np.concatenate([[True], bar_start])
         start_beat = np.concatenate([[0.0], start_beat])
     bar_start[0] = True
-    end = np.append(start[1:], max(song.duration_s, start[-1] + 1e-3))
     bar = np.cumsum(bar_start) - 1
-    first_of_bar = np.flatnonzero(bar_start)
-    in_bar = np.arange(len(start)) - first_of_bar[bar]
-    bar_beats = np.bincount(bar)[bar]
+    in_bar = np.arange(len(start)) - np.flatnonzero(bar_start)[bar]
     notes = [t.notes for t in song.note_tracks]
     n_start = np.concatenate([n.start_s for n in notes])
-    n_end = np.maximum(np.concatenate([n.end_s for n in notes]), n_start + MIN_SOUND_S)
     amplitude = np.concatenate([n.velocity / 127.0 * n.level for n in notes])
+    pitched = ~np.concatenate([np.full(len(t.notes), t.is_drum) for t in song.note_tracks])
+    return _texture(start, start_beat, bar, in_bar, float(song.duration_s), n_start,
+                    np.concatenate([n.end_s for n in notes]), amplitude, np.concatenate([n.pitch for n in notes]),
+                    pitched)
+
+
+def _texture(start: np.ndarray, start_beat: np.ndarray, bar: np.ndarray, in_bar: np.ndarray, duration_s: float,
+             n_start: np.ndarray, n_end: np.ndarray, amplitude: np.ndarray, pitch: np.ndarray,
+             pitched: np.ndarray) -> Texture:
+    """The Texture of notes (onsets, ends s, amplitudes 0–1, pitches; `pitched`: the notes that are not
+    drums) on beats starting at `start` (s) and `start_beat`, numbered into bars by `bar` and `in_bar`;
+    a note (a drum hit) sounds at least MIN_SOUND_S."""
+    end = np.append(start[1:], max(duration_s, start[-1] + 1e-3))
+    n_end = np.maximum(n_end, n_start + MIN_SOUND_S)
     sounding, loudness = _sound_per_beat(start, end, n_start, n_end, amplitude)
-    pitched = [t.notes for t in song.note_tracks if not t.is_drum]
-    low_pitch = _lowest_per_beat(start, np.concatenate([n.start_s for n in pitched] or [np.zeros(0)]),
-                                 np.concatenate([n.end_s for n in pitched] or [np.zeros(0)]),
-                                 np.concatenate([n.pitch for n in pitched] or [np.zeros(0, np.int64)]))
-    onsets = np.bincount(np.clip(np.searchsorted(start, np.unique(n_start), side="right") - 1, 0, len(start) - 1),
-                         minlength=len(start))
-    return Texture(start, start_beat, end - start, bar, in_bar, bar_beats, sounding, loudness, onsets,
-                   relative_energy(loudness, sounding), low_pitch, float(song.duration_s))
+    low_pitch = _lowest_per_beat(start, n_start[pitched], n_end[pitched], pitch[pitched])
+    onsets = np.bincount(_segment_index(start, np.unique(n_start)), minlength=len(start))
+    return Texture(start, start_beat, end - start, bar, in_bar, np.bincount(bar - bar.min())[bar - bar.min()],
+                   sounding, loudness, onsets, relative_energy(loudness, sounding), low_pitch, duration_s)
 
 
 def _overlaps(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_end: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every (note, beat) pair that overlap, as (note index, beat index, overlap s) arrays, for beat spans
     [start, end) and notes [n_start, n_end)."""
-    first = np.clip(np.searchsorted(start, n_start, side="right") - 1, 0, len(start) - 1)
+    first = _segment_index(start, n_start)
     last = np.clip(np.searchsorted(start, n_end, side="left") - 1, 0, len(start) - 1)
     spans = np.maximum(last - first + 1, 1)
     index = np.repeat(np.arange(len(n_start)), spans)
@@ -119,7 +125,7 @@ def _overlaps(start: np.ndarray, end: np.ndarray, n_start: np.ndarray, n_end: np
 def _lowest_per_beat(start: np.ndarray, n_start: np.ndarray, n_end: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     """The lowest pitch sounding in each beat (-1 where none)."""
     end = np.append(start[1:], np.inf)
-    index, beat, _ = _overlaps(start, end, n_start, np.maximum(n_end, n_start + MIN_SOUND_S))
+    index, beat, _ = _overlaps(start, end, n_start, n_end)
     low = np.full(len(start), 1 << 30)
     np.minimum.at(low, beat, pitch[index])
     return np.where(low == 1 << 30, -1, low)
@@ -163,17 +169,10 @@ def melody_texture(melody: Melody, beats_per_bar: int = 4, duration_s: float | N
                              np.concatenate([melody.onset_s, melody.onset_s + melody.sound_s]))
     duration = float(max(duration_s or 0.0, melody.onset_s[-1] + melody.sound_s[-1], start[-1]))
     index = np.arange(len(beats))
-    bar, in_bar = index // beats_per_bar, index % beats_per_bar
-    bar_beats = np.bincount(bar)[bar]
-    end = np.append(start[1:], max(duration, start[-1] + 1e-3))
     n_start = melody.onset_s[notes]
-    n_end = n_start + np.maximum(melody.sound_s[notes], MIN_SOUND_S)
-    sounding, loudness = _sound_per_beat(start, end, n_start, n_end, melody.intensity[notes] / INTENSITY_MAX)
-    low = _lowest_per_beat(start, n_start, n_end, melody.pitch[notes])
-    onsets = np.bincount(np.clip(np.searchsorted(start, np.unique(n_start), side="right") - 1, 0, len(start) - 1),
-                         minlength=len(start))
-    return Texture(start, beats, end - start, bar, in_bar, bar_beats, sounding, loudness, onsets,
-                   relative_energy(loudness, sounding), low, duration)
+    return _texture(start, beats, index // beats_per_bar, index % beats_per_bar, duration, n_start,
+                    n_start + melody.sound_s[notes], melody.intensity[notes] / INTENSITY_MAX, melody.pitch[notes],
+                    np.ones(len(n_start), dtype=bool))
 
 
 def beats_to_seconds(beats: np.ndarray, known_beats: np.ndarray, known_s: np.ndarray) -> np.ndarray:
