@@ -216,11 +216,11 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     occurrence's shape (up to translation and a mirror in x), and motif_consistency_torso — the same in
     the torso's frame (the plan's keys: the figure without the body's lean under it); octave_mm_rig —
     wrist height per octave on a rig of `workspace_scale` (upper-body-8's)."""
-    from midi_dancer.planner.motion.groove import is_groove
+    from midi_dancer.planner.motion.groove import is_lead_note
 
     motion = motion or world_motion(plan, texture.duration_s)
     melody = getattr(plan, "melody", None) or melody  # (`melody`: for plans that do not carry theirs)
-    lead = ~melody.is_rest & ~is_groove(melody)
+    lead = is_lead_note(melody)
     t, speed = motion.t, speeds(motion)["right"]
     height = np.interp(melody.onset_s, t, motion.right[:, 1])
     out: dict[str, float | None] = {}

@@ -161,7 +161,7 @@ def readability_picture(path: Path | None = None) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
     from midi_dancer.planner.motion import plan_song
-    from midi_dancer.planner.motion.groove import is_groove
+    from midi_dancer.planner.motion.groove import is_lead_note
     from midi_dancer.planner.music import load_song
     from midi_dancer.planner.music.texture import song_texture
 
@@ -178,7 +178,7 @@ def readability_picture(path: Path | None = None) -> None:
         plan = plan_song(song, preset(name))
         motion = world_motion(plan, texture.duration_s, fps=100.0)
         m = plan.melody
-        lead = ~m.is_rest & ~is_groove(m)
+        lead = is_lead_note(m)
         height = np.interp(m.onset_s[lead], motion.t, motion.right[:, 1])
         r = np.corrcoef(height, m.pitch[lead])[0, 1]
         pitch_ax.plot(m.pitch[lead] + (0.15 if name == "default" else -0.15), height, ".", color=colour, ms=4,

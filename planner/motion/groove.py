@@ -27,6 +27,11 @@ def is_groove(melody: Melody) -> np.ndarray:
     return np.zeros(len(melody), dtype=bool) if melody.voice is None else melody.voice == GROOVE_VOICE
 
 
+def is_lead_note(melody: Melody) -> np.ndarray:
+    """Which entries are the lead's own notes (not rests, not groove entries)."""
+    return ~melody.is_rest & ~is_groove(melody)
+
+
 def with_groove(melody: Melody, texture: Texture, style: Style) -> Melody:
     """The melody with groove entries in its long rests that sound (unchanged when `groove` is 0, when
     there is none to add, or when groove entries were added already)."""

@@ -26,7 +26,7 @@ from .breath import breath_keys, with_held_rests
 from .curves import Curves
 from .dynamics import motion_size, size_at
 from .easing import LINEAR, EasingSet, easing
-from .groove import is_groove, with_groove
+from .groove import is_lead_note, with_groove
 from .keyframes import keyframe_curves
 from .left_hand import HIT, SMOOTH, left_hand_keys, with_pulse
 from .meter import accented_beats, thin_accents
@@ -138,10 +138,11 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     elif segmentation.segments[-1].stop != len(melody):
         raise ValueError("the segmentation is not of the danced melody (see dance_melody)")
     size = motion_size(melody, texture, style)
-    ends = phrase_ends(melody, ~melody.is_rest & ~is_groove(melody))
-    sides = body.bar_sides(texture, motif_repeats(melody) if style.motif > 0 else [])
+    ends = phrase_ends(melody, is_lead_note(melody))
+    passages = repeated_passages(melody, is_lead_note(melody)) if style.motif > 0 else []
+    sides = body.bar_sides(texture, repeat_times(melody, passages))
     side = body.lean_side(texture, melody.onset_s, sides) if style.body_rhythm == "meter" else None
-    keys = plan_right_hand(melody, segmentation, style, size=size, side=side, phrase_end=ends)
+    keys = plan_right_hand(melody, segmentation, style, size=size, side=side, phrase_end=ends, passages=passages)
     duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
     right = right_hand_curves(keys, style, duration, texture.period_s[texture.beat_at(keys.times_s)])
     accented = accented_beats(texture, style.min_accent_s)
@@ -169,13 +170,11 @@ def settling_beats(melody: Melody, ends: np.ndarray, texture: Texture) -> np.nda
     return calm
 
 
-def motif_repeats(melody: Melody) -> list[tuple[float, float, float]]:
-    """Every repeated passage (`music.motif.repeated_passages`) as (first start s, repeat start s, length
-    s), in time order."""
-    notes = ~melody.is_rest & ~is_groove(melody)
+def repeat_times(melody: Melody, passages: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[float, float, float]]:
+    """Repeated passages (`music.motif.repeated_passages`, entry indices) as (first start s, repeat start
+    s, length s), in their order."""
     return [(float(melody.onset_s[first[0]]), float(melody.onset_s[repeat[0]]),
-             float(melody.onset_s[first[-1]] - melody.onset_s[first[0]]))
-            for first, repeat in repeated_passages(melody, notes)]
+             float(melody.onset_s[first[-1]] - melody.onset_s[first[0]])) for first, repeat in passages]
 
 
 def plan_song(song: Song, style: Style | None = None, melody_track: int | str | None = None,

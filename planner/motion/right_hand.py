@@ -21,11 +21,9 @@ import numpy as np
 
 from ..music import Melody
 from ..music.melody import INTENSITY_MAX
-from ..music.motif import repeated_passages
 from ..segment import Segmentation
 from ..style import Style
 from .breath import is_held_rest
-from .groove import is_groove
 
 MOTIF_MAX_MOVE = 0.75  # a repeat is redrawn only if no key moves more than this share of x_available
 MOTIF_MAX_SPEEDUP = 1.25  # … and its keys ask at most this much more speed than the sweep's there
@@ -60,7 +58,8 @@ class RightHandKeys:
 def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, first_segment: int = 0,
                     open_end_beats: float = 0.0, fixed: dict[int, np.ndarray] | None = None,
                     size: np.ndarray | None = None, side: np.ndarray | None = None,
-                    phrase_end: np.ndarray | None = None) -> RightHandKeys:
+                    phrase_end: np.ndarray | None = None,
+                    passages: list[tuple[np.ndarray, np.ndarray]] = ()) -> RightHandKeys:
     """Keys and control points of the right wrist for a melody.
 
     For a live window of a longer melody: `first_segment` is the global index of the first segment (it
@@ -72,7 +71,8 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     repeated motif is mirrored when the body leans the other way (so the audience sees the same figure,
     mirrored with the body), else when the sweep runs the other way. `phrase_end` (n,) marks the notes
     that end a phrase (`music.phrase`): the rest after one opens the hand — `settle` mm out to the
-    character's right and half that down from the note's key (times the size).
+    character's right and half that down from the note's key (times the size). `passages` are the
+    melody's repeated passages (`music.motif.repeated_passages`: first hearing, repeat) to redraw.
     """
     n = len(melody)
     seg_of = np.zeros(n, dtype=np.int64)
@@ -92,8 +92,9 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
         open_hand = np.array([-style.settle, -style.settle / 2, 0.0])
         positions[after] = positions[after - 1] + open_hand * size[after, None]
     positions[is_held_rest(melody)] = centre  # a long silence waits at the pose
-    if style.motif > 0 and not fixed:
-        positions = _repeat_motifs(melody, positions, direction if side is None else side, size, style)
+    if passages and not fixed:
+        positions = _repeat_motifs(positions, melody.onset_s, passages, direction if side is None else side, size,
+                                   style)
     for i, position in (fixed or {}).items():
         positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
@@ -101,23 +102,23 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     return RightHandKeys(melody.onset_s.copy(), positions, incoming, outgoing, is_beat, seg_of, direction, y_factor)
 
 
-def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size: np.ndarray, style: Style
-                   ) -> np.ndarray:
-    """Keys where a passage comes back (`music.motif.repeated_passages`) moved toward its first hearing's
-    shape — the keys about their centre, mirrored in x when `side` (±1 per entry) differs at the two
-    starts, scaled by the repeat's mean size over the first's (a quieter repeat draws the same figure
-    smaller: `dynamics`) — by `motif` (1: the same shape), centred where the sweep had put the repeat (so
-    repeats do not walk off across the reach) and moved as a whole into the reach box (held at its edge
-    only if it is larger than the box). Passages are redrawn in time order from the keys as already
-    redrawn (a third hearing copies the first); a passage that overlaps keys an earlier one redrew keeps
-    them and places its own keys to continue from them. A repeat whose figure would land more than
-    MOTIF_MAX_MOVE of the sweep from where the sweep has its keys, or that would make the hand move from
-    key to key (the passage and the curves into and out of it) faster than MOTIF_MAX_SPEEDUP times the
-    sweep's own fastest there, is left as the sweep drew it: the arm would leap to it and back (on
-    upper-body-8, redrawing every repeat asked up to 10× a servo's speed)."""
+def _repeat_motifs(positions: np.ndarray, onset_s: np.ndarray, passages: list[tuple[np.ndarray, np.ndarray]],
+                   side: np.ndarray, size: np.ndarray, style: Style) -> np.ndarray:
+    """Keys (at their onsets, s) where a passage comes back (`passages`: `music.motif.repeated_passages`)
+    moved toward its first hearing's shape — the keys about their centre, mirrored in x when `side` (±1
+    per entry) differs at the two starts, scaled by the repeat's mean size over the first's (a quieter
+    repeat draws the same figure smaller: `dynamics`) — by `motif` (1: the same shape), centred where the
+    sweep had put the repeat (so repeats do not walk off across the reach) and moved as a whole into the
+    reach box (held at its edge only if it is larger than the box). Passages are redrawn in time order
+    from the keys as already redrawn (a third hearing copies the first); a passage that overlaps keys an
+    earlier one redrew keeps them and places its own keys to continue from them. A repeat whose figure
+    would land more than MOTIF_MAX_MOVE of the sweep from where the sweep has its keys, or that would
+    make the hand move from key to key (the passage and the curves into and out of it) faster than
+    MOTIF_MAX_SPEEDUP times the sweep's own fastest there, is left as the sweep drew it: the arm would
+    leap to it and back (on upper-body-8, redrawing every repeat asked up to 10× a servo's speed)."""
     out = positions.copy()
     redrawn = np.zeros(len(out), dtype=bool)
-    for first, repeat in repeated_passages(melody, ~melody.is_rest & ~is_groove(melody)):
+    for first, repeat in passages:
         mirror = np.array([side[repeat[0]] * side[first[0]], 1.0, 1.0])
         scale = float(np.mean(size[repeat]) / max(float(np.mean(size[first])), 1e-9))
         shape = (out[first] - out[first].mean(axis=0)) * mirror * scale
@@ -133,8 +134,8 @@ def _repeat_motifs(melody: Melody, positions: np.ndarray, side: np.ndarray, size
         trial = out.copy()
         trial[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
         around = slice(max(int(repeat[0]) - 1, 0), min(int(repeat[-1]) + 2, len(out)))
-        if _peak_speed(melody.onset_s[around], trial[around]) > MOTIF_MAX_SPEEDUP * _peak_speed(
-                melody.onset_s[around], positions[around]):
+        if _peak_speed(onset_s[around], trial[around]) > MOTIF_MAX_SPEEDUP * _peak_speed(
+                onset_s[around], positions[around]):
             continue  # the figure would make the hand faster than the sweep there: leave it
         out = trial
         redrawn[repeat] = True
