@@ -87,7 +87,8 @@ def meter_body_keys(texture: Texture, accented: np.ndarray, size: np.ndarray, st
     """
     waist_t, waist_v, waist_k, head_t, head_v, head_k = [], [], [], [], [], []
     side_of = lean_side(texture, texture.start_s, sides)
-    size = size * np.where(np.zeros(len(texture), dtype=bool) if calm is None else calm, CALM, 1.0)
+    if calm is not None:
+        size = np.where(calm, CALM * size, size)
     twist = style.waist_motion == "twist"
     beats = np.flatnonzero(accented)
     weight = texture.weight

@@ -59,17 +59,14 @@ def with_held_rests(melody: Melody, style: Style) -> Melody:
     waited_s = melody.sound_s[long_rest] * waited / melody.sound_beats[long_rest]
     voice = np.full(len(melody), NO_VOICE) if melody.voice is None else melody.voice.copy()
     voice[long_rest] = HELD_REST_VOICE
-    arrays = {f.name: getattr(melody, f.name) for f in dataclasses.fields(melody)
-              if isinstance(getattr(melody, f.name), np.ndarray)}
+    arrays = {f.name: np.array(getattr(melody, f.name)) for f in dataclasses.fields(melody)
+              if isinstance(getattr(melody, f.name), np.ndarray)}  # (copies: the first parts shorten)
     arrays["voice"] = voice
     second = {name: values[long_rest] for name, values in arrays.items()}
     second["onset_beat"] = second["onset_beat"] + waited
     second["onset_s"] = second["onset_s"] + waited_s
     second["rhythm_beats"] = second["sound_beats"] = prepare
     second["sound_s"] = melody.sound_s[long_rest] - waited_s
-    arrays["rhythm_beats"] = arrays["rhythm_beats"].copy()
-    arrays["sound_beats"] = arrays["sound_beats"].copy()
-    arrays["sound_s"] = arrays["sound_s"].copy()
     arrays["rhythm_beats"][long_rest] = arrays["sound_beats"][long_rest] = waited
     arrays["sound_s"][long_rest] = waited_s
     at = long_rest + 1
