@@ -95,6 +95,8 @@ def plan_right_hand(melody: Melody, segmentation: Segmentation, style: Style, fi
     if passages and not fixed:
         positions = _repeat_motifs(positions, melody.onset_s, passages, direction if side is None else side, size,
                                    style)
+    positions[:, 0] = np.clip(positions[:, 0], *style.reach_x)  # (an opened hand, a redrawn figure: in reach)
+    positions[:, 1] = np.clip(positions[:, 1], *style.reach_y)
     for i, position in (fixed or {}).items():
         positions[i] = position
     is_beat = melody.is_beat & ~melody.is_rest
@@ -109,7 +111,7 @@ def _repeat_motifs(positions: np.ndarray, onset_s: np.ndarray, passages: list[tu
     per entry) differs at the two starts, scaled by the repeat's mean size over the first's (a quieter
     repeat draws the same figure smaller: `dynamics`) — by `motif` (1: the same shape), centred where the
     sweep had put the repeat (so repeats do not walk off across the reach) and moved as a whole into the
-    reach box (held at its edge only if it is larger than the box). Passages are redrawn in time order
+    reach box (plan_right_hand then holds it at the edge if it is larger). Passages are redrawn in time order
     from the keys as already redrawn (a third hearing copies the first); a passage that overlaps keys an
     earlier one redrew keeps them and places its own keys to continue from them. A repeat whose figure
     would land more than MOTIF_MAX_MOVE of the sweep from where the sweep has its keys, or that would
@@ -139,8 +141,6 @@ def _repeat_motifs(positions: np.ndarray, onset_s: np.ndarray, passages: list[tu
             continue  # the figure would make the hand faster than the sweep there: leave it
         out = trial
         redrawn[repeat] = True
-    out[:, 0] = np.clip(out[:, 0], *style.reach_x)
-    out[:, 1] = np.clip(out[:, 1], *style.reach_y)
     return out
 
 
