@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from ..errors import SongError
 from .lead import SWITCH_BARS, LeadSpan, lead_line, lead_notes
 from .melody import (
@@ -88,10 +86,6 @@ def lead_melody(song: Song, spans: tuple[LeadSpan, ...], rhythm: RhythmSource,
         if span.track is not None:
             bars[span.track.index] = bars.get(span.track.index, 0) + span.stop_bar - span.start_bar
     main = song.tracks[max(bars, key=bars.__getitem__)]
-
-    def seconds_at(beats: np.ndarray) -> np.ndarray:
-        return song.tempo.seconds(song.meter.ticks(beats))
-
     found = melody_from_notes(notes["pitch"], notes["velocity"], notes["start_beat"], notes["end_beat"],
-                              seconds_at, rhythm, options, main, notes["track"])
+                              song.seconds_at_beats, rhythm, options, main, notes["track"])
     return dataclasses.replace(found, lead=spans)

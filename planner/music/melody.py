@@ -150,12 +150,8 @@ def extract_melody(
     if track.note_count == 0:
         raise SongError(song.source, f"melody {track.label()} has no notes")
     notes = track.notes
-
-    def seconds_at(beats: np.ndarray) -> np.ndarray:
-        return song.tempo.seconds(song.meter.ticks(beats))
-
-    return melody_from_notes(notes.pitch, notes.velocity, notes.start_beat, notes.end_beat, seconds_at, rhythm,
-                             options, track)
+    return melody_from_notes(notes.pitch, notes.velocity, notes.start_beat, notes.end_beat, song.seconds_at_beats,
+                             rhythm, options, track)
 
 
 def melody_from_notes(

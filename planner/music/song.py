@@ -113,6 +113,10 @@ class Song:
     time_signatures: tuple[TimeSignature, ...] = field(default=())
     warnings: tuple[str, ...] = field(default=())  # what was skipped while reading (broken meta events)
 
+    def seconds_at_beats(self, beats: np.ndarray) -> np.ndarray:
+        """Seconds from the song's start at the given beats (vectorised: the meter, then the tempo map)."""
+        return self.tempo.seconds(self.meter.ticks(beats))
+
     @property
     def note_tracks(self) -> tuple[Track, ...]:
         """The tracks that have notes."""

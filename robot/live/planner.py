@@ -101,8 +101,8 @@ class LivePlanner:
         open_beats = float(np.mean(self._segment_beats[-8:])) if self._segment_beats else 2.0 * self.style.v
         onset_keys = _onset_keys(melody)
         fixed_index = {i: self._fixed[k] for i, k in enumerate(onset_keys) if k in self._fixed}
-        keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index,
-                               motion_size(melody, texture, self.style))
+        size = motion_size(melody, texture, self.style)
+        keys = plan_right_hand(melody, segmentation, self.style, self._first_segment, open_beats, fixed_index, size)
         for i, key in enumerate(onset_keys):
             if melody.onset_s[i] <= drawn_s + FREEZE_S:
                 self._fixed.setdefault(key, keys.positions[i].copy())
@@ -110,8 +110,7 @@ class LivePlanner:
         right = right_hand_curves(keys, self.style, duration, beat_map.period_s)
         accented = accented_beats(texture, self.style.min_accent_s)
         beat_size = size_at(texture, texture.start_s, self.style)
-        left = with_pulse(left_hand_keys(melody, self.style, motion_size(melody, texture, self.style)), texture,
-                          accented, beat_size, self.style)
+        left = with_pulse(left_hand_keys(melody, self.style, size), texture, accented, beat_size, self.style)
         left = left_hand_curves(*left, self.style)
         if self.style.body_rhythm == "meter":
             waist, head = meter_body_keys(texture, accented, beat_size, self.style)
