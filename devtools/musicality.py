@@ -18,6 +18,7 @@ Shared by bench/musicality.py and the tests, so both measure the same thing.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +49,19 @@ class WorldMotion:
     def dt(self) -> float:
         return float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0 / FPS
 
+    @functools.cached_property
+    def speeds(self) -> dict[str, np.ndarray]:
+        """Per frame (k,): each wrist's world speed (mm/s) and the waist's and head's turning speed (°/s);
+        worked out once (every figure reads them)."""
+        def linear(p: np.ndarray) -> np.ndarray:
+            return np.append(np.linalg.norm(np.diff(p, axis=0), axis=1), 0.0) / self.dt
+
+        def angular(r: np.ndarray) -> np.ndarray:
+            return np.append(_angle_between(r[1:], r[:-1]), 0.0) / self.dt
+
+        return {"right": linear(self.right), "left": linear(self.left), "waist": angular(self.waist),
+                "head": angular(self.head)}
+
 
 def world_motion(plan: MotionPlan, duration_s: float, fps: float = FPS) -> WorldMotion:
     """The character performing `plan`, sampled at `fps` over `duration_s` seconds (the song's length:
@@ -66,21 +80,9 @@ def _angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip((trace - 1.0) / 2.0, -1.0, 1.0)))
 
 
-def speeds(motion: WorldMotion) -> dict[str, np.ndarray]:
-    """Per frame (k,): each wrist's world speed (mm/s) and the waist's and head's turning speed (°/s)."""
-    def linear(p: np.ndarray) -> np.ndarray:
-        return np.append(np.linalg.norm(np.diff(p, axis=0), axis=1), 0.0) / motion.dt
-
-    def angular(r: np.ndarray) -> np.ndarray:
-        return np.append(_angle_between(r[1:], r[:-1]), 0.0) / motion.dt
-
-    return {"right": linear(motion.right), "left": linear(motion.left), "waist": angular(motion.waist),
-            "head": angular(motion.head)}
-
-
 def coverage(motion: WorldMotion, texture: Texture) -> float:
     """Share of the sounding 1-s windows during which the figure moves."""
-    s = speeds(motion)
+    s = motion.speeds
     moving = ((s["right"] > MOVING_MM_S) | (s["left"] > MOVING_MM_S) | (s["waist"] > TURNING_DPS)
               | (s["head"] > TURNING_DPS))
     window = np.floor(motion.t).astype(int)
@@ -100,7 +102,7 @@ def bar_figures(motion: WorldMotion, texture: Texture) -> dict[str, float]:
     the song's loudness does not vary)."""
     bars = np.unique(texture.bar[texture.sounding])
     body, left, energy, loud = [], [], [], []
-    s = speeds(motion)
+    s = motion.speeds
     wrist_speed = (s["right"] + s["left"]) / 2
     for b in bars:
         beats = np.flatnonzero(texture.bar == b)
@@ -221,7 +223,7 @@ def readability(plan: MotionPlan, texture: Texture, motion: WorldMotion | None =
     motion = motion or world_motion(plan, texture.duration_s)
     melody = getattr(plan, "melody", None) or melody  # (`melody`: for plans that do not carry theirs)
     lead = is_lead_note(melody)
-    t, speed = motion.t, speeds(motion)["right"]
+    t, speed = motion.t, motion.speeds["right"]
     height = np.interp(melody.onset_s, t, motion.right[:, 1])
     out: dict[str, float | None] = {}
     if lead.sum() > 2 and np.ptp(melody.pitch[lead]) > 0:

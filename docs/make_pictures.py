@@ -77,7 +77,7 @@ def whole_song_picture(path: Path | None = None) -> None:
     from midi_dancer.planner.music.texture import song_texture
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from devtools.musicality import speeds, world_motion
+    from devtools.musicality import world_motion
     from devtools.track_truth import OPENMSX
 
     path = path or OPENMSX / "flying_scotsman.mid"
@@ -87,7 +87,7 @@ def whole_song_picture(path: Path | None = None) -> None:
     for name, colour in (("paper-a", "0.55"), ("default", "crimson")):
         plan = plan_song(song, preset(name))
         motion = world_motion(plan, texture.duration_s)
-        s = speeds(motion)
+        s = motion.speeds
         frames = plan.sample(motion.t)
         label = f"{name} ({'the paper' if name == 'paper-a' else 'this product'})"
         axes[0].plot(motion.t, s["right"], color=colour, lw=0.6, label=label)
@@ -166,7 +166,7 @@ def readability_picture(path: Path | None = None) -> None:
     from midi_dancer.planner.music.texture import song_texture
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from devtools.musicality import speeds, world_motion
+    from devtools.musicality import world_motion
     from devtools.track_truth import SHARED_MIDI
 
     path = path or SHARED_MIDI / "leadSheet__fosterBrownHair_arranged.mid"
@@ -183,7 +183,7 @@ def readability_picture(path: Path | None = None) -> None:
         r = np.corrcoef(height, m.pitch[lead])[0, 1]
         pitch_ax.plot(m.pitch[lead] + (0.15 if name == "default" else -0.15), height, ".", color=colour, ms=4,
                       label=f"{name}: r = {r:.2f}")
-        speed = speeds(motion)["right"]
+        speed = motion.speeds["right"]
         beats = m.onset_s[lead & m.is_beat]
         around = np.array([np.interp(b + window, motion.t, speed) for b in beats])
         beat_ax.plot(window * 1000, np.median(around, axis=0), color=colour, label=name)

@@ -14,7 +14,7 @@ from midi_dancer.planner.music.lead import lead_line
 from midi_dancer.planner.music.texture import song_texture
 from midi_dancer.planner.style import Style, preset
 
-from devtools.musicality import bar_figures, coverage, dynamics_midi, speeds, world_motion
+from devtools.musicality import bar_figures, coverage, dynamics_midi, world_motion
 from devtools.track_truth import available_songs
 from tests.helpers import conductor, make_midi, note_track
 
@@ -112,7 +112,7 @@ def test_the_groove_fills_the_intro_and_only_silence_rests():
     bar = song.grid.bar_seconds
     assert np.all(plan.melody.onset_s[groove] < bar[2])  # the intro is danced to the bass ...
     assert groove[plan.melody.onset_s < bar[2] - 1e-9].all()  # ... from its first beat
-    s = speeds(motion)
+    s = motion.speeds
     beat = 60 / 100
     silent = (motion.t > bar[6] + 0.5) & (motion.t < bar[8] - beat)  # (the body prepares a beat ahead)
     # In the silence: no beat, no sway, no nod — a breath (slow, small) is the only motion.
