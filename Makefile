@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/segment.py
 	$(BIN)/python bench/plan.py
 	$(BIN)/python bench/retarget.py
+	$(BIN)/python bench/musicality.py
 	$(BIN)/python bench/simbus.py
 
 clean:
