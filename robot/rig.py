@@ -116,6 +116,21 @@ class Arm:
 
 
 @dataclass(frozen=True)
+class RigLoad:
+    """What the physical twin (`--physics`, docs/simulator.md) moves: the `[physics]` table of a rig file.
+    Masses in kg, lengths in mm; `None` takes the default worked out from the rig's servos."""
+
+    upper_arm_kg: float | None = None  # default: the elbow servo + 25 g of brackets, its centre at 60 %
+    forearm_kg: float = 0.03  # its centre at the middle
+    payload_kg: float = 0.0  # at each wrist (a hand, a prop)
+    torso_kg: float = 0.5  # what the waist turns and leans (the shoulder servos included), centre half-way up
+    waist_to_shoulders_mm: float = 150.0  # the waist joints' axis below the shoulder line
+    head_kg: float = 0.12
+    head_com_mm: float = 40.0  # the head's centre of mass above its pitch axis
+    friction: float = 0.08  # Coulomb friction of each servo's motor and gears, a fraction of its stall torque
+
+
+@dataclass(frozen=True)
 class Rig:
     """A robot: its bus settings, joints (by role) and arm kinematics."""
 
@@ -130,6 +145,7 @@ class Rig:
     arms: dict[str, Arm]
     character_shoulder_mm: float
     workspace_scale: float  # 0: automatic
+    load: RigLoad = RigLoad()
 
     def joint(self, role: str) -> Joint | None:
         return next((j for j in self.joints if j.role == role), None)
@@ -221,7 +237,7 @@ class _Section:
 
 
 def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
-    top = _Section(data, "", {"name", "description", "bus", "retarget", "arms", "joints"})
+    top = _Section(data, "", {"name", "description", "bus", "retarget", "arms", "joints", "physics"})
     bus = _Section(top.get("bus"), "bus", {"port", "baud", "protocol", "control_hz", "latency_ms", "streaming"})
     baud = int(bus.number("baud", "bit/s", integer=True))
     if baud not in PORT_BAUDS:
@@ -259,6 +275,24 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
         arms=arms,
         character_shoulder_mm=retarget.number("character_shoulder_mm", "mm", 180.0, low=0, high=1000),
         workspace_scale=retarget.number("workspace_scale", "", 0.0, low=0, high=10),
+        load=_load(_Section(top.get("physics", {}), "physics", set(RigLoad.__dataclass_fields__))),
+    )
+
+
+def _load(table: _Section) -> RigLoad:
+    """The [physics] table: every key optional, each a finite number in its range."""
+    default = RigLoad()
+    upper_arm = table.get("upper_arm_kg", None)
+    return RigLoad(
+        upper_arm_kg=None if upper_arm is None else table.number("upper_arm_kg", "kg", low=0, high=20),
+        forearm_kg=table.number("forearm_kg", "kg", default.forearm_kg, low=0, high=20),
+        payload_kg=table.number("payload_kg", "kg", default.payload_kg, low=0, high=20),
+        torso_kg=table.number("torso_kg", "kg", default.torso_kg, low=0.01, high=200),
+        waist_to_shoulders_mm=table.number("waist_to_shoulders_mm", "mm", default.waist_to_shoulders_mm,
+                                           low=0, high=2000),
+        head_kg=table.number("head_kg", "kg", default.head_kg, low=0, high=20),
+        head_com_mm=table.number("head_com_mm", "mm", default.head_com_mm, low=-500, high=500),
+        friction=table.number("friction", "", default.friction, low=0, high=0.5),
     )
 
 

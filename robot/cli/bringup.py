@@ -63,6 +63,7 @@ def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
     where.add_argument("--sim", action="store_true", help="use the simulated bus instead")
+    parser.add_argument("--physics", action="store_true", help="with --sim: the rig's physical twin")
 
 
 @contextlib.contextmanager
@@ -70,7 +71,11 @@ def rig_bus(rig, args: argparse.Namespace):
     """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
     from .session import bus_session
 
-    with bus_session(rig, args.port, args.sim) as (bus, _):
+    if args.physics and not args.sim:
+        from midi_dancer.planner.errors import MidiDancerError
+
+        raise MidiDancerError("--physics needs --sim")
+    with bus_session(rig, args.port, args.sim, physics=args.physics) as (bus, _):
         yield bus
 
 

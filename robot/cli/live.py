@@ -117,7 +117,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     session: dict = {}
 
     def show() -> LiveReport:
-        with bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record)) as (bus, server), \
+        with bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record),
+                         physics=args.physics) as (bus, server), \
                 stop_on_signals() as stop:
             session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()

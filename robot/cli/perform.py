@@ -80,7 +80,8 @@ def run_perform(args: argparse.Namespace) -> int:
 
     def show():
         # With --sim, the simulator's truth: for the report and --record.
-        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim) as (bus, server), \
+        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim,
+                         physics=args.physics) as (bus, server), \
                 stop_on_signals() as stop:
             session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()

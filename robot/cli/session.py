@@ -17,6 +17,7 @@ from ..output_file import replacing
 from ..rig import Rig
 from ..safety import PerformanceStopped, StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
+from ..sim.twin import require_physics
 from .paths import checked_output
 from .retarget import add_rig_option
 
@@ -29,6 +30,9 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
     where.add_argument("--sim", action="store_true", help=sim_help)
     parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
     parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
+    parser.add_argument("--physics", action="store_true",
+                        help="with --sim: the physical twin (motors, inertia, gravity, the servos' PID) instead "
+                             "of ideal servos (docs/simulator.md)")
     parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
     parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
     parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
@@ -39,8 +43,8 @@ def check_sim_options(args: argparse.Namespace) -> None:
     """--faults and --record need --sim, and the fault plan must parse; the --record and --report files
     must be writable where they are asked for, with their own extension, and not one of the command's
     inputs (found out before the planning and the show, not after them)."""
-    if (args.faults or args.record) and not args.sim:
-        raise MidiDancerError("--faults and --record need --sim")
+    if (args.faults or args.record or args.physics) and not args.sim:
+        raise MidiDancerError("--faults, --record and --physics need --sim")
     parse_faults(args.faults)  # a bad plan is one line now; bus_session parses it again (a few bytes)
     checked_output(args, args.record, (".npz",))
     checked_output(args, args.report, (".json",))
@@ -89,10 +93,12 @@ def save_record(path: str | None, server: SimProcess | None) -> None:
 
 @contextlib.contextmanager
 def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None,
-                record: bool = False) -> Iterator[tuple[DynamixelBus, SimProcess | None]]:
-    """The open bus (on `port`, or on a simulated rig when `sim`), closed (and the simulator stopped) after.
-    With `record`, the stopped simulator's `recording` holds its 1 kHz truth."""
-    server = SimProcess(rig, parse_faults(faults), record).start() if sim else None
+                record: bool = False, physics: bool = False) -> Iterator[tuple[DynamixelBus, SimProcess | None]]:
+    """The open bus (on `port`, or on a simulated rig when `sim`; its physical twin with `physics`), closed
+    (and the simulator stopped) after. With `record`, the stopped simulator's `recording` holds its 1 kHz truth."""
+    if physics:
+        require_physics()
+    server = SimProcess(rig, parse_faults(faults), record, physics).start() if sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else port)
     except BaseException:

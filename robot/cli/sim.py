@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                              "(see docs/simulator.md)")
     parser.add_argument("--record", metavar="FILE.npz", help="record every instruction and 1 kHz positions")
     parser.add_argument("--no-wire-time", action="store_true", help="answer at once (no baud-rate timing)")
+    parser.add_argument("--physics", action="store_true",
+                        help="the physical twin: motors, inertia, gravity and the servos' PID (docs/simulator.md)")
     parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="stop after S seconds (default: Ctrl-C)")
     parser.set_defaults(handler=run_sim)
@@ -32,14 +34,16 @@ def run_sim(args: argparse.Namespace) -> int:
     checked_output(args, args.record, (".npz",))
     rig = load_rig(args.rig)
     recorder = Recorder() if args.record else None
-    sim = simulated_rig(rig, faults=parse_faults(args.faults), recorder=recorder, wire_time=not args.no_wire_time)
+    sim = simulated_rig(rig, args.physics, faults=parse_faults(args.faults), recorder=recorder,
+                        wire_time=not args.no_wire_time)
     server = PtyServer(sim).start()
     ids = ", ".join(f"{j.servo_id} {j.model.name}" for j in rig.joints)
     try:
         # Ctrl-C or SIGTERM: stop serving, keep the record. Handled before the port is printed: a
         # program that reads the port line and then sends SIGTERM must not find the default handler.
         with stop_on_signals() as stop:
-            print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}) at {rig.baud} baud")
+            model = "physical twin" if args.physics else "ideal servos"
+            print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}; {model}) at {rig.baud} baud")
             print(f"port: {server.path}", flush=True)
             print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
             stop.wait(args.duration)

@@ -37,8 +37,9 @@ class SimulatorError(MidiDancerError):
 class SimProcess:
     """A simulated rig served by a child process; `path` is its pty (open it like /dev/ttyUSB0)."""
 
-    def __init__(self, rig: Rig, faults: FaultPlan | None = None, record: bool = False) -> None:
-        self.rig, self.faults, self.record = rig, faults or FaultPlan(), record
+    def __init__(self, rig: Rig, faults: FaultPlan | None = None, record: bool = False,
+                 physics: bool = False) -> None:
+        self.rig, self.faults, self.record, self.physics = rig, faults or FaultPlan(), record, physics
         self.path = ""
         self.started_at = 0.0  # the monotonic clock (system-wide) at simulated time 0
         self.stalls: list[float] = []  # seconds the simulator did not run (PtyServer.stalls)
@@ -47,7 +48,7 @@ class SimProcess:
     def start(self) -> SimProcess:
         context = multiprocessing.get_context("spawn")  # never fork a process with MIDI threads running
         self._conn, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(self.rig, self.faults, self.record, child),
+        self._process = context.Process(target=_serve, args=(self.rig, self.faults, self.record, self.physics, child),
                                         name="dynamixel-sim", daemon=True)
         self._process.start()
         child.close()
@@ -85,7 +86,7 @@ class SimProcess:
         self.stop()
 
 
-def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
+def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
@@ -94,7 +95,7 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, conn: Connection) -> None:
 
     try:
         recorder = Recorder() if record else None
-        server = PtyServer(simulated_rig(rig, faults=faults, recorder=recorder)).start()
+        server = PtyServer(simulated_rig(rig, physics, faults=faults, recorder=recorder)).start()
     except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
         conn.send(("error", str(exc)))
         return

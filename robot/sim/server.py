@@ -31,6 +31,7 @@ from .bus import SimBus
 from .faults import FaultPlan
 from .record import Recorder
 from .servo import STEP_S, SimServo
+from .twin import PhysicalTwin
 
 IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
@@ -44,6 +45,7 @@ class SimulatedBus:
     wire_time: bool = True
     faults: FaultPlan = field(default_factory=FaultPlan)
     recorder: Recorder | None = None
+    twin: PhysicalTwin | None = None  # the physical twin steps the servos' shafts (robot/sim/twin.py)
 
     def __post_init__(self) -> None:
         self.parser = p.PacketParser()
@@ -72,6 +74,8 @@ class SimulatedBus:
                 self.faults.apply_due(self.bus, self.time_s)
                 for servo in self.bus.servos.values():
                     servo.advance(self.time_s, sync=False)
+                if self.twin is not None:
+                    self.twin.step()
                 if self.recorder is not None:
                     self.recorder.sample(self.time_s, self.bus)
             if sync:
@@ -135,10 +139,14 @@ class SimulatedBus:
 
 
 
-def simulated_rig(rig: Rig, **kwargs) -> SimulatedBus:
-    """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose."""
+def simulated_rig(rig: Rig, physics: bool = False, **kwargs) -> SimulatedBus:
+    """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose; with
+    `physics`, the servos drive the rig's physical twin (robot/sim/twin.py) instead of ideal shafts."""
     specs = [(j.servo_id, j.model.name, float(tick)) for j, tick in zip(rig.joints, rig.rest_ticks(), strict=True)]
-    return SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)
+    sim = SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)
+    if physics:
+        sim.twin = PhysicalTwin(rig, sim.bus.servos)
+    return sim
 
 
 def _sleep_until(deadline: float, clock: Callable[[], float]) -> None:

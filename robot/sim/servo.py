@@ -12,6 +12,11 @@ Time advances in steps of `STEP_S` (1 ms) through `advance(now_s)`. Units inside
   model's no-load speed.
 - Bus Watchdog, Hardware Error Status with Shutdown, the Alert flag, a temperature that rises with
   effort, Realtime Tick, Moving and Moving Status.
+- With the physical twin (`physical`, robot/sim/twin.py) the lag is replaced: the firmware's position PID
+  and feed-forward (robot/sim/motor.py) turn the trajectory into a PWM, and the twin moves the shaft by
+  the motor's torque against the rig's inertia, gravity and friction (`moved_by_physics`). Present Load /
+  Current and Present PWM then come from the motor; an output held saturated for `OVERLOAD_S` is an
+  overload (Hardware Error Status bit 5).
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from ..dynamixel import protocol as p
 from ..dynamixel.control_table import (
     ACCELERATION_UNIT_RPM2,
     OVERHEATING,
+    OVERLOAD,
     POSITION_MODE,
     TIME_BASED_PROFILE,
     VELOCITY_UNIT_RPM,
@@ -31,6 +37,7 @@ from ..dynamixel.control_table import (
     ModelTable,
 )
 from ..dynamixel.models import TICKS_PER_REV, ServoModel
+from .motor import DRIVES, Motor, PositionController
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
@@ -40,6 +47,7 @@ HEAT_PER_EFFORT_C_S = 0.5  # °C/s at full effort (about +60 °C at equilibrium)
 COOLING_S = 120.0  # thermal time constant
 IN_POSITION_TICKS = 2
 FOLLOWING_ERROR_TICKS = 128
+OVERLOAD_S = 1.0  # the twin: an output saturated this long is an overload (the firmware's time is not published)
 
 
 
@@ -78,6 +86,13 @@ class SimServo:
         self.hand_position: float | None = None  # torque off: someone moves the joint by hand
         self.dead_time_s = DEAD_TIME_S
         self._pending_goal: tuple[float, float] | None = None  # (start time s, goal ticks)
+        self.physical = False  # the physical twin moves the shaft (robot/sim/twin.py)
+        self.drive_pwm = 0.0  # the firmware's output, −885…885 (physical)
+        self.shaft_torque_nm = 0.0  # the motor's torque at the output shaft (physical)
+        self.controller = PositionController()
+        self._saturated_s = 0.0
+        self._motor: Motor | None = None  # set by the twin's first step
+        self._load = 0.0
         self._sync_present()
 
     # ---- memory -------------------------------------------------------------------------------
@@ -179,6 +194,7 @@ class SimServo:
         if "torque_enable" in touched and self.torque and not before_torque:
             self.goal = self.traj = self.motor  # torque on holds where the joint is
             self.traj_velocity = 0.0
+            self.controller.reset()
             self.set("goal_position", round(self.motor))
             self.last_packet_s = self.time_s
         if "goal_position" in touched:
@@ -294,6 +310,9 @@ class SimServo:
         if self._pending_goal is not None and self.time_s >= self._pending_goal[0] - 1e-9:
             self._start_profile(self._pending_goal[1])
             self._pending_goal = None
+        if self.physical:
+            self._drive(dt)  # the twin moves the shaft, then calls moved_by_physics
+            return
         if self.torque:
             self._profile_step(dt)
             error = self.traj - self.motor
@@ -305,6 +324,43 @@ class SimServo:
         self.motor += velocity * dt
         self.motor_velocity = velocity
         effort = min(1.0, abs(velocity - before) / dt / 2e5 + abs(velocity) / 2e4) if self.torque else 0.0
+        self._heat(effort, dt)
+
+    def _drive(self, dt: float) -> None:
+        """The firmware's period with the twin: profile, then the position PID and feed-forward → `drive_pwm`."""
+        if not self.torque:
+            self.traj, self.traj_velocity, self.goal = self.motor, 0.0, self.motor
+            self.drive_pwm = 0.0
+            return
+        before = self.traj_velocity
+        self._profile_step(dt)
+        gains = (self.get("position_p_gain"), self.get("position_i_gain"), self.get("position_d_gain"),
+                 self.get("feedforward_1st_gain"), self.get("feedforward_2nd_gain"))
+        self.drive_pwm = self.controller.pwm(gains, self.traj - self.motor, self.traj_velocity * dt,
+                                             (self.traj_velocity - before) * dt, self.get("pwm_limit"))
+
+    def moved_by_physics(self, ticks: float, ticks_per_s: float, torque_nm: float, motor: Motor, dt: float) -> None:
+        """The twin's result for this period: the true shaft, its speed and the motor's torque."""
+        self.motor, self.motor_velocity, self.shaft_torque_nm = ticks, ticks_per_s, torque_nm
+        self._motor = motor
+        limit = self.current_limit_a()
+        saturated = self.torque and (abs(self.drive_pwm) >= self.get("pwm_limit") - 0.5 or (
+            limit is not None and abs(torque_nm) >= limit * motor.torque_per_amp - 1e-9))
+        self._saturated_s = self._saturated_s + dt if saturated else 0.0
+        if self._saturated_s >= OVERLOAD_S:
+            self.raise_hardware_error(OVERLOAD)
+        self._heat(min(1.0, abs(torque_nm) / motor.peak_torque_nm) if self.torque else 0.0, dt)
+
+    def supply_volts(self) -> float:
+        return (self.table.nominal_voltage_01v - self.voltage_sag_01v) / 10.0
+
+    def current_limit_a(self) -> float | None:
+        """The Current Limit in amperes (models that measure current), else None."""
+        unit = DRIVES[self.spec.name].current_unit_a if self.spec.name in DRIVES else None
+        return None if unit is None else self.get("current_limit") * unit
+
+    def _heat(self, effort: float, dt: float) -> None:
+        """Temperature from effort (0…1), the temperature and voltage limits."""
         self.temperature += (HEAT_PER_EFFORT_C_S * effort - (self.temperature - AMBIENT_C) / COOLING_S) * dt
         if self.temperature >= self.get("temperature_limit"):
             self.raise_hardware_error(OVERHEATING)
@@ -312,6 +368,22 @@ class SimServo:
         if not self.get("min_voltage_limit") <= voltage <= self.get("max_voltage_limit"):
             self.raise_hardware_error(VOLTAGE_ERROR)
         self._load = effort
+
+    def _load_register(self) -> int:
+        """Present Load (XL430, 0.1 % of stall torque) or Present Current (its model's unit)."""
+        item = self.table.at(126)
+        if not self.physical:
+            sign = 1 if self.motor_velocity >= 0 else -1
+            value = round(1000 * self._load * sign)
+        elif self._motor is None:
+            value = 0
+        else:
+            motor = self._motor
+            if motor.drive.current_unit_a is None:
+                value = round(1000 * self.shaft_torque_nm / motor.peak_torque_nm)
+            else:
+                value = round(self.shaft_torque_nm / motor.torque_per_amp / motor.drive.current_unit_a)
+        return max(item.low, min(item.high, value)) if item is not None else value
 
     def _voltage_factor(self) -> float:
         return max(0.0, (self.table.nominal_voltage_01v - self.voltage_sag_01v) / self.table.nominal_voltage_01v)
@@ -332,9 +404,9 @@ class SimServo:
         self.set("realtime_tick", int(self.time_s * 1000) % 32768)
         self.set("present_temperature", max(0, min(255, round(self.temperature))))
         self.set("present_input_voltage", self.table.nominal_voltage_01v - self.voltage_sag_01v)
-        sign = 1 if self.motor_velocity >= 0 else -1
-        load = max(-1000, min(1000, round(1000 * getattr(self, "_load", 0.0) * sign)))
-        self._store(126, 2, load, signed=True)
+        self._store(126, 2, self._load_register(), signed=True)
+        if self.physical:
+            self.set("present_pwm", round(self.drive_pwm))
         moving_threshold = ticks_per_s(self.get("moving_threshold"))
         profiling = self.torque and (self.traj != self.goal or self.traj_velocity != 0.0)
         self.set("moving", int(profiling or abs(self.motor_velocity) > moving_threshold))
