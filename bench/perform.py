@@ -45,19 +45,21 @@ def songs(count: int) -> list[tuple[str, object]]:
     return loaded[:count] or [("demo", song_from_midi(demo_midi(), "demo"))]
 
 
-def run(song, rig, options: PerformOptions) -> dict:
+def run(song, rig, options: PerformOptions, physics: bool = False) -> dict:
     plan = plan_song(song)
     trajectory, _ = retarget(plan, rig)
     keys = plan.key_times_s
-    with SimProcess(rig, record=True) as server:  # as `perform --sim` runs it: a process of its own
+    with SimProcess(rig, record=True, physics=physics) as server:  # as `perform --sim` runs it
         bus = DynamixelBus.open(rig, port_name=server.path)
         try:
             report = perform(bus, trajectory, keys, options)
         finally:
             bus.close()
     sim = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report, server.started_at)
-    fidelity = float(np.mean(list(sim["fidelity_rms_deg"].values())))
-    return {**sim.get("beats", {}), "fidelity_rms_deg_mean": round(fidelity, 3),
+    fidelity = list(sim["fidelity_rms_deg"].values())
+    arrival = {f"arrival_{k}": v for k, v in sim.get("arrival", {}).items()}
+    return {**sim.get("beats", {}), **arrival, "fidelity_rms_deg_mean": round(float(np.mean(fidelity)), 3),
+            "fidelity_rms_deg_worst": round(float(np.max(fidelity)), 3),
             "bus_load": sim["bus_load"], "overruns": report.overruns, "jitter_p99_ms": round(report.jitter_p99_ms, 3)}
 
 

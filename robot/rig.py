@@ -76,6 +76,7 @@ class Joint:
     max_velocity_dps: float
     max_acceleration_dps2: float
     rest_deg: float
+    tracking_lag_ms: float = 0.0  # how far the shaft trails a moving goal; `calibrate --latency` measures it
 
     @property
     def limits_rad(self) -> tuple[float, float]:
@@ -146,6 +147,7 @@ class Rig:
     character_shoulder_mm: float
     workspace_scale: float  # 0: automatic
     load: RigLoad = RigLoad()
+    compensation: str = "lag"  # how goals make up for the servos' tracking (robot/feedforward.py)
 
     def joint(self, role: str) -> Joint | None:
         return next((j for j in self.joints if j.role == role), None)
@@ -238,7 +240,8 @@ class _Section:
 
 def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
     top = _Section(data, "", {"name", "description", "bus", "retarget", "arms", "joints", "physics"})
-    bus = _Section(top.get("bus"), "bus", {"port", "baud", "protocol", "control_hz", "latency_ms", "streaming"})
+    bus = _Section(top.get("bus"), "bus", {"port", "baud", "protocol", "control_hz", "latency_ms", "streaming",
+                                           "compensation"})
     baud = int(bus.number("baud", "bit/s", integer=True))
     if baud not in PORT_BAUDS:
         raise RigError(f"bus.baud: {baud} is not a Dynamixel baud rate ({', '.join(map(str, PORT_BAUDS))})")
@@ -271,6 +274,7 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
         control_hz=control_hz,
         latency_ms=bus.number("latency_ms", "ms", 0.0, low=0, high=500),
         streaming=bus.text("streaming", "dense", choices=STREAMING),
+        compensation=bus.text("compensation", "lag", choices=("lag", "model")),
         joints=joints,
         arms=arms,
         character_shoulder_mm=retarget.number("character_shoulder_mm", "mm", 180.0, low=0, high=1000),
@@ -297,7 +301,7 @@ def _load(table: _Section) -> RigLoad:
 
 
 _JOINT_KEYS = {"name", "role", "id", "model", "zero_tick", "direction", "min_deg", "max_deg", "max_velocity_dps",
-               "max_acceleration_dps2", "rest_deg"}
+               "max_acceleration_dps2", "rest_deg", "tracking_lag_ms"}
 
 
 def _joint(data: Any, index: int) -> Joint:
@@ -328,6 +332,7 @@ def _joint(data: Any, index: int) -> Joint:
         max_velocity_dps=j.number("max_velocity_dps", "deg/s", low=1e-3, high=model.no_load_dps),
         max_acceleration_dps2=j.number("max_acceleration_dps2", "deg/s²", low=1e-3, high=1e6),
         rest_deg=j.number("rest_deg", "deg", 0.0, low=-360, high=360),
+        tracking_lag_ms=j.number("tracking_lag_ms", "ms", 0.0, low=0, high=500),
     )
     if not joint.min_deg < joint.max_deg:
         raise RigError(f"{where}: min_deg {joint.min_deg:g} must be below max_deg {joint.max_deg:g}")

@@ -75,16 +75,20 @@ class DynamixelBus:
                 raise BusError(f"servo {joint.servo_id} ({joint.name}) is a {found}, the rig says {joint.model.name}")
 
     def configure(self, profiled: bool) -> None:
-        """Torque off, then Return Delay Time 0, position mode, the profile kind, limits and speed limit."""
+        """Torque off, then Return Delay Time 0, position mode, the profile kind, limits and speed limit.
+        Dense streaming (`profiled` False) gives every goal a time-based profile one control period long:
+        the servo's own trajectory moves on evenly from frame to frame instead of jumping to each goal and
+        waiting for the next (which made the shaft speed up and slow down within every frame)."""
         self.torque(False)
+        frame_ms = 0 if profiled else max(1, round(1000.0 / self.rig.control_hz))
         for joint in self.rig.joints:
             low, high = joint.tick_limits()
             velocity_limit = int(np.ceil(joint.max_velocity_dps / 6.0 / VELOCITY_UNIT_RPM))
             for address, size, value in ((RETURN_DELAY, 1, 0), (OPERATING_MODE, 1, POSITION_MODE),
-                                         (DRIVE_MODE, 1, TIME_BASED_PROFILE if profiled else 0),
+                                         (DRIVE_MODE, 1, TIME_BASED_PROFILE),
                                          (MIN_POSITION, 4, low), (MAX_POSITION, 4, high),
                                          (VELOCITY_LIMIT, 4, velocity_limit),
-                                         (PROFILE_ACCELERATION, 4, 0), (PROFILE_VELOCITY, 4, 0)):
+                                         (PROFILE_ACCELERATION, 4, 0), (PROFILE_VELOCITY, 4, frame_ms)):
                 self.write(joint, address, size, value)
 
     def write(self, joint: Joint, address: int, size: int, value: int) -> None:

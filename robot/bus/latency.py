@@ -1,9 +1,17 @@
-"""Measuring the rig's latency: from a Goal Position write to the first movement the servo reports.
+"""Measuring the rig's latency: from a Goal Position write to the first movement the servo reports, and
+how far each joint's shaft trails a moving goal.
 
-Small safe steps (`STEP_DEG`, toward the middle of each joint's range, at most a tenth of it) with
-the joint held; Present Position polled as fast as the bus allows. Latency of one step = the time
+Latency: small safe steps (`STEP_DEG`, toward the middle of each joint's range, at most a tenth of it)
+with the joint held; Present Position polled as fast as the bus allows. Latency of one step = the time
 from the write's return to the first read showing the joint ≥ `MOVED_TICKS` away, minus half a read
 (the move happened, on average, half a read before we saw it). The rig's figure is the median.
+
+Tracking lag: each joint in turn follows a ramp of goals streamed at the rig's control rate (as a
+performance streams them) at `RAMP_SPEED_SHARE` of its speed limit, out toward the middle of its range
+and back, over at most `RAMP_DEG`; after the first `RAMP_SETTLE_S` the shaft trails the goal by a steady
+distance, and that distance over the speed is the lag (the median of both directions: gravity makes them
+differ). A position servo under proportional control trails by about 885 / (KPP · no-load speed) — 40 ms
+and more on an XL430 at its default gains — which the plan would otherwise see as every beat arriving late.
 """
 
 from __future__ import annotations
@@ -15,13 +23,16 @@ from pathlib import Path
 
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from ..rig import RigError
-from ..rig_file import edit_rig_file, set_values
+from ..rig_file import edit_rig_file, set_joint_values, set_values
 from .driver import BusError, DynamixelBus
 
 STEP_DEG = 3.0
 MOVED_TICKS = 2
 STEPS = 5
 TIMEOUT_S = 0.5
+RAMP_SPEED_SHARE = 0.4
+RAMP_DEG = 40.0
+RAMP_SETTLE_S = 0.15
 
 
 def measure_latency(bus: DynamixelBus, steps: int = STEPS, now=time.monotonic) -> dict[str, list[float]]:
@@ -63,17 +74,71 @@ def measure_latency(bus: DynamixelBus, steps: int = STEPS, now=time.monotonic) -
     return results
 
 
+def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, float]:
+    """Per joint, how far (ms) its shaft trails goals streamed along a ramp (the servos end at their start pose)."""
+    bus.configure(profiled=False)
+    start = bus.present_ticks()
+    bus.write_goals(start)
+    bus.torque(True)
+    period = 1.0 / bus.rig.control_hz
+    lags: dict[str, float] = {}
+    try:
+        for k, joint in enumerate(bus.rig.joints):
+            low, high = joint.tick_limits()
+            middle = (low + high) / 2
+            span = min(RAMP_DEG * 4096 / 360, (high - low) / 3)
+            speed = RAMP_SPEED_SHARE * joint.max_velocity_dps * 4096 / 360  # ticks/s
+            direction = 1 if start[k] < middle else -1
+            samples: list[float] = []
+            for sign in (direction, -direction):  # out and back
+                origin = float(bus.present_ticks()[k])
+                duration = span / speed
+                t0 = now()
+                n = 0
+                while True:
+                    n += 1
+                    t = n * period
+                    if t > duration:
+                        break
+                    _sleep_until(t0 + t, now)
+                    bus.write(joint, GOAL_POSITION, 4, int(round(origin + sign * speed * t)))
+                    present = bus.read_items(PRESENT_POSITION, 4, [joint], signed=True)[joint.servo_id]
+                    seen = now() - t0
+                    if seen > RAMP_SETTLE_S:
+                        samples.append((origin + sign * speed * seen - present) * sign / speed)
+                time.sleep(0.3)  # let it settle at the end of the ramp
+            lags[joint.name] = 1000.0 * statistics.median(samples) if samples else 0.0
+            bus.write(joint, GOAL_POSITION, 4, int(start[k]))
+            time.sleep(0.3)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            bus.torque(False)
+        raise
+    bus.torque_off_confirmed()
+    return lags
+
+
+def _sleep_until(deadline: float, now) -> None:
+    remaining = deadline - now()
+    if remaining > 0:
+        time.sleep(remaining)
+
+
 def rig_latency_ms(results: dict[str, list[float]]) -> float:
     return float(statistics.median(v for values in results.values() for v in values))
 
 
-def write_latency(rig_path: Path, latency_ms: float) -> Path:
-    """Set `latency_ms` in the rig file's [bus] table (robot.rig_file: comments kept, validated, atomic).
-    A default rig is refused: copy it first."""
+def write_latency(rig_path: Path, latency_ms: float, tracking_lags_ms: dict[str, float] | None = None) -> Path:
+    """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
+    beyond the latency, never below 0) (robot.rig_file: comments kept, validated, atomic). A default rig
+    is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:
             raise RigError(f"{rig_path}: no [bus] table")
         set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
+        for name, lag in (tracking_lags_ms or {}).items():
+            set_joint_values(document, name, {"tracking_lag_ms": round(max(0.0, lag - latency_ms), 1)},
+                             str(rig_path))
 
     rig = edit_rig_file(rig_path, edit)
     if abs(rig.latency_ms - round(latency_ms, 1)) > 1e-9:  # read back: the file says what we printed

@@ -131,13 +131,17 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_latency(bus, path) -> None:
-    from ..bus.latency import measure_latency, rig_latency_ms, write_latency
+    from ..bus.latency import measure_latency, measure_tracking_lag, rig_latency_ms, write_latency
 
     results = measure_latency(bus)
     for name, values in results.items():
         print(f"{name:20s} " + " ".join(f"{v:5.1f}" for v in values) + " ms")
     latency = rig_latency_ms(results)
-    print(f"latency {latency:.1f} ms (median) written to {write_latency(path, latency)}")
+    print(f"latency {latency:.1f} ms (median)")
+    lags = measure_tracking_lag(bus)
+    for name, lag in lags.items():
+        print(f"{name:20s} trails a moving goal by {lag:5.1f} ms")
+    print(f"written to {write_latency(path, latency, lags)}")
 
 
 def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:

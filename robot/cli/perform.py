@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 import numpy as np
@@ -10,6 +11,7 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import plan_song
 
 from ..deadlines import DeadlineClock
+from ..feedforward import COMPENSATIONS
 from ..midi.player import MidiPlayer
 from ..midi.ports import input_names, open_output, output_names
 from ..midi.schedule import midi_schedule
@@ -41,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_bus_options(parser, sim_help="dry run: start the simulated bus and perform on it",
                     quiet_help="no progress line")
     parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
+    parser.add_argument("--compensation", choices=COMPENSATIONS,
+                        help="how goals make up for the servos' tracking: lag (measured lags) or model (the rig's "
+                             "physics; docs/performing.md) (default: the rig file's)")
     parser.add_argument("--midi-out", metavar="NAME", help="MIDI output for the music (`midi-dancer ports`)")
     parser.add_argument("--no-music", action="store_true", help="perform silently")
     parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
@@ -64,6 +69,8 @@ def run_ports(args: argparse.Namespace) -> int:
 def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
     rig = load_rig(args.rig)
+    if args.compensation:
+        rig = dataclasses.replace(rig, compensation=args.compensation)
     midi, song = midi_from_args(args)
     plan = plan_song(song, style_for_rig(style_from_args(args), rig), args.melody_track, args.rhythm_track)
     with ProgressLine("retargeting") as progress:
@@ -117,7 +124,8 @@ def run_perform(args: argparse.Namespace) -> int:
 def _print_report(result: dict) -> None:
     """A short summary on stdout (the whole report with --report FILE.json)."""
     print(f"performed {result['source']} on {result['rig']}: {result['ended']}, {result['frames']} frames "
-          f"({result['streaming']}), overruns {result['overruns']}, jitter p50 {result['jitter_p50_ms']:.2f} ms "
+          f"({result['streaming']}, compensation {result.get('compensation', 'none')}), "
+          f"overruns {result['overruns']}, jitter p50 {result['jitter_p50_ms']:.2f} ms "
           f"p99 {result['jitter_p99_ms']:.2f} ms, comm errors {result['comm_errors']}, "
           f"max temperature {max(result['max_temperature_c'].values(), default=0)} °C")
     sim = result.get("simulated")
@@ -131,6 +139,10 @@ def _print_report(result: dict) -> None:
             b = sim["beats"]
             print(f"beats: alignment score {b['bas_music']:.3f} (music beats) / {b['bas_motion']:.3f} (motion beats), "
                   f"timing error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
+        arrival = sim.get("arrival", {})
+        if arrival.get("beats"):
+            print(f"arrival at the plan's {arrival['beats']} beat stops: {arrival['late_median_ms']:+.0f} ms late "
+                  f"(median), error median {arrival['error_median_ms']:.0f} ms, p95 {arrival['error_p95_ms']:.0f} ms")
 
 
 def _progress_printer(plan, grid):

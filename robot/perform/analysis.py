@@ -34,10 +34,15 @@ def fidelity_deg(trajectory: JointTrajectory, t: np.ndarray, angles: np.ndarray,
     return out
 
 
-def wrist_speed(rig: Rig, t: np.ndarray, angles: np.ndarray, names: list[str], side: str = "right") -> np.ndarray:
+def wrist_path(rig: Rig, angles: np.ndarray, names: list[str], side: str = "right") -> np.ndarray:
+    """The wrist's positions (k, 3) in mm (body frame) of joint angles (k, J) in rig joint order."""
     arm = rig.arms[side]
     cols = [names.index(next(j.name for j in rig.joints if j.role == f"{side}_{p}")) for p in ARM_ROLES]
-    path = forward(arm, angles[:, cols])
+    return forward(arm, angles[:, cols])
+
+
+def wrist_speed(rig: Rig, t: np.ndarray, angles: np.ndarray, names: list[str], side: str = "right") -> np.ndarray:
+    path = wrist_path(rig, angles, names, side)
     return np.r_[np.linalg.norm(np.diff(path, axis=0), axis=1) / np.diff(t), 0.0]
 
 
@@ -68,6 +73,36 @@ def beat_alignment(music_beats: np.ndarray, motion_beats: np.ndarray, sigma_s: f
     }
 
 
+ARRIVED_MM = 3.0  # the wrist has arrived at a beat's pose when it is this close to it
+ARRIVAL_WINDOW_S = (0.15, 0.15)  # looked for from this long before the beat to this long after it
+
+
+def beat_arrival(t: np.ndarray, planned_mm: np.ndarray, true_mm: np.ndarray, beats_s: np.ndarray) -> dict[str, float]:
+    """When the servos bring the wrist to each beat's pose, against when the plan does: for each beat, the
+    planned wrist's pose at the beat; the first time within `ARRIVAL_WINDOW_S` each path comes within
+    `ARRIVED_MM` of it; true minus planned (a path that never arrives counts as the window's end). Only
+    beats the plan itself arrives at count: a plan off its beat is not the servos' fault. Paths (k, 3) mm
+    sampled at `t` s."""
+    offsets = []
+    for beat in beats_s:
+        inside = (t >= beat - ARRIVAL_WINDOW_S[0]) & (t <= beat + ARRIVAL_WINDOW_S[1])
+        if not inside.any():
+            continue
+        window_t = t[inside]
+        target = planned_mm[min(int(np.searchsorted(t, beat)), len(t) - 1)]
+        planned_near = np.linalg.norm(planned_mm[inside] - target, axis=1) <= ARRIVED_MM
+        if not planned_near.any():
+            continue
+        true_near = np.linalg.norm(true_mm[inside] - target, axis=1) <= ARRIVED_MM
+        true_at = window_t[true_near.argmax()] if true_near.any() else window_t[-1]
+        offsets.append(true_at - window_t[planned_near.argmax()])
+    if not offsets:
+        return {"beats": 0}
+    late = np.array(offsets) * 1000
+    return {"beats": len(late), "late_median_ms": float(np.median(late)),
+            "error_median_ms": float(np.median(np.abs(late))), "error_p95_ms": float(np.percentile(np.abs(late), 95))}
+
+
 def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.ndarray, recording: dict, report,
                       sim_started_at: float) -> dict:
     """Fidelity, bus load and beat alignment of a performance, from the simulator's recording
@@ -85,4 +120,9 @@ def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.nd
         motion = kinematic_beats(t[inside], wrist_speed(rig, t[inside], angles[inside], names))
         beats = beat_times_s[beat_times_s <= performed_s]
         out["beats"] = {k: round(v, 4) for k, v in beat_alignment(beats, motion).items()}
+        planned_t = t[inside]
+        planned = np.stack([np.interp(planned_t, trajectory.times_s, trajectory.column(n)) for n in names], axis=1)
+        true_path = wrist_path(rig, angles[inside], names)
+        arrival = beat_arrival(planned_t, wrist_path(rig, planned, names), true_path, beats)
+        out["arrival"] = {k: round(v, 4) for k, v in arrival.items()}
     return out

@@ -16,6 +16,7 @@ import numpy as np
 from ..bus.driver import BusError, DynamixelBus
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
+from ..feedforward import compensated_frames
 from ..midi.player import MidiPlayer
 from ..safety import (
     STOPPED,
@@ -61,9 +62,9 @@ def perform(
     report = PerformanceReport(options.streaming)
     if list(trajectory.names) != [j.name for j in rig.joints]:
         raise BusError("the trajectory's joints do not match the rig's (retarget for this rig)")
-    frames = trajectory.to_ticks(rig)
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
     profiled = options.streaming == "profiled"
+    frames, report.compensation = compensated_frames(rig, trajectory, profiled, options.latency_compensation)
     schedule = command_schedule(trajectory, frames, key_times_s, profiled)
     watchdog = None
     if profiled:  # commands come at most MAX_PIECE_S apart

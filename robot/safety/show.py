@@ -81,6 +81,7 @@ class PerformanceReport:
     telemetry_t_s: list[float] = field(default_factory=list)
     telemetry_ticks: list[list[int]] = field(default_factory=list)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
+    compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
 
     def as_dict(self) -> dict:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and

@@ -1,0 +1,64 @@
+"""Dense streaming replayed on a simulated rig in simulated time (no clock, no pty): what the servos do
+with a performance's frames, in seconds of CPU instead of the song's length.
+
+The servos are set up as `DynamixelBus.configure` sets them for dense streaming (time-based profile one
+control period long), start at the first frame's pose, and each frame's Goal Positions are written at its
+time; the true shafts are read at 1 kHz. Used by tests and by design work on the tracking compensation
+(robot/feedforward.py); the real-time path (pty, SDK, deadlines) is what `perform --sim` measures.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from midi_dancer.robot.dynamixel.control_table import TIME_BASED_PROFILE
+from midi_dancer.robot.perform.analysis import beat_arrival, fidelity_deg, wrist_path
+from midi_dancer.robot.rig import Rig
+from midi_dancer.robot.sim.server import simulated_rig
+from midi_dancer.robot.trajectory import JointTrajectory
+
+DRIVE_MODE, PROFILE_VELOCITY, TORQUE_ENABLE, GOAL_POSITION = 10, 112, 64, 116
+
+
+def replay_dense(rig: Rig, times_s: np.ndarray, frames: np.ndarray, physics: bool,
+                 tail_s: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """(times s, true angles rad (k, J)) at 1 kHz of the rig's servos given `frames` (ticks, len(times) × J)."""
+    sim = simulated_rig(rig, physics)
+    servos = [sim.bus.servos[j.servo_id] for j in rig.joints]
+    period_ms = max(1, round(1000.0 / rig.control_hz))
+    for k, servo in enumerate(servos):
+        servo.write(DRIVE_MODE, bytes([TIME_BASED_PROFILE]))
+        servo.write(PROFILE_VELOCITY, period_ms.to_bytes(4, "little"))
+        servo.motor = servo.traj = servo.goal = float(frames[0, k])
+        if sim.twin is not None:
+            drive = sim.twin.drives[k]
+            sim.twin.data.qpos[drive.qpos] = math.radians((servo.motor - drive.joint.zero_tick)
+                                                          * drive.joint.direction * 360 / 4096)
+        servo.write(TORQUE_ENABLE, bytes([1]))
+    steps = int(round((times_s[-1] + tail_s) * 1000))
+    out_t, out = np.arange(1, steps + 1) / 1000.0, np.empty((steps, len(servos)))
+    frame = 0
+    for n in range(steps):
+        while frame < len(times_s) and times_s[frame] <= n / 1000.0 + 1e-9:
+            for k, servo in enumerate(servos):
+                servo.write(GOAL_POSITION, int(frames[frame, k]).to_bytes(4, "little", signed=True))
+            frame += 1
+        sim.advance(out_t[n])
+        out[n] = [s.motor for s in servos]
+    angles = np.stack([j.from_ticks(out[:, k]) for k, j in enumerate(rig.joints)], axis=1)
+    return out_t, angles
+
+
+def tracking_figures(rig: Rig, trajectory: JointTrajectory, beats_s: np.ndarray, t: np.ndarray,
+                     angles: np.ndarray) -> dict[str, float]:
+    """Fidelity (mean and worst joint RMS, degrees) and beat arrival (robot/perform/analysis.py) of a replay."""
+    names = [j.name for j in rig.joints]
+    inside = t <= trajectory.times_s[-1]
+    t, angles = t[inside], angles[inside]
+    fidelity = fidelity_deg(trajectory, t, angles, names)
+    planned = np.stack([np.interp(t, trajectory.times_s, trajectory.column(n)) for n in names], axis=1)
+    arrival = beat_arrival(t, wrist_path(rig, planned, names), wrist_path(rig, angles, names),
+                           beats_s[beats_s <= t[-1]])
+    return {"fidelity_mean_deg": float(np.mean(list(fidelity.values()))), "fidelity_worst_deg": max(fidelity.values()),
+            **{f"arrival_{k}": v for k, v in arrival.items()}}

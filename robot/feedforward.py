@@ -1,0 +1,136 @@
+"""What each goal must be for the shaft to be where the plan wants it: the servos' tracking compensated.
+
+A position servo drives its motor with PWM = KPP × (goal − shaft) (robot/sim/motor.py): to follow a moving
+plan it must trail it — by what the motor's back-EMF, the links' inertia and gravity and the gears'
+friction ask of it. Two ways to send goals that make up for it (`Rig.compensation`):
+
+- `lag` (model-free): each joint's goals are taken its measured `tracking_lag_ms` ahead along its own
+  trajectory (`calibrate --latency` measures it: robot/bus/latency.py). Right for the speed it was
+  measured at; a static error (friction, gravity) stays.
+- `model`: the torque each joint needs to follow the plan — inverse dynamics of the rig's links from its
+  `[physics]` table (MuJoCo: inertia, coupling, gravity), the rotor's inertia, the back-EMF and the gears'
+  friction (robot/sim/motor.py, from the datasheet) — turned into the PWM that gives it and so into the
+  position error the servo's P gain (its model's default) turns into that PWM; that error is added to
+  the plan. Goals go one control period ahead as well (dense streaming's per-frame profile delays the
+  servo's own trajectory by one period). Exact for a rig whose masses are right; an offset is never
+  more than `MAX_OFFSET_DEG`, and every goal stays inside the joint's calibrated limits.
+Angles in radians, times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .dynamixel.control_table import TABLES
+from .dynamixel.models import TICKS_PER_REV
+from .rig import Rig
+
+COMPENSATIONS = ("lag", "model")
+MAX_OFFSET_DEG = 15.0
+FRICTION_SPEED_RAD_S = 0.05  # the friction's sign is smoothed over this speed (no jump at a reversal)
+CHUNK = 4096  # samples per inverse-dynamics block
+
+
+def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = True) -> tuple[np.ndarray, str]:
+    """The frames (ticks, k × J) a performance sends for `trajectory`, and how they were compensated:
+    the rig's `compensation` (`model` falls back to `lag` where MuJoCo is not installed), or none."""
+    frames = trajectory.to_ticks(rig)
+    if not compensate:
+        return frames, "none"
+    if rig.compensation == "model":
+        from .sim.twin import PhysicsError
+
+        angles = np.stack([trajectory.column(j.name) for j in rig.joints], axis=1)
+        try:
+            return model_frames(rig, trajectory.times_s, angles, 0.0 if profiled else 1.0 / rig.control_hz), "model"
+        except PhysicsError:
+            pass  # no MuJoCo: the measured lags still help
+    leads = [j.tracking_lag_ms / 1000.0 for j in rig.joints]
+    return lag_frames(trajectory.times_s, frames, leads), "lag" if any(leads) else "latency only"
+
+
+def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:
+    """Each joint's frames (ticks) taken `leads_s` ahead along its own trajectory, holding the last pose at
+    the end: every frame is still a pose of the trajectory, so nothing leaves the calibrated limits."""
+    if not any(leads_s):
+        return frames
+    out = frames.copy()
+    for k, lead in enumerate(leads_s):
+        if lead > 0:
+            out[:, k] = np.rint(np.interp(times_s + lead, times_s, frames[:, k].astype(np.float64)))
+    return out
+
+
+def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
+    """The position error (k, J) radians, in each joint's sense, at which each servo's P control gives the
+    torque the trajectory `angles_rad` (k, J, rig joint order) needs at `times_s`."""
+    from .sim.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
+    from .sim.twin import require_physics, rig_mjcf
+
+    mujoco = require_physics()
+    model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
+    model.dof_frictionloss[:] = 0.0  # the friction is added below, smoothed
+    data = mujoco.MjData(model)
+    t = np.asarray(times_s, dtype=np.float64)
+    q = np.asarray(angles_rad, dtype=np.float64)
+    if len(t) < 2:
+        return np.zeros_like(q)
+    velocity = np.gradient(q, t, axis=0)
+    acceleration = np.gradient(velocity, t, axis=0)
+    qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
+    dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
+    torque = np.empty_like(q)
+    for k in range(len(t)):
+        data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k], velocity[k], acceleration[k]
+        mujoco.mj_inverse(model, data)
+        torque[k] = data.qfrc_inverse[dadr]
+    pwm = np.empty_like(q)
+    gains = np.empty((2, len(rig.joints)))  # P and D per joint, the table's units over 128 and 16
+    for i, joint in enumerate(rig.joints):
+        motor = Motor(DRIVES[joint.model.name], rig.load.friction)
+        table = TABLES[joint.model.name]
+        volts = table.nominal_voltage_01v / 10.0
+        needed = (torque[:, i] + motor.back_emf_nm_s * velocity[:, i]
+                  + motor.friction_nm * _friction_sign(velocity[:, i]))
+        pwm[:, i] = needed / (motor.peak_torque_nm * volts / motor.drive.rated_v) * PWM_FULL
+        gains[:, i] = table.item("position_p_gain").default / 128.0, table.item("position_d_gain").default / 16.0
+    error_ticks = _error_for_pwm(pwm, gains[0], gains[1] * CONTROL_PERIOD_S / np.median(np.diff(t)))
+    out = error_ticks * 2 * math.pi / TICKS_PER_REV
+    return np.clip(out, -math.radians(MAX_OFFSET_DEG), math.radians(MAX_OFFSET_DEG))
+
+
+def _error_for_pwm(pwm: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
+    """The position errors e (ticks) at which PWM = kp·e + kd·(e − e_before) (the firmware's P and D, kd
+    per sample step) gives `pwm` (k, J): e = (PWM + kd·e_before) / (kp + kd), a stable recursion."""
+    out = np.empty_like(pwm)
+    before = pwm[0] / kp
+    for k in range(len(pwm)):
+        before = out[k] = (pwm[k] + kd * before) / (kp + kd)
+    return out
+
+
+def _friction_sign(velocity: np.ndarray) -> np.ndarray:
+    """The direction the gears' friction opposes: the motion's, smoothed over `FRICTION_SPEED_RAD_S`, and
+    through a stop the direction the joint came from (static friction stops a P-controlled shaft short of
+    its goal on that side; pushing on toward it brings it there)."""
+    moving = np.abs(velocity) >= FRICTION_SPEED_RAD_S
+    last = np.where(moving, np.sign(velocity), 0.0)
+    index = np.where(moving, np.arange(len(velocity)), 0)
+    np.maximum.accumulate(index, out=index)
+    held = last[index]
+    return np.where(moving, np.tanh(velocity / FRICTION_SPEED_RAD_S), held * np.tanh(1.0))
+
+
+def model_frames(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray, lead_s: float) -> np.ndarray:
+    """Frames (ticks, k × J) for `model` compensation: the plan `lead_s` ahead plus the model's offsets,
+    inside each joint's calibrated limits."""
+    t = np.asarray(times_s, dtype=np.float64)
+    ahead = np.stack([np.interp(t + lead_s, t, angles_rad[:, i]) for i in range(angles_rad.shape[1])], axis=1)
+    wanted = ahead + model_offsets_rad(rig, t, ahead)
+    frames = np.empty(ahead.shape, dtype=np.int64)
+    for i, joint in enumerate(rig.joints):
+        low, high = joint.limits_rad
+        frames[:, i] = joint.to_ticks(np.clip(wanted[:, i], low, high))
+    return frames

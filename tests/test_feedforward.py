@@ -1,0 +1,118 @@
+"""Tracking compensation (robot/feedforward.py): on the physical twin the servos arrive on the beat."""
+
+import dataclasses
+import math
+import sys
+
+import numpy as np
+import pytest
+from midi_dancer.planner.motion import plan_song
+from midi_dancer.planner.music import song_from_midi
+from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.robot.feedforward import MAX_OFFSET_DEG, compensated_frames, lag_frames, model_offsets_rad
+from midi_dancer.robot.perform.analysis import beat_arrival
+from midi_dancer.robot.retarget import retarget
+from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
+from midi_dancer.robot.trajectory import JointTrajectory
+
+from devtools.replay import replay_dense, tracking_figures
+
+mujoco = pytest.importorskip("mujoco")
+
+
+@pytest.fixture(scope="module")
+def demo():
+    """(rig, plan, trajectory) of the bundled song's first 12 s on upper-body-8."""
+    rig = load_rig("upper-body-8")
+    plan = plan_song(song_from_midi(demo_midi(), "demo"))
+    trajectory, _ = retarget(plan, rig)
+    keep = trajectory.times_s <= 12.0
+    cut = JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep], trajectory.rate_hz)
+    return rig, plan, cut
+
+
+def replayed(rig, plan, trajectory, frames, physics):
+    t, angles = replay_dense(rig, trajectory.times_s, frames, physics)
+    return tracking_figures(rig, trajectory, plan.beat_times, t, angles)
+
+
+def test_model_compensation_brings_the_twin_onto_the_beat(demo):
+    rig, plan, trajectory = demo
+    plain, how = compensated_frames(rig, trajectory, profiled=False, compensate=False)
+    assert how == "none"
+    before = replayed(rig, plan, trajectory, plain, physics=True)
+    model, how = compensated_frames(dataclasses.replace(rig, compensation="model"), trajectory, profiled=False)
+    assert how == "model"
+    after = replayed(rig, plan, trajectory, model, physics=True)
+    assert before["fidelity_worst_deg"] > 1.5 and before["arrival_late_median_ms"] > 50  # P control trails
+    assert after["fidelity_worst_deg"] < 1.0
+    assert after["arrival_beats"] >= 5 and after["arrival_error_p95_ms"] <= 15.0
+
+
+def test_lag_compensation_puts_the_ideal_servos_on_the_plan(demo):
+    rig, plan, trajectory = demo
+    lagged = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=27.0) for j in rig.joints))
+    frames, how = compensated_frames(lagged, trajectory, profiled=False)
+    assert how == "lag"
+    figures = replayed(rig, plan, trajectory, frames, physics=False)
+    assert figures["fidelity_worst_deg"] < 0.3 and figures["arrival_error_p95_ms"] <= 10.0
+
+
+def test_compensated_goals_never_leave_the_limits():
+    rig = load_rig("arm-torso-4")
+    t = np.arange(0, 4, 0.02)
+    low, high = (np.array(v) for v in zip(*(j.limits_rad for j in rig.joints), strict=True))
+    # Sweeps from limit to limit and back, fast: the model asks for big offsets right at the limits.
+    angles = low + (high - low) * (0.5 - 0.5 * np.cos(2 * np.pi * t[:, None] / 1.0))
+    trajectory = JointTrajectory(t, tuple(j.name for j in rig.joints), angles, 50.0)
+    for compensation in ("model", "lag"):
+        shaped = dataclasses.replace(rig, compensation=compensation,
+                                     joints=tuple(dataclasses.replace(j, tracking_lag_ms=80.0) for j in rig.joints))
+        frames, _ = compensated_frames(shaped, trajectory, profiled=False)
+        for k, joint in enumerate(rig.joints):
+            lo, hi = joint.tick_limits()
+            assert lo <= frames[:, k].min() and frames[:, k].max() <= hi
+    offsets = model_offsets_rad(rig, t, angles)
+    assert np.abs(offsets).max() <= math.radians(MAX_OFFSET_DEG) + 1e-12
+
+
+def test_lag_frames_are_the_trajectory_itself_ahead():
+    t = np.arange(0, 1, 0.02)
+    frames = np.stack([np.arange(len(t)) * 10, np.full(len(t), 7)], axis=1)
+    led = lag_frames(t, frames, [0.04, 0.0])
+    assert list(led[:3, 0]) == [20, 30, 40] and led[-1, 0] == frames[-1, 0]  # two frames ahead, held at the end
+    assert (led[:, 1] == 7).all()
+
+
+def test_beat_arrival_is_true_minus_planned():
+    t = np.arange(0, 2, 0.001)
+    planned = np.zeros((len(t), 3))
+    planned[:, 0] = np.clip((t - 0.5) * 100, 0, 50)  # reaches 50 mm at 1.0 s and stays
+    late = np.zeros_like(planned)
+    late[:, 0] = np.clip((t - 0.52) * 100, 0, 50)  # 20 ms later
+    figures = beat_arrival(t, planned, late, np.array([1.0]))
+    assert figures["beats"] == 1 and figures["late_median_ms"] == pytest.approx(20, abs=1.5)
+
+
+def test_compensation_and_tracking_lag_keys_are_checked():
+    base = load_rig("arm-torso-4")
+    text = open(base.source).read()
+    with pytest.raises(RigError, match=r"bus.compensation: 'magic' is not one of lag, model"):
+        rig_from_toml(text.replace('streaming = "dense"', 'streaming = "dense"\ncompensation = "magic"'), "x.toml")
+    with pytest.raises(RigError, match=r"tracking_lag_ms: -5 ms is outside 0…500"):
+        rig_from_toml(text.replace("rest_deg = 0.0", "rest_deg = 0.0\ntracking_lag_ms = -5", 1), "x.toml")
+
+
+@pytest.mark.realtime
+@pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
+    from midi_dancer.robot.cli import main
+    from midi_dancer.robot.rig import CALIBRATION_DIR
+
+    copy = tmp_path / "mine.toml"
+    copy.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text())
+    assert main(["calibrate", "--latency", "--rig", str(copy), "--sim", "--physics"]) == 0
+    lags = [j.tracking_lag_ms for j in load_rig(copy).joints]
+    # P control at the default gains trails ~42 ms, the per-frame profile 20 ms more, friction some more.
+    assert all(50.0 <= lag <= 110.0 for lag in lags), lags
+    assert "trails a moving goal by" in capsys.readouterr().out
