@@ -66,8 +66,9 @@ def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) ->
 def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
     """The position error (k, J) radians, in each joint's sense, at which each servo's P control gives the
     torque the trajectory `angles_rad` (k, J, rig joint order) needs at `times_s`."""
+    from .rig_model import rig_mjcf
     from .sim.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
-    from .sim.twin import require_physics, rig_mjcf
+    from .sim.twin import require_physics
 
     mujoco = require_physics()
     model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))

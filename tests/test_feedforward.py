@@ -3,6 +3,7 @@
 import dataclasses
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -96,7 +97,7 @@ def test_beat_arrival_is_true_minus_planned():
 
 def test_compensation_and_tracking_lag_keys_are_checked():
     base = load_rig("arm-torso-4")
-    text = open(base.source).read()
+    text = Path(base.source).read_text()
     with pytest.raises(RigError, match=r"bus.compensation: 'magic' is not one of lag, model"):
         rig_from_toml(text.replace('streaming = "dense"', 'streaming = "dense"\ncompensation = "magic"'), "x.toml")
     with pytest.raises(RigError, match=r"tracking_lag_ms: -5 ms is outside 0…500"):

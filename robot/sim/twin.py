@@ -1,13 +1,6 @@
 """The physical twin: the rig's links with mass and inertia under gravity, driven by its servos' motors (MuJoCo).
 
-`rig_mjcf(rig)` writes the rig as an MJCF model (metres, kilograms; the robot's body frame — x to its left,
-y up, z forward — turned so that y is MuJoCo's up axis z): the waist joints below the shoulder line, a
-torso, each arm as shoulder pitch → shoulder roll → upper arm → elbow → forearm with a payload at the wrist,
-and the head on its pitch axis. Each joint carries its servo's rotor inertia (`armature`) and gear friction
-(`frictionloss`); the masses come from the rig file's `[physics]` table (`RigLoad`), defaulting to the
-servos' own masses and light brackets. Joint signs follow robot/kinematics.py, so a joint angle here is the
-rig's joint angle.
-
+The model is the rig's MJCF (robot/rig_model.py: links, masses, joints with rotor inertia and friction).
 `PhysicalTwin` steps that model in lock-step with the simulated servos: every 1 ms the servos' firmware
 computes a PWM (robot/sim/motor.py), the twin turns it into motor torque from the shaft's present speed,
 integrates `SUBSTEPS` physics steps, and writes the true shaft angle, speed and torque back into each servo.
@@ -21,13 +14,12 @@ from dataclasses import dataclass
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..dynamixel.models import TICKS_PER_REV
-from ..rig import SIDES, Joint, Rig
+from ..rig import Joint, Rig
+from ..rig_model import rig_mjcf
 from .motor import DRIVES, Motor
 from .servo import STEP_S, SimServo
 
 SUBSTEPS = 2  # physics steps per 1 ms firmware period
-BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
-UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
 RADS_PER_TICK = 2 * math.pi / TICKS_PER_REV
 
 
@@ -42,88 +34,6 @@ def require_physics():
     except ImportError:
         raise PhysicsError("the physical twin (--physics) needs MuJoCo: pip install mujoco") from None
     return mujoco
-
-
-def _xyz(*values_m: float) -> str:
-    return " ".join(f"{v:.6g}" for v in values_m)
-
-
-def _rod_inertia(mass_kg: float, length_m: float) -> str:
-    """diaginertia of a thin rod along y about its centre (a floor for MuJoCo on the long axis)."""
-    across = max(mass_kg * length_m * length_m / 12.0, 1e-7)
-    return _xyz(across, max(across * 0.05, 1e-7), across)
-
-
-def _joint_xml(joint: Joint | None, axis: tuple[float, float, float], friction: float) -> str:
-    if joint is None:
-        return ""
-    motor = Motor(DRIVES[joint.model.name], friction)
-    return (f'<joint name="{joint.name}" type="hinge" axis="{_xyz(*axis)}" armature="{motor.armature_kg_m2:.6g}" '
-            f'frictionloss="{motor.friction_nm:.6g}"/>')
-
-
-def _inertial(mass_kg: float, com_m: tuple[float, float, float], inertia: str) -> str:
-    return f'<inertial pos="{_xyz(*com_m)}" mass="{max(mass_kg, 1e-6):.6g}" diaginertia="{inertia}"/>'
-
-
-def rig_mjcf(rig: Rig) -> str:
-    """The rig as an MJCF document (see the module docstring)."""
-    load = rig.load
-    waist_m = load.waist_to_shoulders_mm / 1000.0
-    friction = load.friction
-    parts = [f'<mujoco model="{rig.name}">',
-             '<compiler angle="radian"/>',
-             f'<option timestep="{STEP_S / SUBSTEPS:.6g}" integrator="implicitfast" gravity="0 0 -9.81"/>',
-             '<worldbody>',
-             f'<body name="base" pos="0 0 {waist_m:.6g}" quat="0.70710678 0.70710678 0 0">',
-             '<geom type="cylinder" size="0.04 0.01" pos="0 -0.01 0" quat="0.70710678 0.70710678 0 0" '
-             'contype="0" conaffinity="0"/>',
-             '<body name="torso">',
-             _joint_xml(rig.joint("waist_yaw"), (0, 1, 0), friction),
-             _joint_xml(rig.joint("waist_roll"), (0, 0, 1), friction),
-             _inertial(load.torso_kg, (0, waist_m / 2, 0), _rod_inertia(load.torso_kg, max(waist_m, 0.05))),
-             f'<geom type="capsule" fromto="0 0 0 0 {waist_m:.6g} 0" size="0.02" contype="0" conaffinity="0" '
-             'mass="0"/>']
-    for side in SIDES:
-        arm = rig.arms.get(side)
-        if arm is None:
-            continue
-        sx, sy, sz = (v / 1000.0 for v in arm.shoulder_mm)
-        l1, l2 = arm.upper_arm_mm / 1000.0, arm.forearm_mm / 1000.0
-        pitch, roll, elbow = (rig.joint(f"{side}_{part}") for part in ("shoulder_pitch", "shoulder_roll", "elbow"))
-        sign = -1.0 if side == "right" else 1.0
-        upper_kg = load.upper_arm_kg if load.upper_arm_kg is not None else (
-            DRIVES[elbow.model.name].mass_kg + BRACKET_KG if elbow is not None else BRACKET_KG)
-        fore_kg = load.forearm_kg + load.payload_kg
-        fore_com = (load.forearm_kg * l2 / 2 + load.payload_kg * l2) / fore_kg if fore_kg > 0 else l2 / 2
-        parts += [
-            f'<geom type="capsule" fromto="0 {waist_m:.6g} 0 {sx:.6g} {waist_m + sy:.6g} {sz:.6g}" size="0.012" '
-            'contype="0" conaffinity="0" mass="0"/>',
-            f'<body name="{side}_shoulder" pos="{_xyz(sx, waist_m + sy, sz)}">',
-            _joint_xml(pitch, (-1, 0, 0), friction),
-            _inertial(1e-3, (0, 0, 0), "1e-7 1e-7 1e-7"),
-            f'<body name="{side}_upper_arm">',
-            _joint_xml(roll, (0, 0, sign), friction),
-            _inertial(upper_kg, (0, -UPPER_ARM_COM * l1, 0), _rod_inertia(upper_kg, l1)),
-            f'<geom type="capsule" fromto="0 0 0 0 {-l1:.6g} 0" size="0.015" contype="0" conaffinity="0" mass="0"/>',
-            f'<body name="{side}_forearm" pos="0 {-l1:.6g} 0">',
-            _joint_xml(elbow, (-1, 0, 0), friction),
-            _inertial(fore_kg, (0, -fore_com, 0), _rod_inertia(fore_kg, l2)),
-            f'<geom type="capsule" fromto="0 0 0 0 {-l2:.6g} 0" size="0.012" contype="0" conaffinity="0" mass="0"/>',
-            f'<site name="{side}_wrist" pos="0 {-l2:.6g} 0"/>',
-            '</body></body></body>',
-        ]
-    head = rig.joint("head_pitch")
-    if head is not None or load.head_kg > 0:
-        head_m = load.head_com_mm / 1000.0
-        parts += [f'<body name="head" pos="0 {waist_m:.6g} 0">',
-                  _joint_xml(head, (1, 0, 0), friction),
-                  _inertial(load.head_kg, (0, head_m, 0), _rod_inertia(load.head_kg, 0.08)),
-                  f'<geom type="sphere" size="0.04" pos="0 {max(head_m, 0.04):.6g} 0" contype="0" conaffinity="0" '
-                  'mass="0"/>',
-                  '</body>']
-    parts += ['</body></body></worldbody></mujoco>']
-    return "\n".join(p for p in parts if p)
 
 
 @dataclass
@@ -144,7 +54,7 @@ class PhysicalTwin:
         mujoco = require_physics()
         self._mj = mujoco
         try:
-            self.model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
+            self.model = mujoco.MjModel.from_xml_string(rig_mjcf(rig, STEP_S / SUBSTEPS))
         except ValueError as exc:
             raise PhysicsError(f"{rig.source}: MuJoCo refused the rig's model: {exc}") from None
         self.data = mujoco.MjData(self.model)

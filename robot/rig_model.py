@@ -1,0 +1,172 @@
+"""The rig as a physical model: its links with mass and inertia, its joints, as MJCF (MuJoCo) or URDF (ROS).
+
+`rig_bodies(rig)` is the one description both formats are written from: the robot's body frame (x to its
+left, y up, z forward: robot/kinematics.py) turned so that y is the viewers' up axis z; the waist joints
+`waist_to_shoulders_mm` below the shoulder line, a torso, each arm as shoulder pitch → shoulder roll →
+upper arm → elbow → forearm with a payload at the wrist, and the head on its pitch axis. Joint signs follow
+robot/kinematics.py, so a joint angle in either file is the rig's joint angle. Masses come from the rig
+file's `[physics]` table (`RigLoad`), defaulting to the servos' own masses and light brackets; each joint
+carries its servo's rotor inertia (`armature`) and gear friction (robot/sim/motor.py).
+Units: metres, kilograms, radians.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from xml.sax.saxutils import quoteattr
+
+from .rig import SIDES, Joint, Rig
+from .sim.motor import DRIVES, Motor
+
+BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
+UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
+UP = (0.70710678, 0.70710678, 0.0, 0.0)  # quaternion (w, x, y, z): the body frame's y onto z
+Vec = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    joint: Joint
+    axis: Vec
+    armature: float  # kg·m²
+    friction: float  # N·m
+
+
+@dataclass
+class Body:
+    """A rigid link: where it sits in its parent (m), the joints that move it, its mass and shape."""
+
+    name: str
+    pos: Vec
+    joints: list[JointSpec]
+    mass: float
+    com: Vec
+    inertia: Vec  # diagonal about the centre of mass, kg·m²
+    capsule: tuple[Vec, Vec, float] | None = None  # from, to, radius (m), for pictures
+    children: list[Body] = field(default_factory=list)
+
+
+def _rod(mass: float, length: float) -> Vec:
+    """Diagonal inertia of a thin rod along y about its centre (a floor on every axis for the engines)."""
+    across = max(mass * length * length / 12.0, 1e-7)
+    return across, max(across * 0.05, 1e-7), across
+
+
+def _spec(joint: Joint | None, axis: Vec, friction: float) -> list[JointSpec]:
+    if joint is None:
+        return []
+    motor = Motor(DRIVES[joint.model.name], friction)
+    return [JointSpec(joint, axis, motor.armature_kg_m2, motor.friction_nm)]
+
+
+def rig_bodies(rig: Rig) -> Body:
+    """The torso (the root body, on its waist joints) with the arms and the head below it."""
+    load, f = rig.load, rig.load.friction
+    waist = load.waist_to_shoulders_mm / 1000.0
+    torso = Body("torso", (0.0, 0.0, 0.0), _spec(rig.joint("waist_yaw"), (0, 1, 0), f)
+                 + _spec(rig.joint("waist_roll"), (0, 0, 1), f), load.torso_kg, (0.0, waist / 2, 0.0),
+                 _rod(load.torso_kg, max(waist, 0.05)), ((0.0, 0.0, 0.0), (0.0, waist, 0.0), 0.02))
+    for side in SIDES:
+        arm = rig.arms.get(side)
+        if arm is None:
+            continue
+        sx, sy, sz = (v / 1000.0 for v in arm.shoulder_mm)
+        l1, l2 = arm.upper_arm_mm / 1000.0, arm.forearm_mm / 1000.0
+        pitch, roll, elbow = (rig.joint(f"{side}_{part}") for part in ("shoulder_pitch", "shoulder_roll", "elbow"))
+        sign = -1.0 if side == "right" else 1.0
+        upper_kg = load.upper_arm_kg if load.upper_arm_kg is not None else (
+            DRIVES[elbow.model.name].mass_kg + BRACKET_KG if elbow is not None else BRACKET_KG)
+        fore_kg = load.forearm_kg + load.payload_kg
+        fore_com = (load.forearm_kg * l2 / 2 + load.payload_kg * l2) / fore_kg if fore_kg > 0 else l2 / 2
+        forearm = Body(f"{side}_forearm", (0.0, -l1, 0.0), _spec(elbow, (-1, 0, 0), f), fore_kg,
+                       (0.0, -fore_com, 0.0), _rod(fore_kg, l2), ((0.0, 0.0, 0.0), (0.0, -l2, 0.0), 0.012))
+        upper = Body(f"{side}_upper_arm", (0.0, 0.0, 0.0), _spec(roll, (0, 0, sign), f), upper_kg,
+                     (0.0, -UPPER_ARM_COM * l1, 0.0), _rod(upper_kg, l1), ((0.0, 0.0, 0.0), (0.0, -l1, 0.0), 0.015),
+                     [forearm])
+        torso.children.append(Body(f"{side}_shoulder", (sx, waist + sy, sz), _spec(pitch, (-1, 0, 0), f), 1e-3,
+                                   (0.0, 0.0, 0.0), (1e-7, 1e-7, 1e-7), None, [upper]))
+    head = rig.joint("head_pitch")
+    if head is not None or load.head_kg > 0:
+        com = load.head_com_mm / 1000.0
+        torso.children.append(Body("head", (0.0, waist, 0.0), _spec(head, (1, 0, 0), f), load.head_kg,
+                                   (0.0, com, 0.0), _rod(load.head_kg, 0.08),
+                                   ((0.0, 0.0, 0.0), (0.0, max(com, 0.04), 0.0), 0.04)))
+    return torso
+
+
+def _num(*values: float) -> str:
+    return " ".join(f"{v:.6g}" for v in values)
+
+
+def rig_mjcf(rig: Rig, timestep_s: float = 0.0005) -> str:
+    """The rig as an MJCF document (MuJoCo; `python -m mujoco.viewer --mjcf FILE` shows it)."""
+    lines = [f"<mujoco model={quoteattr(rig.name)}>", '<compiler angle="radian"/>',
+             f'<option timestep="{timestep_s:.6g}" integrator="implicitfast" gravity="0 0 -9.81"/>',
+             "<worldbody>",
+             f'<body name="base" pos="0 0 {rig.load.waist_to_shoulders_mm / 1000.0:.6g}" quat="{_num(*UP)}">']
+
+    def body(b: Body) -> None:
+        lines.append(f"<body name={quoteattr(b.name)} pos=\"{_num(*b.pos)}\">")
+        for j in b.joints:
+            lines.append(f'<joint name={quoteattr(j.joint.name)} type="hinge" axis="{_num(*j.axis)}" '
+                         f'armature="{j.armature:.6g}" frictionloss="{j.friction:.6g}"/>')
+        lines.append(f'<inertial pos="{_num(*b.com)}" mass="{max(b.mass, 1e-6):.6g}" '
+                     f'diaginertia="{_num(*b.inertia)}"/>')
+        if b.capsule is not None:
+            start, end, radius = b.capsule
+            lines.append(f'<geom type="capsule" fromto="{_num(*start, *end)}" size="{radius:.6g}" mass="0" '
+                         'contype="0" conaffinity="0"/>')
+        for child in b.children:
+            body(child)
+        lines.append("</body>")
+
+    body(rig_bodies(rig))
+    lines += ["</body>", "</worldbody>", "</mujoco>"]
+    return "\n".join(lines)
+
+
+def rig_urdf(rig: Rig) -> str:
+    """The rig as a URDF document (ROS: RViz, MoveIt; joint limits, effort and velocity from the rig file
+    and the servos' datasheets)."""
+    lines = ['<?xml version="1.0"?>', f"<robot name={quoteattr(rig.name)}>", '<link name="base"/>']
+
+    def link(b: Body, parent: str, origin: Vec, rpy: Vec) -> None:
+        # A body with two joints (waist yaw and roll) becomes a chain through a massless link.
+        chain = b.joints or [None]
+        for n, spec in enumerate(chain):
+            name = b.name if n == len(chain) - 1 else f"{b.name}_{spec.joint.name}_link"
+            if spec is None:
+                lines.append(f'<joint name="{b.name}_fixed" type="fixed"><parent link={quoteattr(parent)}/>'
+                             f'<child link={quoteattr(name)}/><origin xyz="{_num(*origin)}" '
+                             f'rpy="{_num(*rpy)}"/></joint>')
+            else:
+                j, drive = spec.joint, DRIVES[spec.joint.model.name]
+                low, high = j.limits_rad
+                lines.append(
+                    f'<joint name={quoteattr(j.name)} type="revolute"><parent link={quoteattr(parent)}/>'
+                    f'<child link={quoteattr(name)}/><origin xyz="{_num(*origin)}" rpy="{_num(*rpy)}"/>'
+                    f'<axis xyz="{_num(*spec.axis)}"/><limit lower="{low:.6g}" upper="{high:.6g}" '
+                    f'effort="{drive.stall_torque_nm:.6g}" velocity="{math.radians(j.max_velocity_dps):.6g}"/>'
+                    f'<dynamics friction="{spec.friction:.6g}"/></joint>')
+            if name != b.name:  # a link between two joints: next to nothing (engines refuse a moving massless one)
+                lines.append(f'<link name={quoteattr(name)}><inertial><mass value="1e-6"/>'
+                             '<inertia ixx="1e-9" ixy="0" ixz="0" iyy="1e-9" iyz="0" izz="1e-9"/></inertial></link>')
+            parent, origin, rpy = name, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        ixx, iyy, izz = b.inertia
+        visual = ""
+        if b.capsule is not None:
+            (x0, y0, z0), (x1, y1, z1), radius = b.capsule
+            length = math.dist((x0, y0, z0), (x1, y1, z1))
+            middle = ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2)
+            visual = (f'<visual><origin xyz="{_num(*middle)}" rpy="{math.pi / 2:.6g} 0 0"/><geometry>'
+                      f'<cylinder radius="{radius:.6g}" length="{max(length, 1e-3):.6g}"/></geometry></visual>')
+        lines.append(f"<link name={quoteattr(b.name)}><inertial><origin xyz=\"{_num(*b.com)}\"/>"
+                     f'<mass value="{max(b.mass, 1e-6):.6g}"/><inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" '
+                     f'iyz="0" izz="{izz:.6g}"/></inertial>{visual}</link>')
+        for child in b.children:
+            link(child, b.name, child.pos, (0.0, 0.0, 0.0))
+
+    link(rig_bodies(rig), "base", (0.0, 0.0, rig.load.waist_to_shoulders_mm / 1000.0), (math.pi / 2, 0.0, 0.0))
+    lines.append("</robot>")
+    return "\n".join(lines)

@@ -1,0 +1,69 @@
+"""The rig as MJCF and URDF (robot/rig_model.py, `midi-dancer rig export`): both describe the same robot."""
+
+import math
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.rig import load_rig, rig_from_toml
+from midi_dancer.robot.rig_model import rig_mjcf, rig_urdf
+
+mujoco = pytest.importorskip("mujoco")
+
+
+def with_waist_roll():
+    """upper-body-8 with a waist roll joint as well (two joints on the torso)."""
+    rig = load_rig("upper-body-8")
+    text = Path(rig.source).read_text() + """
+[[joints]]
+name = "lean"
+role = "waist_roll"
+id = 9
+model = "XL430-W250"
+zero_tick = 2048
+min_deg = -20.0
+max_deg = 20.0
+max_velocity_dps = 100.0
+max_acceleration_dps2 = 1000.0
+"""
+    return rig_from_toml(text, "<test>")
+
+
+@pytest.mark.parametrize("rig", [load_rig("upper-body-8"), load_rig("arm-torso-4"), with_waist_roll()],
+                         ids=["upper-body-8", "arm-torso-4", "waist-roll"])
+def test_urdf_and_mjcf_carry_the_same_weight_the_same_way(rig):
+    """Loaded by MuJoCo, the two files give every joint the same gravity torque in the same poses."""
+    models = [mujoco.MjModel.from_xml_string(text) for text in (rig_mjcf(rig), rig_urdf(rig))]
+    assert all(sorted(m.joint(i).name for i in range(m.njnt)) == sorted(j.name for j in rig.joints) for m in models)
+    assert models[0].body_mass.sum() == pytest.approx(models[1].body_mass.sum(), abs=1e-5)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        pose = {j.name: rng.uniform(*j.limits_rad) for j in rig.joints}
+        torques = []
+        for model in models:
+            data = mujoco.MjData(model)
+            for name, angle in pose.items():
+                data.joint(name).qpos = angle
+            mujoco.mj_forward(model, data)
+            torques.append([float(data.qfrc_bias[model.joint(n).dofadr[0]]) for n in pose])
+        assert torques[0] == pytest.approx(torques[1], abs=1e-5)  # the URDF's joint-to-joint link weighs 1 mg
+
+
+def test_urdf_limits_are_the_rigs():
+    rig = load_rig("upper-body-8")
+    joints = {j.get("name"): j for j in ET.fromstring(rig_urdf(rig)).iter("joint") if j.get("type") == "revolute"}
+    for joint in rig.joints:
+        limit = joints[joint.name].find("limit")
+        assert float(limit.get("lower")) == pytest.approx(math.radians(joint.min_deg), abs=1e-5)
+        assert float(limit.get("upper")) == pytest.approx(math.radians(joint.max_deg), abs=1e-5)
+        assert float(limit.get("effort")) == 1.4  # XL430-W250's stall torque
+
+
+def test_rig_export_command(tmp_path, capsys):
+    out = tmp_path / "robot.urdf"
+    assert main(["rig", "export", "--rig", "arm-torso-4", "--urdf", "-o", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out and mujoco.MjModel.from_xml_path(str(out)).njnt == 4
+    assert main(["rig", "export", "--mjcf", "-o", str(tmp_path / "robot.urdf")]) == 2
+    assert "must end in .xml" in capsys.readouterr().err
