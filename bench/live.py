@@ -5,6 +5,8 @@ in real time (with MIDI clock, as a DAW sends it; the offline melody track on a 
 simulated bus running in a process of its own, as a real bus would:
 - react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
   and p99 over every melody note (goal: under one control period + 2 ms), and how long replans take;
+  and note-on → the servo starting on it: when that write's last byte reached the simulated servos
+  (the simulator's record: wire time included) plus the firmware's dead time (2 ms);
 - beat timing of the true servo positions (the simulator's 1 kHz record): kinematic beats of the right
   wrist vs. the melody's beat notes as the audience hears them — the same measure as bench/perform —
   for react mode, `--delay` DELAY_MS, and, in the same run, the offline performance of the same clip.
@@ -40,6 +42,7 @@ from midi_dancer.robot.perform.analysis import beat_alignment, kinematic_beats, 
 from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
+from midi_dancer.robot.sim.servo import DEAD_TIME_S  # noqa: E402
 from songs import available_songs  # noqa: E402
 
 CLIP_S = 20.0
@@ -105,9 +108,24 @@ def live(midi, song, rig, delay_ms: float) -> dict:
     heard = melody.onset_s[melody.is_beat & (melody.onset_s < CLIP_S - 0.5)] + delay_ms / 1000.0
     beats = beats_seen(rig, server, report.performance.performance_start, heard,
                        CLIP_S + delay_ms / 1000.0)
-    return {"reflect_ms": report.reflect_ms, "replan_ms": report.replan_ms, "overruns": report.performance.overruns,
+    return {"reflect_ms": report.reflect_ms, "servo_ms": note_to_servo_ms(report, server),
+            "replan_ms": report.replan_ms, "overruns": report.performance.overruns,
             "jitter_p99_ms": round(report.performance.jitter_p99_ms, 3), "replans": report.replans,
             "melody_notes": report.melody_notes, **beats}
+
+
+def note_to_servo_ms(report, server: SimProcess) -> list[float]:
+    """Per reflected note: from its arrival to the reflecting Goal Position write's last byte reaching the
+    servos (the simulator's instruction record) plus the firmware dead time, in ms."""
+    rec = server.recording
+    writes = rec["instr_t_s"][rec["instr_name"] == "sync_write"] + server.started_at  # monotonic arrival
+    start = report.performance.performance_start
+    out = []
+    for arrival, written in report.reflected_at:
+        k = int(np.searchsorted(writes, start + written - 0.001))
+        if k < len(writes):
+            out.append((writes[k] - (start + arrival) + DEAD_TIME_S) * 1000.0)
+    return out
 
 
 def main() -> None:
@@ -115,7 +133,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="the demo song only")
     args = parser.parse_args()
     rig = load_rig("upper-body-8")
-    rows, latencies, replans = [], [], []
+    rows, latencies, replans, servo = [], [], [], []
     for name, midi in clips(1 if args.quick else 3):
         song = song_from_midi(midi, name)
         row = {"song": name, "offline": offline(song, rig)}
@@ -123,8 +141,9 @@ def main() -> None:
             result = live(midi, song, rig, delay)
             if mode == "react":
                 latencies.extend(result["reflect_ms"])
+                servo.extend(result["servo_ms"])
                 replans.extend(result["replan_ms"])
-            row[mode] = {k: v for k, v in result.items() if k not in ("reflect_ms", "replan_ms")}
+            row[mode] = {k: v for k, v in result.items() if k not in ("reflect_ms", "replan_ms", "servo_ms")}
         rows.append(row)
         print(json.dumps(row), file=sys.stderr)
     lat = np.array(latencies)
@@ -138,6 +157,8 @@ def main() -> None:
         "react_note_to_write_ms": {"notes": len(lat), "p50": round(float(np.percentile(lat, 50)), 2),
                                    "p99": round(float(np.percentile(lat, 99)), 2),
                                    "goal": 1000.0 / rig.control_hz + 2.0},
+        "react_note_to_servo_ms": {"notes": len(servo), "p50": round(float(np.percentile(servo, 50)), 2),
+                                   "p99": round(float(np.percentile(servo, 99)), 2)},
         "react_replan_ms": {"replans": len(replans), "p50": round(float(np.percentile(replans, 50)), 2),
                             "p90": round(float(np.percentile(replans, 90)), 2),
                             "p99": round(float(np.percentile(replans, 99)), 2)},

@@ -40,8 +40,8 @@ from midi_dancer.robot.sim.server import simulated_rig  # noqa: E402
 from midi_dancer.robot.sim.twin import torque_demand_nm  # noqa: E402
 from perform import run, songs  # noqa: E402
 
-FIGURES = ("arrival_late_median_ms", "arrival_error_median_ms", "arrival_error_p95_ms", "fidelity_rms_deg_mean",
-           "fidelity_rms_deg_worst", "bas_music")
+FIGURES = ("arrival_arrived", "arrival_late_median_ms", "arrival_error_median_ms", "arrival_error_p95_ms",
+           "fidelity_rms_deg_mean", "fidelity_rms_deg_worst", "bas_music")
 
 
 def calibrated(rig: Rig, physics: bool) -> Rig:

@@ -92,7 +92,8 @@ def test_beat_arrival_is_true_minus_planned():
     late = np.zeros_like(planned)
     late[:, 0] = np.clip((t - 0.52) * 100, 0, 50)  # 20 ms later
     figures = beat_arrival(t, planned, late, np.array([1.0]))
-    assert figures["beats"] == 1 and figures["late_median_ms"] == pytest.approx(20, abs=1.5)
+    assert figures["beats"] == 1 and figures["arrived"] == 1.0
+    assert figures["late_median_ms"] == pytest.approx(20, abs=1.5)
 
 
 def test_compensation_and_tracking_lag_keys_are_checked():

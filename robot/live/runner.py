@@ -76,6 +76,7 @@ class LiveReport:
     clocks: int = 0
     replans: int = 0
     reflect_ms: list[float] = field(default_factory=list)  # note-on arrival → its first Goal Position write
+    reflected_at: list[tuple[float, float]] = field(default_factory=list)  # (note-on arrival, write returned), s
     replan_ms: list[float] = field(default_factory=list)  # how long each replan took
     bpm: float | None = None  # the tempo at the end, and where it came from (clock, bpm, onsets)
     beat_source: str | None = None
@@ -154,6 +155,7 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
         if engine.reflected:  # the frame just written is the first to reflect these notes
             written = now() - start
             report.reflect_ms.extend((written - a) * 1000.0 for a in engine.reflected)
+            report.reflected_at.extend((a, written) for a in engine.reflected)
         perf.frames = k + 1
         show.telemetry(k, clock, 0.0)
         if status is not None:

@@ -83,7 +83,7 @@ def beat_arrival(t: np.ndarray, planned_mm: np.ndarray, true_mm: np.ndarray, bea
     `ARRIVED_MM` of it; true minus planned (a path that never arrives counts as the window's end). Only
     beats the plan itself arrives at count: a plan off its beat is not the servos' fault. Paths (k, 3) mm
     sampled at `t` s."""
-    offsets = []
+    offsets, arrived = [], 0
     for beat in beats_s:
         inside = (t >= beat - ARRIVAL_WINDOW_S[0]) & (t <= beat + ARRIVAL_WINDOW_S[1])
         if not inside.any():
@@ -94,12 +94,13 @@ def beat_arrival(t: np.ndarray, planned_mm: np.ndarray, true_mm: np.ndarray, bea
         if not planned_near.any():
             continue
         true_near = np.linalg.norm(true_mm[inside] - target, axis=1) <= ARRIVED_MM
+        arrived += bool(true_near.any())
         true_at = window_t[true_near.argmax()] if true_near.any() else window_t[-1]
         offsets.append(true_at - window_t[planned_near.argmax()])
     if not offsets:
         return {"beats": 0}
     late = np.array(offsets) * 1000
-    return {"beats": len(late), "late_median_ms": float(np.median(late)),
+    return {"beats": len(late), "arrived": arrived / len(late), "late_median_ms": float(np.median(late)),
             "error_median_ms": float(np.median(np.abs(late))), "error_p95_ms": float(np.percentile(np.abs(late), 95))}
 
 
