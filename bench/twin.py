@@ -31,11 +31,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.bus.latency import measure_latency, measure_tracking_lag, rig_latency_ms  # noqa: E402
+from midi_dancer.robot.dynamixel.motor import DRIVES  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import Rig, load_rig  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
-from midi_dancer.robot.sim.motor import DRIVES  # noqa: E402
 from midi_dancer.robot.sim.server import simulated_rig  # noqa: E402
 from midi_dancer.robot.sim.twin import torque_demand_nm  # noqa: E402
 from perform import run, songs  # noqa: E402

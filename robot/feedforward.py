@@ -1,6 +1,6 @@
 """What each goal must be for the shaft to be where the plan wants it: the servos' tracking compensated.
 
-A position servo drives its motor with PWM = KPP × (goal − shaft) (robot/sim/motor.py): to follow a moving
+A position servo drives its motor with PWM = KPP × (goal − shaft) (robot/dynamixel/motor.py): to follow a moving
 plan it must trail it — by what the motor's back-EMF, the links' inertia and gravity and the gears'
 friction ask of it. Two ways to send goals that make up for it (`Rig.compensation`):
 
@@ -9,7 +9,7 @@ friction ask of it. Two ways to send goals that make up for it (`Rig.compensatio
   measured at; a static error (friction, gravity) stays.
 - `model`: the torque each joint needs to follow the plan — inverse dynamics of the rig's links from its
   `[physics]` table (MuJoCo: inertia, coupling, gravity), the rotor's inertia, the back-EMF and the gears'
-  friction (robot/sim/motor.py, from the datasheet) — turned into the PWM that gives it and so into the
+  friction (robot/dynamixel/motor.py, from the datasheet) — turned into the PWM that gives it and so into the
   position error the servo's P gain (its model's default) turns into that PWM; that error is added to
   the plan. Goals go one control period ahead as well (dense streaming's per-frame profile delays the
   servo's own trajectory by one period). Exact for a rig whose masses are right; an offset is never
@@ -40,7 +40,7 @@ def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = 
     if not compensate:
         return frames, "none"
     if rig.compensation == "model":
-        from .sim.twin import PhysicsError
+        from .rig_model import PhysicsError
 
         angles = np.stack([trajectory.column(j.name) for j in rig.joints], axis=1)
         try:
@@ -66,9 +66,8 @@ def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) ->
 def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
     """The position error (k, J) radians, in each joint's sense, at which each servo's P control gives the
     torque the trajectory `angles_rad` (k, J, rig joint order) needs at `times_s`."""
-    from .rig_model import rig_mjcf
-    from .sim.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
-    from .sim.twin import require_physics
+    from .dynamixel.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
+    from .rig_model import require_physics, rig_mjcf
 
     mujoco = require_physics()
     model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))

@@ -6,7 +6,7 @@ left, y up, z forward: robot/kinematics.py) turned so that y is the viewers' up 
 upper arm → elbow → forearm with a payload at the wrist, and the head on its pitch axis. Joint signs follow
 robot/kinematics.py, so a joint angle in either file is the rig's joint angle. Masses come from the rig
 file's `[physics]` table (`RigLoad`), defaulting to the servos' own masses and light brackets; each joint
-carries its servo's rotor inertia (`armature`) and gear friction (robot/sim/motor.py).
+carries its servo's rotor inertia (`armature`) and gear friction (robot/dynamixel/motor.py).
 Units: metres, kilograms, radians.
 """
 
@@ -16,8 +16,10 @@ import math
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
+from midi_dancer.planner.errors import MidiDancerError
+
+from .dynamixel.motor import DRIVES, Motor
 from .rig import SIDES, Joint, Rig
-from .sim.motor import DRIVES, Motor
 
 BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
 UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
@@ -45,6 +47,19 @@ class Body:
     inertia: Vec  # diagonal about the centre of mass, kg·m²
     capsule: tuple[Vec, Vec, float] | None = None  # from, to, radius (m), for pictures
     children: list[Body] = field(default_factory=list)
+
+
+class PhysicsError(MidiDancerError):
+    """The physical model cannot be used (MuJoCo missing, or a model it refuses)."""
+
+
+def require_physics():
+    """The mujoco module, or a PhysicsError saying how to get it (checked before a simulator starts)."""
+    try:
+        import mujoco
+    except ImportError:
+        raise PhysicsError("the physical twin (--physics) needs MuJoCo: pip install mujoco") from None
+    return mujoco
 
 
 def _rod(mass: float, length: float) -> Vec:

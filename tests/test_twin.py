@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 from midi_dancer.robot.dynamixel.control_table import OVERLOAD
+from midi_dancer.robot.dynamixel.motor import DRIVES
 from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
-from midi_dancer.robot.sim.motor import DRIVES
 from midi_dancer.robot.sim.server import simulated_rig
 
 mujoco = pytest.importorskip("mujoco")

@@ -15,9 +15,9 @@ from midi_dancer.planner.errors import MidiDancerError
 from ..bus.driver import DynamixelBus
 from ..output_file import replacing
 from ..rig import Rig
+from ..rig_model import require_physics
 from ..safety import PerformanceStopped, StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
-from ..sim.twin import require_physics
 from .paths import checked_output
 from .retarget import add_rig_option
 

@@ -13,7 +13,7 @@ Time advances in steps of `STEP_S` (1 ms) through `advance(now_s)`. Units inside
 - Bus Watchdog, Hardware Error Status with Shutdown, the Alert flag, a temperature that rises with
   effort, Realtime Tick, Moving and Moving Status.
 - With the physical twin (`physical`, robot/sim/twin.py) the lag is replaced: the firmware's position PID
-  and feed-forward (robot/sim/motor.py) turn the trajectory into a PWM, and the twin moves the shaft by
+  and feed-forward (robot/dynamixel/motor.py) turn the trajectory into a PWM, and the twin moves the shaft by
   the motor's torque against the rig's inertia, gravity and friction (`moved_by_physics`). Present Load /
   Current and Present PWM then come from the motor; an output held saturated for `OVERLOAD_S` is an
   overload (Hardware Error Status bit 5).
@@ -37,7 +37,7 @@ from ..dynamixel.control_table import (
     ModelTable,
 )
 from ..dynamixel.models import TICKS_PER_REV, ServoModel
-from .motor import DRIVES, Motor, PositionController
+from ..dynamixel.motor import DRIVES, Motor, PositionController
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile

@@ -2,7 +2,7 @@
 
 The model is the rig's MJCF (robot/rig_model.py: links, masses, joints with rotor inertia and friction).
 `PhysicalTwin` steps that model in lock-step with the simulated servos: every 1 ms the servos' firmware
-computes a PWM (robot/sim/motor.py), the twin turns it into motor torque from the shaft's present speed,
+computes a PWM (robot/dynamixel/motor.py), the twin turns it into motor torque from the shaft's present speed,
 integrates `SUBSTEPS` physics steps, and writes the true shaft angle, speed and torque back into each servo.
 """
 
@@ -11,29 +11,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from midi_dancer.planner.errors import MidiDancerError
-
 from ..dynamixel.models import TICKS_PER_REV
+from ..dynamixel.motor import DRIVES, Motor
 from ..rig import Joint, Rig
-from ..rig_model import rig_mjcf
-from .motor import DRIVES, Motor
+from ..rig_model import PhysicsError, require_physics, rig_mjcf
 from .servo import STEP_S, SimServo
 
 SUBSTEPS = 2  # physics steps per 1 ms firmware period
 RADS_PER_TICK = 2 * math.pi / TICKS_PER_REV
-
-
-class PhysicsError(MidiDancerError):
-    """The physical twin cannot run (MuJoCo missing, or a model it refuses)."""
-
-
-def require_physics():
-    """The mujoco module, or a PhysicsError saying how to get it (checked before a simulator starts)."""
-    try:
-        import mujoco
-    except ImportError:
-        raise PhysicsError("the physical twin (--physics) needs MuJoCo: pip install mujoco") from None
-    return mujoco
 
 
 @dataclass
