@@ -35,9 +35,9 @@ from midi_dancer.robot.dynamixel.motor import DRIVES  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import Rig, load_rig  # noqa: E402
+from midi_dancer.robot.rig_model import torque_demand_nm  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from midi_dancer.robot.sim.server import simulated_rig  # noqa: E402
-from midi_dancer.robot.sim.twin import torque_demand_nm  # noqa: E402
 from perform import run, songs  # noqa: E402
 
 FIGURES = ("arrival_arrived", "arrival_late_median_ms", "arrival_error_median_ms", "arrival_error_p95_ms",
@@ -118,8 +118,8 @@ def main() -> None:
     trajectory, _ = retarget(plan, base)
     angles = np.stack([trajectory.column(j.name) for j in base.joints], axis=1)
     demand = torque_demand_nm(base, trajectory.times_s, angles)
-    margin = {name: round(1 - demand[name] / DRIVES[j.model.name].stall_torque_nm, 3)
-              for name, j in ((j.name, j) for j in base.joints)}
+    margin = {j.name: round(1 - float(demand[i]) / DRIVES[j.model.name].stall_torque_nm, 3)
+              for i, j in enumerate(base.joints)}
     print(json.dumps({
         "benchmark": "ideal simulator vs physical twin", "date": date.today().isoformat(),
         "machine": f"{platform.machine()} Python {platform.python_version()}",

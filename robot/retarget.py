@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -50,6 +51,7 @@ class JointReport:
     demanded_speed_ratio: float  # the plan's peak speed over the joint's limit (before)
     speed_ratio: float  # after: at most 1
     acceleration_ratio: float  # after: at most 1 (up to the final position clamp)
+    torque_ratio: float | None = None  # the peak torque it asks over the servo's stall torque (None: no MuJoCo)
 
 
 @dataclass(frozen=True)
@@ -150,9 +152,26 @@ def retarget(plan: MotionPlan, rig: Rig,
                             "(NaN or inf): check its arm lengths and shoulder positions")
     feasible, iterations = make_feasible(q, limits, dt, anchors, progress=progress)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
+    if joints == list(rig.joints):
+        reports = _with_torque(reports, rig, times, feasible.T)
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
     return trajectory, report
+
+
+def _with_torque(reports: tuple[JointReport, ...], rig: Rig, times: np.ndarray,
+                 angles: np.ndarray) -> tuple[JointReport, ...]:
+    """The reports with each joint's peak torque demand over its stall torque (robot/rig_model.py; the rig's
+    `[physics]` masses), when MuJoCo is installed."""
+    from .dynamixel.motor import DRIVES
+    from .rig_model import PhysicsError, torque_demand_nm
+
+    try:
+        demand = torque_demand_nm(rig, times, angles)
+    except PhysicsError:
+        return reports
+    return tuple(dataclasses.replace(r, torque_ratio=float(demand[i]) / DRIVES[j.model.name].stall_torque_nm)
+                 for i, (r, j) in enumerate(zip(reports, rig.joints, strict=True)))
 
 
 def joint_limits(joints: list[Joint]) -> Limits:

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
 from .dynamixel.motor import DRIVES, Motor
@@ -185,3 +186,27 @@ def rig_urdf(rig: Rig) -> str:
     link(rig_bodies(rig), "base", (0.0, 0.0, rig.load.waist_to_shoulders_mm / 1000.0), (math.pi / 2, 0.0, 0.0))
     lines.append("</robot>")
     return "\n".join(lines)
+
+
+def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
+    """Each joint's peak torque (N·m, rig joint order) a trajectory asks of its servo: inverse dynamics of
+    the rig's links (inertia, coupling, gravity) with the rotors' inertia, plus the gears' friction while
+    moving. `angles_rad` is (k, joints) in rig joint order, sampled at `times_s`. Needs MuJoCo."""
+    mujoco = require_physics()
+    model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
+    model.dof_frictionloss[:] = 0.0  # added below, only while the joint moves
+    data = mujoco.MjData(model)
+    q = np.asarray(angles_rad, dtype=np.float64)
+    if len(q) < 3:
+        return np.zeros(q.shape[1])
+    velocity = np.gradient(q, times_s, axis=0)
+    acceleration = np.gradient(velocity, times_s, axis=0)
+    qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
+    dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
+    peak = np.zeros(len(rig.joints))
+    for k in range(len(q)):
+        data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k], velocity[k], acceleration[k]
+        mujoco.mj_inverse(model, data)
+        np.maximum(peak, np.abs(data.qfrc_inverse[dadr]), out=peak)
+    friction = np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
+    return peak + friction

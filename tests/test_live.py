@@ -215,10 +215,11 @@ def cli(*args, env=None, timeout=120):
     (("--split", "H9", "--from-file"), "--split 'H9'"),
     (("--delay", "-5", "--from-file"), "--delay: -5 is not a number in 0…10000 ms"),
     (("--from-file", "missing.mid"), "missing.mid: no such file"),
-    (("--record", "x.npz", "--from-file"), "--faults and --record need --sim"),
+    (("--record", "x.npz", "--from-file"), "--faults, --record and --physics need --sim"),
+    (("--physics", "--from-file"), "--faults, --record and --physics need --sim"),
 ])
 def test_user_errors_are_one_line(args, message):
-    run = cli("--sim", *args) if "--record" not in args else cli(*args)
+    run = cli("--sim", *args) if "--record" not in args and "--physics" not in args else cli(*args)
     assert run.returncode == 2
     assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1, run.stderr
 
@@ -362,3 +363,4 @@ def test_a_long_show_keeps_the_planning_window_short():
         longest = max(longest, len(engine.planner.window_notes()))
     assert engine.stats.melody_notes == 400
     assert 8 < longest <= 48, longest  # a few segments, not the whole show
+

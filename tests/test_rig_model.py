@@ -67,3 +67,26 @@ def test_rig_export_command(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out and mujoco.MjModel.from_xml_path(str(out)).njnt == 4
     assert main(["rig", "export", "--mjcf", "-o", str(tmp_path / "robot.urdf")]) == 2
     assert "must end in .xml" in capsys.readouterr().err
+
+
+def test_retarget_reports_the_torque_each_joint_asks(capsys):
+    """The feasibility report knows torque: a payload at the wrist raises the shoulder's share of its stall
+    torque (and the elbow's), and past half of it the report warns."""
+    import dataclasses
+
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import song_from_midi
+    from midi_dancer.planner.music.demo import demo_midi
+    from midi_dancer.robot.cli.retarget import format_report
+    from midi_dancer.robot.retarget import retarget
+
+    plan = plan_song(song_from_midi(demo_midi(), "demo"))
+    rig = load_rig("upper-body-8")
+    light = {j.name: j.torque_ratio for j in retarget(plan, rig)[1].joints}
+    heavy_rig = dataclasses.replace(rig, load=dataclasses.replace(rig.load, payload_kg=0.6))
+    heavy_report = retarget(plan, heavy_rig)[1]
+    heavy = {j.name: j.torque_ratio for j in heavy_report.joints}
+    assert 0 < light["r_shoulder_pitch"] < heavy["r_shoulder_pitch"]
+    assert light["r_elbow"] < heavy["r_elbow"] and light["waist"] < heavy["waist"]  # the waist turns the arms too
+    assert max(heavy.values()) > 0.5 and "warning: r_shoulder" in format_report(heavy_report)
+    assert "warning" not in format_report(retarget(plan, rig)[1])

@@ -28,14 +28,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--report", action="store_true", help="print the feasibility report per joint")
 
 
+HEAVY_TORQUE = 0.5  # a joint asking more than this share of its stall torque gets a warning
+
+
 def format_report(report: RetargetReport) -> str:
     rows = [(j.name, j.limited_samples, f"{j.largest_change_deg:.2f}", f"{j.demanded_speed_ratio:.2f}",
-             f"{j.speed_ratio:.2f}", f"{j.acceleration_ratio:.2f}") for j in report.joints]
-    table = format_table(("joint", "limited", "max change °", "plan speed/limit", "speed/limit", "accel/limit"), rows)
+             f"{j.speed_ratio:.2f}", f"{j.acceleration_ratio:.2f}",
+             "–" if j.torque_ratio is None else f"{j.torque_ratio:.2f}") for j in report.joints]
+    table = format_table(("joint", "limited", "max change °", "plan speed/limit", "speed/limit", "accel/limit",
+                          "torque/stall"), rows)
     scales = ", ".join(f"{side} ×{k:.3f}" for side, k in report.workspace_scale.items())
     unreachable = sum(report.unreachable_samples.values())
+    heavy = [j for j in report.joints if j.torque_ratio is not None and j.torque_ratio > HEAVY_TORQUE]
+    warning = "".join(f"\nwarning: {j.name} asks {j.torque_ratio:.0%} of its servo's stall torque at its peak "
+                      f"(ROBOTIS: about a fifth for steady motion): it will lag and sag; lighten or slow it"
+                      for j in heavy)
     return (f"{table}\nworkspace scale: {scales}; unreachable wrist targets: {unreachable}; "
-            f"feasibility iterations: {report.iterations}")
+            f"feasibility iterations: {report.iterations}{warning}")
 
 
 def run_retarget(args: argparse.Namespace) -> int:

@@ -87,27 +87,3 @@ class PhysicalTwin:
         """Each joint's gravity torque in the present pose (N·m, in the joint's sense)."""
         return {d.joint.name: float(self.data.qfrc_bias[d.dof]) for d in self.drives}
 
-
-def torque_demand_nm(rig: Rig, times_s, angles_rad) -> dict[str, float]:
-    """Each joint's peak torque (N·m) a trajectory asks of its servo on the twin: inverse dynamics of the
-    rig's links (inertia, coupling, gravity), the rotor's inertia, the gears' friction. `angles_rad` is
-    (k, joints) in rig joint order, sampled at `times_s`."""
-    import numpy as np
-
-    mujoco = require_physics()
-    model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
-    data = mujoco.MjData(model)
-    t = np.asarray(times_s, dtype=np.float64)
-    q = np.asarray(angles_rad, dtype=np.float64)
-    velocity = np.gradient(q, t, axis=0)
-    acceleration = np.gradient(velocity, t, axis=0)
-    columns = [(int(model.joint(j.name).qposadr[0]), int(model.joint(j.name).dofadr[0])) for j in rig.joints]
-    peak = np.zeros(len(rig.joints))
-    for k in range(len(t)):
-        for i, (qadr, dadr) in enumerate(columns):
-            data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k, i], velocity[k, i], acceleration[k, i]
-        mujoco.mj_inverse(model, data)
-        for i, (_, dadr) in enumerate(columns):
-            friction = Motor(DRIVES[rig.joints[i].model.name], rig.load.friction).friction_nm
-            peak[i] = max(peak[i], abs(data.qfrc_inverse[dadr]) + friction * (abs(velocity[k, i]) > 1e-3))
-    return {j.name: float(v) for j, v in zip(rig.joints, peak, strict=True)}
