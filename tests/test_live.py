@@ -364,3 +364,24 @@ def test_a_long_show_keeps_the_planning_window_short():
     assert engine.stats.melody_notes == 400
     assert 8 < longest <= 48, longest  # a few segments, not the whole show
 
+
+
+def test_each_joints_goals_lead_by_its_tracking_lag():
+    """With a lead, a joint's goals follow its own plan that much ahead (within every limit); the plan
+    itself, and every other joint, are as without it."""
+    options = LiveOptions(delay_s=1.0)
+    plain, led = LiveEngine(RIG, options=options), LiveEngine(RIG, options=options)
+    roll = [j.name for j in RIG.joints].index("r_shoulder_roll")
+    led.leads_s = np.array([0.06 if k == roll else 0.0 for k in range(len(RIG.joints))])
+    schedule = demo_schedule(8.0)
+    _, before, plain_goals = drive(plain, schedule, 8.0)
+    _, after, goals = drive(led, schedule, 8.0)
+    assert np.array_equal(after, before)  # the planning state stays on the plan
+    low, high = np.array([j.tick_limits() for j in RIG.joints]).T
+    assert np.all(goals >= low) and np.all(goals <= high)
+    others = [k for k in range(len(RIG.joints)) if k != roll]
+    assert np.array_equal(goals[:, others], plain_goals[:, others])
+    moving = np.abs(np.diff(plain_goals[:, roll])) > 0
+    assert moving.sum() > 50
+    error = [np.abs(goals[: len(goals) - n, roll] - plain_goals[n:, roll]).mean() for n in range(8)]
+    assert int(np.argmin(error)) in (2, 3)  # 60 ms at 50 Hz (the limiter rounds the corners a little)

@@ -98,12 +98,16 @@ class LiveEngine:
         self._planned: list[float] = []  # ... in a plan, not yet in a frame
         self.reflected: list[float] = []  # arrivals of the notes the last frame was the first to reflect
         self._idle = True
+        # Each joint's goals this far ahead along its plan (its tracking lag, set by the runner). They are
+        # followed by a limiter of their own: the planning state (`position`, `step`) stays on the plan.
+        self.leads_s = np.zeros(len(self.joints))
 
     def start(self, angles_rad: np.ndarray, now_s: float = 0.0) -> None:
         """Begin from the present pose (rad per joint), at rest."""
         self.position = np.clip(np.asarray(angles_rad, dtype=np.float64), self.limits.low, self.limits.high)
         self.step = np.zeros(len(self.joints))
         self._buffer, self._buffer_t0 = self.position[:, None].copy(), now_s
+        self._out_position, self._out_step = self.position.copy(), self.step.copy()
 
     # ---- input ------------------------------------------------------------------------------------------
     def feed(self, message: mido.Message, t_s: float) -> None:
@@ -146,7 +150,13 @@ class LiveEngine:
         target = self._buffer[:, min(max(k, 0), self._buffer.shape[1] - 1)]
         self.step = limited_step(self.position, self.step, target, self.limits, self.dt)
         self.position = np.clip(self.position + self.step, self.limits.low, self.limits.high)
-        ticks = angle_to_ticks(self._zero, self._direction, self.position)  # Joint.to_ticks, for all at once
+        out = self.position
+        if self.leads_s.any():
+            ahead = np.clip(k + np.rint(self.leads_s / self.dt).astype(np.int64), 0, self._buffer.shape[1] - 1)
+            led = self._buffer[np.arange(len(ahead)), ahead]
+            self._out_step = limited_step(self._out_position, self._out_step, led, self.limits, self.dt)
+            self._out_position = out = np.clip(self._out_position + self._out_step, self.limits.low, self.limits.high)
+        ticks = angle_to_ticks(self._zero, self._direction, out)  # Joint.to_ticks, for all at once
         return np.clip(ticks, self._tick_limits[0], self._tick_limits[1])
 
     @property
