@@ -13,6 +13,7 @@ Units: metres, kilograms, radians.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
@@ -46,7 +47,7 @@ class Body:
     mass: float
     com: Vec
     inertia: Vec  # diagonal about the centre of mass, kg·m²
-    capsule: tuple[Vec, Vec, float] | None = None  # from, to, radius (m), for pictures
+    capsules: list[tuple[Vec, Vec, float]] = field(default_factory=list)  # from, to, radius (m): its shape
     children: list[Body] = field(default_factory=list)
 
 
@@ -56,6 +57,7 @@ class PhysicsError(MidiDancerError):
 
 def require_physics():
     """The mujoco module, or a PhysicsError saying how to get it (checked before a simulator starts)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")  # pictures offscreen (robot/render.py): read when mujoco loads
     try:
         import mujoco
     except ImportError:
@@ -82,7 +84,7 @@ def rig_bodies(rig: Rig) -> Body:
     waist = load.waist_to_shoulders_mm / 1000.0
     torso = Body("torso", (0.0, 0.0, 0.0), _spec(rig.joint("waist_yaw"), (0, 1, 0), f)
                  + _spec(rig.joint("waist_roll"), (0, 0, 1), f), load.torso_kg, (0.0, waist / 2, 0.0),
-                 _rod(load.torso_kg, max(waist, 0.05)), ((0.0, 0.0, 0.0), (0.0, waist, 0.0), 0.02))
+                 _rod(load.torso_kg, max(waist, 0.05)), [((0.0, 0.0, 0.0), (0.0, waist, 0.0), 0.02)])
     for side in SIDES:
         arm = rig.arms.get(side)
         if arm is None:
@@ -96,18 +98,19 @@ def rig_bodies(rig: Rig) -> Body:
         fore_kg = load.forearm_kg + load.payload_kg
         fore_com = (load.forearm_kg * l2 / 2 + load.payload_kg * l2) / fore_kg if fore_kg > 0 else l2 / 2
         forearm = Body(f"{side}_forearm", (0.0, -l1, 0.0), _spec(elbow, (-1, 0, 0), f), fore_kg,
-                       (0.0, -fore_com, 0.0), _rod(fore_kg, l2), ((0.0, 0.0, 0.0), (0.0, -l2, 0.0), 0.012))
+                       (0.0, -fore_com, 0.0), _rod(fore_kg, l2), [((0.0, 0.0, 0.0), (0.0, -l2, 0.0), 0.012)])
         upper = Body(f"{side}_upper_arm", (0.0, 0.0, 0.0), _spec(roll, (0, 0, sign), f), upper_kg,
-                     (0.0, -UPPER_ARM_COM * l1, 0.0), _rod(upper_kg, l1), ((0.0, 0.0, 0.0), (0.0, -l1, 0.0), 0.015),
+                     (0.0, -UPPER_ARM_COM * l1, 0.0), _rod(upper_kg, l1), [((0.0, 0.0, 0.0), (0.0, -l1, 0.0), 0.015)],
                      [forearm])
+        torso.capsules.append(((0.0, waist, 0.0), (sx, waist + sy, sz), 0.012))  # the shoulder bar
         torso.children.append(Body(f"{side}_shoulder", (sx, waist + sy, sz), _spec(pitch, (-1, 0, 0), f), 1e-3,
-                                   (0.0, 0.0, 0.0), (1e-7, 1e-7, 1e-7), None, [upper]))
+                                   (0.0, 0.0, 0.0), (1e-7, 1e-7, 1e-7), [], [upper]))
     head = rig.joint("head_pitch")
     if head is not None or load.head_kg > 0:
         com = load.head_com_mm / 1000.0
         torso.children.append(Body("head", (0.0, waist, 0.0), _spec(head, (1, 0, 0), f), load.head_kg,
                                    (0.0, com, 0.0), _rod(load.head_kg, 0.08),
-                                   ((0.0, 0.0, 0.0), (0.0, max(com, 0.04), 0.0), 0.04)))
+                                   [((0.0, 0.02, 0.0), (0.0, max(com, 0.04), 0.0), 0.035)]))
     return torso
 
 
@@ -129,8 +132,7 @@ def rig_mjcf(rig: Rig, timestep_s: float = 0.0005) -> str:
                          f'armature="{j.armature:.6g}" frictionloss="{j.friction:.6g}"/>')
         lines.append(f'<inertial pos="{_num(*b.com)}" mass="{max(b.mass, 1e-6):.6g}" '
                      f'diaginertia="{_num(*b.inertia)}"/>')
-        if b.capsule is not None:
-            start, end, radius = b.capsule
+        for start, end, radius in b.capsules:
             lines.append(f'<geom type="capsule" fromto="{_num(*start, *end)}" size="{radius:.6g}" mass="0" '
                          'contype="0" conaffinity="0"/>')
         for child in b.children:
@@ -140,6 +142,17 @@ def rig_mjcf(rig: Rig, timestep_s: float = 0.0005) -> str:
     body(rig_bodies(rig))
     lines += ["</body>", "</worldbody>", "</mujoco>"]
     return "\n".join(lines)
+
+
+def _urdf_cylinder(start: Vec, end: Vec, radius: float) -> str:
+    """A URDF <visual> cylinder from `start` to `end` (URDF cylinders lie along their own z axis)."""
+    direction = np.subtract(end, start)
+    length = float(np.linalg.norm(direction))
+    middle = np.add(start, end) / 2
+    x, y, z = direction / max(length, 1e-12)
+    roll, pitch = math.atan2(-y, math.hypot(x, z)), math.atan2(x, z)  # R_y(pitch)·R_x(roll) turns z onto it
+    return (f'<visual><origin xyz="{_num(*middle)}" rpy="{roll:.6g} {pitch:.6g} 0"/><geometry>'
+            f'<cylinder radius="{radius:.6g}" length="{max(length, 1e-3):.6g}"/></geometry></visual>')
 
 
 def rig_urdf(rig: Rig) -> str:
@@ -170,13 +183,7 @@ def rig_urdf(rig: Rig) -> str:
                              '<inertia ixx="1e-9" ixy="0" ixz="0" iyy="1e-9" iyz="0" izz="1e-9"/></inertial></link>')
             parent, origin, rpy = name, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
         ixx, iyy, izz = b.inertia
-        visual = ""
-        if b.capsule is not None:
-            (x0, y0, z0), (x1, y1, z1), radius = b.capsule
-            length = math.dist((x0, y0, z0), (x1, y1, z1))
-            middle = ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2)
-            visual = (f'<visual><origin xyz="{_num(*middle)}" rpy="{math.pi / 2:.6g} 0 0"/><geometry>'
-                      f'<cylinder radius="{radius:.6g}" length="{max(length, 1e-3):.6g}"/></geometry></visual>')
+        visual = "".join(_urdf_cylinder(*capsule) for capsule in b.capsules)
         lines.append(f"<link name={quoteattr(b.name)}><inertial><origin xyz=\"{_num(*b.com)}\"/>"
                      f'<mass value="{max(b.mass, 1e-6):.6g}"/><inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" '
                      f'iyz="0" izz="{izz:.6g}"/></inertial>{visual}</link>')

@@ -3,6 +3,7 @@ tests/helpers.py)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import time
@@ -10,6 +11,10 @@ from pathlib import Path
 
 import mido
 import pytest
+
+# MuJoCo reads its OpenGL choice when it loads; the tests that import it first get offscreen EGL too, as
+# every command does (robot/rig_model.py `require_physics`).
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 @pytest.fixture

@@ -90,3 +90,49 @@ def test_retarget_reports_the_torque_each_joint_asks(capsys):
     assert light["r_elbow"] < heavy["r_elbow"] and light["waist"] < heavy["waist"]  # the waist turns the arms too
     assert max(heavy.values()) > 0.5 and "warning: r_shoulder" in format_report(heavy_report)
     assert "warning" not in format_report(retarget(plan, rig)[1])
+
+
+def _render_or_skip(rig, t, angles, out):
+    from midi_dancer.robot.render import RenderError, render_motion
+
+    try:
+        return render_motion(rig, t, angles, out)
+    except RenderError as exc:
+        if "cannot render offscreen" in str(exc):
+            pytest.skip(f"no offscreen OpenGL here: {exc}")
+        raise
+
+
+def test_render_draws_the_robot_moving(tmp_path):
+    from PIL import Image, ImageChops
+
+    rig = load_rig("arm-torso-4")
+    t = np.linspace(0, 1.0, 51)
+    angles = np.zeros((len(t), len(rig.joints)))
+    angles[:, 0] = np.linspace(0, 1.2, len(t))  # the shoulder raises the arm forward
+    out = tmp_path / "robot.gif"
+    frames = _render_or_skip(rig, t, angles, out)
+    with Image.open(out) as gif:
+        assert frames == gif.n_frames == 26 and gif.info["duration"] == 40  # 1 s at 25 frames/s, exactly
+        first = gif.convert("RGB")
+        gif.seek(gif.n_frames - 1)
+        last = gif.convert("RGB")
+    assert ImageChops.difference(first, last).getbbox() is not None  # the arm moved in the picture
+    assert len(np.unique(np.asarray(first).reshape(-1, 3), axis=0)) > 8  # a lit scene, not a blank frame
+
+
+def test_rig_render_command_refuses_what_it_cannot_write(tmp_path, capsys):
+    import shutil
+
+    assert main(["rig", "render", "--record", str(tmp_path / "none.npz"), "-o", str(tmp_path / "x.png")]) == 2
+    assert "must end in .gif or .mp4" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip")
+    assert main(["rig", "render", "--record", str(bad), "-o", str(tmp_path / "x.gif")]) == 2
+    assert "not a simulator record" in capsys.readouterr().err
+    if shutil.which("ffmpeg") is None:
+        np.savez(tmp_path / "rec.npz", t_s=np.array([0.0, 1.0]), ids=np.array([1, 2, 3, 4]),
+                 position_ticks=np.full((2, 4), 2048.0))
+        assert main(["rig", "render", "--rig", "arm-torso-4", "--record", str(tmp_path / "rec.npz"),
+                     "-o", str(tmp_path / "x.mp4")]) == 2
+        assert "needs ffmpeg" in capsys.readouterr().err

@@ -1,8 +1,11 @@
-"""`midi-dancer rig export`: the rig as a physical model, MJCF (MuJoCo's viewer) or URDF (RViz, MoveIt)."""
+"""`midi-dancer rig export`: the rig as a physical model, MJCF (MuJoCo's viewer) or URDF (RViz, MoveIt);
+`midi-dancer rig render`: a picture of the robot itself (its links) moving, from a trajectory or a record."""
 
 from __future__ import annotations
 
 import argparse
+
+from midi_dancer.planner.errors import MidiDancerError
 
 from ..output_file import replacing
 from ..rig import load_rig
@@ -22,6 +25,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     kind.add_argument("--urdf", action="store_const", const="urdf", dest="format", help="URDF (.urdf)")
     export.add_argument("-o", "--output", required=True, metavar="FILE", help="where to write it")
     export.set_defaults(handler=run_export)
+    render = verbs.add_parser("render", help="the robot itself moving (GIF or MP4), from a retargeted trajectory "
+                                             "or a simulator's record")
+    add_rig_option(render)
+    source = render.add_mutually_exclusive_group(required=True)
+    source.add_argument("--trajectory", metavar="FILE", help="a joint trajectory (`retarget -o FILE.csv|npz`)")
+    source.add_argument("--record", metavar="FILE.npz", help="a simulator's 1 kHz truth (`perform --sim --record`)")
+    render.add_argument("-o", "--output", required=True, metavar="FILE", help="the picture: .gif or .mp4")
+    render.set_defaults(handler=run_render)
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -34,4 +45,41 @@ def run_export(args: argparse.Namespace) -> int:
         temporary.write_text(text + "\n")
     joints = ", ".join(j.name for j in rig.joints)
     print(f"wrote {args.output}: {rig.name} as {args.format.upper()} ({len(rig.joints)} joints: {joints})")
+    return 0
+
+
+def run_render(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..render import render_motion
+    from ..sim import load_recording
+    from ..trajectory import load_trajectory
+    from .progress import ProgressLine
+
+    checked_output(args, args.output, (".gif", ".mp4"))
+    rig = load_rig(args.rig)
+    if args.trajectory:
+        trajectory = load_trajectory(args.trajectory)
+        missing = [j.name for j in rig.joints if j.name not in trajectory.names]
+        if missing:
+            raise MidiDancerError(f"{args.trajectory}: no column for {', '.join(missing)} of {rig.name} "
+                                  "(retarget it for this rig)")
+        times = trajectory.times_s
+        angles = np.stack([trajectory.column(j.name) for j in rig.joints], axis=1)
+    else:
+        try:
+            recording = load_recording(args.record)
+            ids = [int(i) for i in recording["ids"]]
+            recording["t_s"], recording["position_ticks"]  # noqa: B018 - both must be there
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            raise MidiDancerError(f"{args.record}: not a simulator record ({exc})") from None
+        missing = [j.name for j in rig.joints if j.servo_id not in ids]
+        if missing:
+            raise MidiDancerError(f"{args.record}: no servo of {', '.join(missing)} in the record ({rig.name}'s IDs)")
+        times = recording["t_s"]
+        angles = np.stack([j.from_ticks(recording["position_ticks"][:, ids.index(j.servo_id)]) for j in rig.joints],
+                          axis=1)
+    with ProgressLine("rendering") as progress:
+        frames = render_motion(rig, times, angles, args.output, progress=progress)
+    print(f"wrote {args.output}: {rig.name}'s links, {frames} frames, {times[-1] - times[0]:.1f} s")
     return 0
