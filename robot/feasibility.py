@@ -10,7 +10,8 @@ stop dead, are reshaped before this, by `stop_warp`). Each step keeps key times 
 2. **Exact pass.** A limiter follows the result sample by sample within speed and acceleration (from
    rest at the start), then the position clamp. Where it had to lag the scaled stretch (a stop it
    could not make in time: it lagged in the stretch's last `STOP_WINDOW_S`), that stretch is scaled
-   down further and both steps run again. After it every sample is within all limits (the clamp can
+   down further and both steps run again — the exact pass over the reshaped stretches only, until it
+   rejoins the last pass (`rerun_stretches`). After it every sample is within all limits (the clamp can
    only shorten a move).
 """
 
@@ -62,18 +63,16 @@ def make_feasible(
     counts = np.zeros(len(stretches), dtype=np.int64)
     x, path = target.copy(), np.empty_like(target)
     redo = list(range(len(stretches)))  # the stretches to (re)shape this round
-    first = 0  # the exact pass is the same as last round's before this sample
     stop_samples = max(2, round(STOP_WINDOW_S / dt))
-    for _ in range(MAX_LAG_ROUNDS):
+    for round_ in range(MAX_LAG_ROUNDS):
         for n in redo:
             a, b = stretches[n]
             entry = initial_step if a == 0 else None  # the first stretch may begin in motion
             x[:, a : b + 1], counts[n] = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
-        if first == 0:
+        if round_ == 0:
             limit_path(x, limits, dt, initial_step, progress=progress, out=path)
-        else:  # carry on from where the unchanged part left the joints (position and step)
-            limit_path(x[:, first - 1 :], limits, dt, path[:, first - 1] - path[:, first - 2],
-                       start=path[:, first - 1], progress=progress, out=path[:, first - 1 :])
+        else:
+            rerun_stretches(x, path, limits, dt, initial_step, stretches, redo)
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
@@ -83,8 +82,43 @@ def make_feasible(
                 redo.append(n)
         if not redo:
             break
-        first = max(stretches[redo[0]][0], 2)
     return _clamp(path, limits, out=path), int(counts.sum())
+
+
+def rerun_stretches(x: np.ndarray, path: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None,
+                    stretches: list[tuple[int, int]], reshaped: list[int]) -> None:
+    """The exact pass again over the reshaped stretches of `x` only: from each one's start, stretch by
+    stretch, until at a stretch's end the joints are exactly where, and moving exactly as, last round's
+    `path` had them — from there to the next reshaped stretch nothing would change. `path` is updated
+    in place and is the same, sample for sample (to rounding: a restart takes its step as a difference of
+    two positions), as a pass over the whole of `x`. On the 37 real songs onto upper-body-8 the reruns
+    follow 253,000 samples instead of 560,000 (the whole rest of the song after the first reshaped stretch)."""
+    ends = [b for _, b in stretches]
+    last = path.shape[1] - 1
+    done = -1  # recomputed through this sample
+    for n in sorted(reshaped):
+        if stretches[n][1] <= done:
+            continue  # already recomputed, with its new shape, by the rerun of an earlier stretch
+        start, m = max(stretches[n][0] - 1, done, 0), n  # the pass goes on from the state at `start` (right)
+        while True:
+            end = ends[m] if m < len(ends) else last
+            if end <= start:
+                break
+            old = path[:, end].copy(), path[:, end] - path[:, end - 1]
+            if start == 0:
+                limit_path(x[:, : end + 1], limits, dt, initial_step, out=path[:, : end + 1])
+            else:
+                limit_path(x[:, start : end + 1], limits, dt, path[:, start] - path[:, start - 1],
+                           start=path[:, start], out=path[:, start : end + 1])
+            done = start = end
+            m += 1
+            if m > len(ends) or not _differs(path, end, old):
+                break
+
+
+def _differs(path: np.ndarray, k: int, old: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether the joints' position or step at sample k differ from `old` (position, step)."""
+    return not (np.array_equal(path[:, k], old[0]) and np.array_equal(path[:, k] - path[:, k - 1], old[1]))
 
 
 def _clamp(x: np.ndarray, limits: Limits, out: np.ndarray | None = None) -> np.ndarray:

@@ -127,3 +127,33 @@ def test_retarget_command(tmp_path, capsys):
 
     report = json.loads(capsys.readouterr().out)["report"]
     assert report["worst_speed_ratio"] <= 1.0 and len(report["joints"]) == 8
+
+
+
+def test_a_lagging_stretch_is_reshaped_and_rerun_alone(monkeypatch):
+    """Rerunning the exact pass over the reshaped stretches only (until it rejoins the last pass) gives the
+    same trajectory, sample for sample (to rounding), as rerunning it over everything."""
+    from midi_dancer.robot import feasibility
+    from midi_dancer.robot.feasibility import Limits, limit_path, make_feasible, rerun_stretches
+
+    def whole(x, path, limits, dt, initial_step, stretches, reshaped):
+        limit_path(x, limits, dt, initial_step, out=path)
+
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        rerun_stretches(*args)
+
+    rng = np.random.default_rng(7)
+    limits = Limits(low=np.full(3, -2.0), high=np.full(3, 2.0), speed=np.full(3, 3.0), acceleration=np.full(3, 30.0))
+    for _ in range(12):
+        t = np.arange(0, 6, 0.02)
+        q = np.cumsum(rng.normal(0, 0.06, (3, len(t))), axis=1)  # rough, often too fast for the limits
+        anchors = np.sort(rng.choice(np.arange(5, len(t) - 5), 12, replace=False))
+        monkeypatch.setattr(feasibility, "rerun_stretches", counted)
+        ours, _ = make_feasible(q, limits, 0.02, anchors)
+        monkeypatch.setattr(feasibility, "rerun_stretches", whole)
+        reference, _ = make_feasible(q, limits, 0.02, anchors)
+        assert np.allclose(ours, reference, rtol=0, atol=1e-9)
+    assert len(calls) >= 3  # the cases did lag and were rerun
