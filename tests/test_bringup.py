@@ -166,3 +166,34 @@ def test_hand_guided_calibration_recovers_offsets_and_directions(tmp_path):
         assert abs(joint.zero_tick - zero) <= 1 and joint.direction == direction, joint.name
         assert joint.min_deg == pytest.approx(low, abs=0.5) and joint.max_deg == pytest.approx(high, abs=0.5)
     assert "# Rig file reference: docs/rig-file.md" in rig_file.read_text()  # the comments are kept
+
+
+def test_serial_ports_mark_the_adapters(monkeypatch, capsys):
+    from types import SimpleNamespace
+
+    from serial.tools import list_ports
+
+    listed = [SimpleNamespace(device="/dev/ttyUSB0", description="USB <-> Serial Converter", vid=0x0403, pid=0x6014),
+              SimpleNamespace(device="/dev/ttyACM0", description="OpenCR", vid=0x0483, pid=0x5740),
+              SimpleNamespace(device="/dev/ttyS0", description="n/a", vid=None, pid=None)]
+    monkeypatch.setattr(list_ports, "comports", lambda: listed)
+    assert main(["ports", "--serial"]) == 0
+    out = capsys.readouterr().out
+    assert "/dev/ttyUSB0" in out and "0403:6014" in out and "U2D2" in out
+    assert "0483:5740" in out and "usb serial" in out
+
+
+def test_find_port_names_the_one_that_went_away(monkeypatch, capsys):
+    from midi_dancer.robot.bus.serial_ports import SerialPort, find_new_port
+
+    usb, acm = SerialPort("/dev/ttyUSB0", "", 0x0403, 0x6014), SerialPort("/dev/ttyACM0", "", 1, 2)
+    states = iter([[usb, acm], [acm]])
+    prompts = []
+    assert find_new_port(prompts.append, lambda: next(states)) == "/dev/ttyUSB0"
+    assert "Unplug" in prompts[0] and "/dev/ttyUSB0" in prompts[1]
+    states = iter([[usb, acm], [usb, acm]])
+    with pytest.raises(LookupError, match="no port went away"):
+        find_new_port(prompts.append, lambda: next(states))
+    monkeypatch.setattr("builtins.input", lambda prompt: (_ for _ in ()).throw(EOFError()))
+    assert main(["ports", "--find"]) == 2
+    assert "--find needs a terminal" in capsys.readouterr().err

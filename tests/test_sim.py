@@ -401,6 +401,26 @@ def test_sim_command_serves_the_rig_to_the_sdk(tmp_path):
     assert len(decode_instructions(load_recording(record))) >= 4
 
 
+@pytest.mark.realtime
+def test_sim_command_json_names_the_port_and_the_twin():
+    import json
+    import subprocess
+
+    pytest.importorskip("mujoco")
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "sim", "--rig", "arm-torso-4", "--duration",
+                             "3", "--json", "--physics"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        served = json.loads(proc.stdout.readline())
+        assert served["model"] == "physics" and [s["id"] for s in served["servos"]] == [1, 2, 3, 4]
+        port = PortHandler(served["port"])
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        assert PacketHandler(2.0).ping(port, 1)[0] == 1060
+        port.closePort()
+    finally:
+        proc.communicate(timeout=10)
+    assert proc.returncode == 0
+
+
 def test_sim_command_bad_faults(capsys):
     from midi_dancer.robot.cli import main
 

@@ -51,11 +51,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
                         help="shift the music (ms)")
 
-    ports = sub.add_parser("ports", help="list MIDI output and input ports")
+    ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
+    kind = ports.add_mutually_exclusive_group()
+    kind.add_argument("--serial", action="store_true",
+                      help="the serial ports, with description and USB VID:PID (U2D2 / FTDI adapters marked)")
+    kind.add_argument("--find", action="store_true",
+                      help="find the servos' adapter: unplug it when asked, and its port is named")
     ports.set_defaults(handler=run_ports)
 
 
 def run_ports(args: argparse.Namespace) -> int:
+    if args.serial or args.find:
+        return _serial_ports(args.find)
 
     try:
         outputs, inputs = output_names(), input_names()
@@ -164,3 +171,25 @@ def _progress_printer(plan, grid):
               f"segment {segment}/{len(plan.segmentation)}  bus {health}  ", end="", file=sys.stderr, flush=True)
 
     return show
+
+
+def _serial_ports(find: bool) -> int:
+    from ..bus.serial_ports import find_new_port, serial_ports
+    from .output import format_table
+
+    if find:
+        try:
+            port = find_new_port(input)
+        except LookupError as exc:
+            raise MidiDancerError(str(exc)) from None
+        except EOFError:
+            raise MidiDancerError("--find needs a terminal to answer its prompts") from None
+        print(f"the servos' adapter is {port}: use --port {port}, or set port = \"{port}\" in the rig's [bus]")
+        return 0
+    ports = serial_ports()
+    if not ports:
+        print("no serial ports")
+        return 0
+    print(format_table(("port", "description", "usb id", "kind"),
+                       [(p.device, p.description, p.usb_id, p.kind) for p in ports]))
+    return 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
@@ -25,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-wire-time", action="store_true", help="answer at once (no baud-rate timing)")
     parser.add_argument("--physics", action="store_true",
                         help="the physical twin: motors, inertia, gravity and the servos' PID (docs/simulator.md)")
+    parser.add_argument("--json", action="store_true",
+                        help="print what is served as one JSON line (port, rig, servos, model), then serve")
     parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="stop after S seconds (default: Ctrl-C)")
     parser.set_defaults(handler=run_sim)
@@ -43,8 +46,14 @@ def run_sim(args: argparse.Namespace) -> int:
         # program that reads the port line and then sends SIGTERM must not find the default handler.
         with stop_on_signals() as stop:
             model = "physical twin" if args.physics else "ideal servos"
-            print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}; {model}) at {rig.baud} baud")
-            print(f"port: {server.path}", flush=True)
+            if args.json:
+                print(json.dumps({"port": server.path, "rig": rig.name, "source": rig.source, "baud": rig.baud,
+                                  "model": "physics" if args.physics else "ideal",
+                                  "servos": [{"id": j.servo_id, "model": j.model.name, "joint": j.name}
+                                             for j in rig.joints]}), flush=True)
+            else:
+                print(f"simulating {rig.name} ({len(rig.joints)} servos: {ids}; {model}) at {rig.baud} baud")
+                print(f"port: {server.path}", flush=True)
             print("Ctrl-C to stop" if args.duration is None else f"serving for {args.duration:g} s", file=sys.stderr)
             stop.wait(args.duration)
     finally:
