@@ -139,6 +139,24 @@ def test_bvh_parses_and_reproduces_the_planned_wrist_path():
         assert error.max() < 1.0, side  # mm
 
 
+def test_bvh_in_metres_is_the_same_figure_a_hundredth_the_size(tmp_path):
+    """`--units m`: every length (offsets, root position) is the centimetre file's over 100, angles the same,
+    and the wrist still follows the plan within 1 mm."""
+    cm, m = tmp_path / "cm.bvh", tmp_path / "m.bvh"
+    assert main(["animate", "-o", str(cm), "--fps", "30"]) == 0
+    assert main(["animate", "-o", str(m), "--fps", "30", "--units", "m"]) == 0
+    joints_cm, values_cm, _ = parse_bvh(cm.read_text())
+    joints_m, values_m, _ = parse_bvh(m.read_text())
+    for a, b in zip(joints_cm, joints_m, strict=True):
+        assert np.allclose(np.asarray(b["offset"]) * 100, a["offset"], atol=1e-3)
+    assert np.allclose(values_m[:, :3] * 100, values_cm[:, :3], atol=0.01)
+    assert np.allclose(values_m[:, 3:], values_cm[:, 3:])
+    positions, orient = bvh_world_positions(joints_m, values_m)
+    planned = animate(plan_motion(DEMO), fps=30).planned_wrists["right"]
+    relative = np.einsum("kji,kj->ki", orient["vl5"], positions["r_wrist"] - positions["vl5"]) * 1000
+    assert np.linalg.norm(relative - planned[: len(relative)], axis=1).max() < 1.0
+
+
 def test_animate_command_writes_bvh_and_preview(tmp_path, capsys):
     bvh, gif = tmp_path / "air.bvh", tmp_path / "air.gif"
     assert main(["animate", "-o", str(bvh), "--fps", "30", "--preview", str(gif), "--seconds", "2"]) == 0

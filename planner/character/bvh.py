@@ -1,4 +1,5 @@
-"""BVH export of an Animation: the full LOA1 hierarchy, ZXY Euler channels in degrees, centimetres.
+"""BVH export of an Animation: the full LOA1 hierarchy, ZXY Euler channels in degrees, centimetres (or
+metres: `mm_per_unit` 1000).
 
 Channel convention (as Blender, MotionBuilder and the CMU files read it): for `Zrotation Xrotation
 Yrotation` a joint's local rotation is Rz · Rx · Ry; the root also has its position.
@@ -13,7 +14,8 @@ import numpy as np
 from .animation import Animation
 from .skeleton import SkeletonJoint
 
-MM_PER_UNIT = 10.0  # BVH lengths in centimetres
+MM_PER_UNIT = 10.0  # BVH lengths in centimetres (the default)
+UNITS = {"cm": 10.0, "m": 1000.0}  # millimetres per BVH unit
 
 
 def euler_zxy_deg(rotations: np.ndarray) -> np.ndarray:
@@ -27,25 +29,26 @@ def euler_zxy_deg(rotations: np.ndarray) -> np.ndarray:
 FRAMES_PER_CHUNK = 2048  # MOTION rows formatted at a time: the text is never whole in memory
 
 
-def to_bvh(animation: Animation) -> str:
+def to_bvh(animation: Animation, mm_per_unit: float = MM_PER_UNIT) -> str:
     """The animation as the text of a BVH file."""
-    return "".join(bvh_chunks(animation))
+    return "".join(bvh_chunks(animation, mm_per_unit))
 
 
-def bvh_chunks(animation: Animation) -> Iterator[str]:
+def bvh_chunks(animation: Animation, mm_per_unit: float = MM_PER_UNIT) -> Iterator[str]:
     """The text of the BVH file in pieces: the hierarchy, then FRAMES_PER_CHUNK motion rows at a time."""
-    yield bvh_header(animation.skeleton, animation.frames, animation.fps)
-    yield from bvh_motion(animation)
+    yield bvh_header(animation.skeleton, animation.frames, animation.fps, mm_per_unit)
+    yield from bvh_motion(animation, mm_per_unit)
 
 
-def bvh_header(skeleton: tuple[SkeletonJoint, ...], frames: int, fps: float) -> str:
-    """HIERARCHY (every joint, depth first) and the MOTION header for `frames` frames at `fps`."""
+def bvh_header(skeleton: tuple[SkeletonJoint, ...], frames: int, fps: float, mm_per_unit: float = MM_PER_UNIT) -> str:
+    """HIERARCHY (every joint, depth first; lengths in units of `mm_per_unit` mm) and the MOTION header for
+    `frames` frames at `fps`."""
     children = _children(skeleton)
     lines = ["HIERARCHY"]
 
     def emit(joint: SkeletonJoint, depth: int) -> None:
         pad = "  " * depth
-        offset = " ".join(f"{v / MM_PER_UNIT:.4f}" for v in joint.offset_mm)
+        offset = " ".join(f"{v / mm_per_unit:.6g}" for v in joint.offset_mm)
         lines.append(f"{pad}{'ROOT' if joint.parent is None else 'JOINT'} {joint.name}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {offset}")
@@ -60,21 +63,21 @@ def bvh_header(skeleton: tuple[SkeletonJoint, ...], frames: int, fps: float) -> 
             end = joint.end_site_mm or (0.0, 0.0, 0.0)
             lines.append(f"{pad}  End Site")
             lines.append(f"{pad}  {{")
-            lines.append(f"{pad}    OFFSET {' '.join(f'{v / MM_PER_UNIT:.4f}' for v in end)}")
+            lines.append(f"{pad}    OFFSET {' '.join(f'{v / mm_per_unit:.6g}' for v in end)}")
             lines.append(f"{pad}  }}")
         lines.append(f"{pad}}}")
 
     for root in children[None]:
         emit(root, 0)
-    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / fps:.6f}"]
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {1.0 / fps:.9f}"]  # 6 places: Blender reads 30.0003 fps
     return "\n".join(lines) + "\n"
 
 
-def bvh_motion(animation: Animation) -> Iterator[str]:
+def bvh_motion(animation: Animation, mm_per_unit: float = MM_PER_UNIT) -> Iterator[str]:
     """The MOTION rows of the animation's frames (the root's position, then every joint's ZXY angles in
     the hierarchy's order), FRAMES_PER_CHUNK rows at a time."""
     order = _depth_first(animation.skeleton)
-    root_position = np.array(order[0].offset_mm) / MM_PER_UNIT
+    root_position = np.array(order[0].offset_mm) / mm_per_unit
     for start in range(0, animation.frames, FRAMES_PER_CHUNK):
         rows = slice(start, start + FRAMES_PER_CHUNK)
         columns = [euler_zxy_deg(animation.rotations[joint.name][rows]) for joint in order]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from midi_dancer.planner.character import animate, loa1_skeleton
 from midi_dancer.planner.character.animation import frame_times
-from midi_dancer.planner.character.bvh import bvh_header, bvh_motion
+from midi_dancer.planner.character.bvh import UNITS, bvh_header, bvh_motion
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                               "and a preview", run_animate, style=True, json=False)
     parser.add_argument("-o", "--output", metavar="OUT.bvh", help="write the BVH file")
     parser.add_argument("--fps", type=number(1, 240, "frames/s"), default=60.0, help="BVH frame rate (default 60)")
+    parser.add_argument("--units", choices=tuple(UNITS), default="cm",
+                        help="BVH lengths in centimetres (default, as the CMU files) or metres (Blender at scale 1)")
     parser.add_argument("--preview", metavar="OUT.gif|OUT.mp4", help="write a stick-figure preview")
     parser.add_argument("--seconds", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="preview only the first S seconds")
@@ -38,7 +40,7 @@ def run_animate(args: argparse.Namespace) -> int:
     checked_output(args, args.preview, (".gif", ".mp4"))
     source, plan = plan_from_args(args)
     if args.output:
-        write_bvh(plan, args.fps, Path(args.output))
+        write_bvh(plan, args.fps, Path(args.output), UNITS[args.units])
     if args.preview:
         from ..plots import preview_animation
 
@@ -51,16 +53,16 @@ def run_animate(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_bvh(plan: MotionPlan, fps: float, out: Path) -> None:
+def write_bvh(plan: MotionPlan, fps: float, out: Path, mm_per_unit: float = UNITS["cm"]) -> None:
     """The plan's animation as a BVH file, animated and written FRAMES_PER_PIECE frames at a time (a long
     song's rotations are never all in memory: 0.4 kB a frame), all or nothing, with a progress line on a
     terminal."""
     times, unreachable = frame_times(plan, fps), 0
     with ProgressLine("writing the BVH") as progress, replacing(out) as temporary, temporary.open("w") as handle:
-        handle.write(bvh_header(loa1_skeleton(), len(times), fps))
+        handle.write(bvh_header(loa1_skeleton(), len(times), fps, mm_per_unit))
         for start in range(0, len(times), FRAMES_PER_PIECE):
             piece = animate(plan, fps, times=times[start : start + FRAMES_PER_PIECE])
-            for chunk in bvh_motion(piece):
+            for chunk in bvh_motion(piece, mm_per_unit):
                 handle.write(chunk)
             unreachable += sum(piece.out_of_reach.values())
             progress((start + FRAMES_PER_PIECE) / len(times))
