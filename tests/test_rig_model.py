@@ -136,3 +136,18 @@ def test_rig_render_command_refuses_what_it_cannot_write(tmp_path, capsys):
         assert main(["rig", "render", "--rig", "arm-torso-4", "--record", str(tmp_path / "rec.npz"),
                      "-o", str(tmp_path / "x.mp4")]) == 2
         assert "needs ffmpeg" in capsys.readouterr().err
+
+
+def test_retarget_draws_the_robot_and_its_joints(tmp_path, capsys):
+    from PIL import Image
+
+    rig = load_rig("upper-body-8")
+    _render_or_skip(rig, np.array([0.0, 0.04]), np.zeros((2, len(rig.joints))), tmp_path / "probe.gif")
+    plot, gif = tmp_path / "joints.png", tmp_path / "robot.gif"
+    assert main(["retarget", "--plot", str(plot), "--preview", str(gif), "--seconds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "first 1 s" in out and "upper-body-8's links, 26 frames" in out
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+    with Image.open(gif) as picture:
+        assert picture.n_frames == 26
+    assert main(["retarget", "--preview", str(tmp_path / "robot.png")]) == 2

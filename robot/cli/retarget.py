@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from midi_dancer.planner.music.song import MAX_SONG_SECONDS
+
 from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
-from .common import add_song_command
+from .common import add_song_command, number
 from .motion import plan_from_args
 from .output import format_table, print_json
 from .paths import checked_output
@@ -26,6 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_rig_option(parser)
     parser.add_argument("-o", "--output", metavar="OUT.csv|OUT.npz", help="write the trajectory")
     parser.add_argument("--report", action="store_true", help="print the feasibility report per joint")
+    parser.add_argument("--plot", metavar="OUT.png", help="draw the rig's wrist against the plan and every joint "
+                                                          "against its limits (the first --seconds)")
+    parser.add_argument("--preview", metavar="OUT.gif|OUT.mp4",
+                        help="the robot itself (the rig's links) performing it (rendered by MuJoCo)")
+    parser.add_argument("--seconds", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
+                        help="--plot: the first S seconds (default 8); --preview: only the first S seconds")
 
 
 HEAVY_TORQUE = 0.5  # a joint asking more than this share of its stall torque gets a warning
@@ -49,6 +57,8 @@ def format_report(report: RetargetReport) -> str:
 
 def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.output, (".csv", ".npz"))
+    checked_output(args, args.plot, (".png",))
+    checked_output(args, args.preview, (".gif", ".mp4"))
     rig = load_rig(args.rig)
     source, plan = plan_from_args(args, rig)
     with ProgressLine("retargeting") as progress:
@@ -65,4 +75,18 @@ def run_retarget(args: argparse.Namespace) -> int:
         print(format_report(report))
     if written:
         print(f"wrote {written}")
+    if args.plot:
+        from ..plots import plot_retarget
+
+        seconds = args.seconds or 8.0
+        out = plot_retarget(plan, rig, trajectory, args.plot, seconds=seconds)
+        print(f"wrote {out}: the right wrist and every joint against its limits, first {seconds:g} s")
+    if args.preview:
+        from ..render import render_motion
+
+        shown = trajectory.times_s <= (args.seconds or trajectory.times_s[-1])
+        times = trajectory.times_s[shown]
+        with ProgressLine("rendering") as progress:
+            frames = render_motion(rig, times, trajectory.angles_rad[shown], args.preview, progress=progress)
+        print(f"wrote {args.preview}: {rig.name}'s links, {frames} frames, {times[-1]:.1f} s")
     return 0
