@@ -24,6 +24,10 @@ def save_figure(fig, path: str | Path, dpi: int) -> Path:
     return Path(path)
 
 
+class PlottingUnavailable(MidiDancerError):
+    """matplotlib is not installed."""
+
+
 def _pyplot():
     try:
         import matplotlib
@@ -31,7 +35,8 @@ def _pyplot():
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as exc:
-        raise MidiDancerError("plotting needs matplotlib: pip install 'midi-dancer[viz]'") from exc
+        # The advice works however midi-dancer was installed (the `viz` extra is the same package).
+        raise PlottingUnavailable("plotting needs matplotlib: pip install matplotlib") from exc
     return plt
 
 

@@ -17,6 +17,16 @@ def test_demo_runs_on_the_bundled_song(capsys):
     assert "Air" in out and "Melody (Violin I)" in out and "43 notes" in out
 
 
+@pytest.mark.realtime
+def test_demo_without_matplotlib_says_what_it_skipped(capsys, monkeypatch, tmp_path):
+    """`pip install .` (no viz extra): the demo runs and says in one line that it drew no picture, and why."""
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib → ImportError
+    assert main(["demo", "--output-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Wrist paths and channels: skipped (plotting needs matplotlib: pip install matplotlib)" in out
+    assert "Dry run on the simulated bus" in out and not (tmp_path / "plan.png").exists()
+
+
 def test_tracks_table_marks_the_choice(capsys):
     assert main(["tracks"]) == 0
     out = capsys.readouterr().out

@@ -57,10 +57,13 @@ def run_demo(args: argparse.Namespace) -> int:
         args.output_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MidiDancerError(f"{args.output_dir}: cannot create ({exc.strerror or exc})") from exc
-    from ..plots import plot_plan
+    from ..plots import PlottingUnavailable, plot_plan
 
-    picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
-    print(f"Wrist paths and channels: {picture}")
+    try:
+        picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
+        print(f"Wrist paths and channels: {picture}")
+    except PlottingUnavailable as missing:  # `pip install .` without the viz extra: the rest still runs
+        print(f"Wrist paths and channels: skipped ({missing})")
     print()
     print("Dry run on the simulated bus (rig upper-body-8, no hardware):", flush=True)
     report = args.output_dir / "perform-report.json"
