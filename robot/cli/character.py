@@ -14,9 +14,10 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..output_file import replacing
 from .common import add_song_command, number
-from .motion import plan_from_args
+from .motion import midi_and_plan_from_args
 from .paths import checked_output
 from .progress import ProgressLine
+from .sound import add_audio_options, check_audio_options, write_audio
 
 FRAMES_PER_PIECE = 8192  # frames animated at a time while a BVH is written
 
@@ -31,14 +32,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--preview", metavar="OUT.gif|OUT.mp4", help="write a stick-figure preview")
     parser.add_argument("--seconds", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="preview only the first S seconds")
+    add_audio_options(parser)
 
 
 def run_animate(args: argparse.Namespace) -> int:
-    if not args.output and not args.preview:
-        raise MidiDancerError("animate: give -o OUT.bvh and/or --preview OUT.gif")
+    if not args.output and not args.preview and not args.audio:
+        raise MidiDancerError("animate: give -o OUT.bvh, --preview OUT.gif and/or --audio OUT.wav")
     checked_output(args, args.output, (".bvh",))
     checked_output(args, args.preview, (".gif", ".mp4"))
-    source, plan = plan_from_args(args)
+    check_audio_options(args)
+    midi, source, plan = midi_and_plan_from_args(args)
+    write_audio(args, midi)
     if args.output:
         write_bvh(plan, args.fps, Path(args.output), UNITS[args.units])
     if args.preview:

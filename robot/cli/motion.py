@@ -5,12 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+import mido
 import numpy as np
 from midi_dancer.planner.motion import MotionPlan, plan_song
 
 from ..retarget import style_for_rig
 from ..rig import Rig
-from .common import add_song_command, number, song_from_args, style_from_args
+from .common import add_song_command, midi_from_args, number, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
@@ -31,11 +32,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[str, MotionPlan]:
     """The song the command names and its plan with the style it names (fitted to `rig` when given:
     `style_for_rig`)."""
-    song = song_from_args(args)
+    _, source, plan = midi_and_plan_from_args(args, rig)
+    return source, plan
+
+
+def midi_and_plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[mido.MidiFile, str, MotionPlan]:
+    """`plan_from_args`, with the MIDI file it was read from (for its sound)."""
+    midi, song = midi_from_args(args)
     style = style_from_args(args)
     if rig is not None:
         style = style_for_rig(style, rig)
-    return song.source, plan_song(song, style, args.melody_track, args.rhythm_track)
+    return midi, song.source, plan_song(song, style, args.melody_track, args.rhythm_track)
 
 
 def plan_summary(plan: MotionPlan) -> dict[str, Any]:

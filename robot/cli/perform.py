@@ -33,6 +33,7 @@ from .session import (
     stop_on_signals,
     write_report,
 )
+from .sound import add_audio_options, check_audio_options, write_audio
 
 NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
 
@@ -50,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-music", action="store_true", help="perform silently")
     parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
                         help="shift the music (ms)")
+    add_audio_options(parser)
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
     kind = ports.add_mutually_exclusive_group()
@@ -75,10 +77,12 @@ def run_ports(args: argparse.Namespace) -> int:
 
 def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
+    check_audio_options(args)
     rig = load_rig(args.rig)
     if args.compensation:
         rig = dataclasses.replace(rig, compensation=args.compensation)
     midi, song = midi_from_args(args)
+    write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
     plan = plan_song(song, style_for_rig(style_from_args(args), rig), args.melody_track, args.rhythm_track)
     with ProgressLine("retargeting") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)

@@ -1,0 +1,83 @@
+"""The song's sound (robot/audio.py, `--audio`): FluidSynth renders every note at its time."""
+
+import shutil
+import wave
+
+import mido
+import numpy as np
+import pytest
+from midi_dancer.robot.audio import AudioError, find_soundfont, render_audio
+from midi_dancer.robot.cli import main
+
+
+def _soundfont_or_skip():
+    if shutil.which("fluidsynth") is None:
+        pytest.skip("FluidSynth is not installed (apt install fluidsynth)")
+    try:
+        return find_soundfont()
+    except AudioError as exc:
+        pytest.skip(str(exc))
+
+
+def clicks(times_s: list[float]) -> mido.MidiFile:
+    """Side-stick hits (drum channel: a sharp attack) at the given times, at 120 BPM."""
+    midi = mido.MidiFile(ticks_per_beat=480)
+    track = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=500000)])
+    midi.tracks.append(track)
+    now = 0
+    for t in times_s:
+        tick = round(t * 960)
+        track.append(mido.Message("note_on", channel=9, note=37, velocity=100, time=tick - now))
+        track.append(mido.Message("note_off", channel=9, note=37, velocity=0, time=48))
+        now = tick + 48
+    return midi
+
+
+def read_wav(path):
+    with wave.open(str(path)) as w:
+        rate, frames = w.getframerate(), w.readframes(w.getnframes())
+        channels = w.getnchannels()
+    return rate, np.frombuffer(frames, np.int16).reshape(-1, channels).astype(np.float64).mean(axis=1)
+
+
+def test_note_onsets_in_the_sound_are_the_songs_within_5_ms(tmp_path):
+    font = _soundfont_or_skip()
+    times = [0.25 + 0.5 * k + 0.013 * (k % 3) for k in range(16)]  # not on the block grid
+    out = render_audio(clicks(times), tmp_path / "clicks.wav", font)
+    rate, signal = read_wav(out)
+    level = np.abs(signal)
+    for t in times:
+        before = level[int((t - 0.1) * rate) : int((t - 0.01) * rate)]
+        window = level[int((t - 0.01) * rate) : int((t + 0.1) * rate)]
+        threshold = np.percentile(before, 99) + 0.02 * (window.max() - np.percentile(before, 99))
+        onset = (int((t - 0.01) * rate) + int(np.argmax(window > threshold))) / rate
+        assert abs(onset - t) <= 0.005, f"note at {t:.3f} s sounds at {onset:.4f} s"
+
+
+def test_the_sound_lasts_the_song(tmp_path):
+    font = _soundfont_or_skip()
+    midi = clicks([0.5, 3.0, 6.0])
+    rate, signal = read_wav(render_audio(midi, tmp_path / "song.wav", font))
+    assert midi.length <= len(signal) / rate <= midi.length + 3.0  # plus the last note's release
+
+
+def test_animate_and_perform_write_the_sound(tmp_path, capsys):
+    _soundfont_or_skip()
+    wav, flac = tmp_path / "air.wav", tmp_path / "air.flac"
+    assert main(["animate", "--audio", str(wav)]) == 0
+    assert main(["animate", "--audio", str(flac), "-o", str(tmp_path / "air.bvh")]) == 0
+    assert wav.read_bytes()[:4] == b"RIFF" and flac.read_bytes()[:4] == b"fLaC"
+    assert "the song's sound" in capsys.readouterr().out
+
+
+def test_bad_sound_options_are_one_line(tmp_path, capsys, monkeypatch):
+    assert main(["animate", "--audio", str(tmp_path / "x.mp3")]) == 2
+    assert "must end in .wav or .flac" in capsys.readouterr().err
+    assert main(["animate", "--audio", str(tmp_path / "x.wav"), "--soundfont", str(tmp_path / "none.sf2")]) == 2
+    assert "none.sf2: no such SoundFont file" in capsys.readouterr().err
+    assert main(["animate", "-o", str(tmp_path / "x.bvh"), "--soundfont", "x.sf2"]) == 2
+    assert "--soundfont needs --audio" in capsys.readouterr().err
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    with pytest.raises(AudioError, match="needs FluidSynth: apt install fluidsynth"):
+        render_audio(clicks([0.5]), tmp_path / "x.wav")
+    assert not (tmp_path / "x.wav").exists()
