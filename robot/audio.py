@@ -70,3 +70,23 @@ def render_audio(midi: mido.MidiFile, out: str | os.PathLike[str], soundfont: st
                 why = (done.stderr or done.stdout).strip().splitlines()[-1:] or [f"exit {done.returncode}"]
                 raise AudioError(f"{out}: FluidSynth could not render the song ({why[0]})")
     return out
+
+
+def add_sound_to_video(video: str | os.PathLike[str], midi: mido.MidiFile,
+                       soundfont: str | os.PathLike[str] | None = None) -> Path:
+    """Put the song's sound under an MP4 (in place, all or nothing): FluidSynth renders it, ffmpeg muxes it
+    (AAC), cut to the video's length — both start at the song's time 0."""
+    video = Path(video)
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        raise AudioError(f"{video}: adding the sound needs ffmpeg (apt install ffmpeg)")
+    with tempfile.TemporaryDirectory(prefix="midi-dancer-mux-") as folder:
+        sound = render_audio(midi, Path(folder) / "song.wav", soundfont)
+        with replacing(video, AudioError) as temporary:
+            done = subprocess.run([ffmpeg, "-loglevel", "error", "-y", "-i", str(video), "-i", str(sound),
+                                   "-map", "0:v", "-map", "1:a", "-c:v", "copy", "-c:a", "aac", "-shortest",
+                                   str(temporary)], capture_output=True, text=True)
+            if done.returncode != 0:
+                why = done.stderr.strip().splitlines()[-1:] or [f"exit {done.returncode}"]
+                raise AudioError(f"{video}: ffmpeg could not add the sound ({why[0]})")
+    return video

@@ -81,3 +81,23 @@ def test_bad_sound_options_are_one_line(tmp_path, capsys, monkeypatch):
     with pytest.raises(AudioError, match="needs FluidSynth: apt install fluidsynth"):
         render_audio(clicks([0.5]), tmp_path / "x.wav")
     assert not (tmp_path / "x.wav").exists()
+
+
+def _streams(path) -> dict[str, float]:
+    import subprocess
+
+    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "stream=codec_type,duration", "-of",
+                            "compact=p=0:nk=1", str(path)], capture_output=True, text=True, check=True)
+    return {kind: float(duration) for kind, duration in (line.split("|") for line in probe.stdout.split())}
+
+
+def test_an_mp4_preview_carries_the_songs_sound(tmp_path, capsys):
+    _soundfont_or_skip()
+    if shutil.which("ffmpeg") is None or shutil.which("ffprobe") is None:
+        pytest.skip("ffmpeg is not installed")
+    out = tmp_path / "air.mp4"
+    assert main(["animate", "--preview", str(out), "--seconds", "2"]) == 0
+    assert "with the song's sound" in capsys.readouterr().out
+    streams = _streams(out)
+    assert streams["video"] == pytest.approx(2.0, abs=1 / 15)  # the song's length, within a frame
+    assert streams["audio"] == pytest.approx(streams["video"], abs=1 / 15)

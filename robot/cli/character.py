@@ -17,7 +17,7 @@ from .common import add_song_command, number
 from .motion import midi_and_plan_from_args
 from .paths import checked_output
 from .progress import ProgressLine
-from .sound import add_audio_options, check_audio_options, write_audio
+from .sound import add_audio_options, check_audio_options, sound_under_video, write_audio
 
 FRAMES_PER_PIECE = 8192  # frames animated at a time while a BVH is written
 
@@ -54,6 +54,7 @@ def run_animate(args: argparse.Namespace) -> int:
         out = preview_animation(animate(plan, args.fps, times=times), plan.beat_times, args.preview,
                                 seconds=args.seconds)
         print(f"wrote {out}")
+        sound_under_video(args, str(out), midi)
     return 0
 
 

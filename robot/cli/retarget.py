@@ -9,10 +9,11 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
 from .common import add_song_command, number
-from .motion import plan_from_args
+from .motion import midi_and_plan_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 from .progress import ProgressLine
+from .sound import sound_under_video
 
 DEFAULT_RIG = "upper-body-8"
 
@@ -34,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="the robot itself (the rig's links) performing it (rendered by MuJoCo)")
     parser.add_argument("--seconds", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="--plot: the first S seconds (default 8); --preview: only the first S seconds")
+    parser.add_argument("--soundfont", metavar="FILE.sf2", help="the SoundFont for a --preview OUT.mp4's sound")
 
 
 HEAVY_TORQUE = 0.5  # a joint asking more than this share of its stall torque gets a warning
@@ -60,7 +62,7 @@ def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.plot, (".png",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     rig = load_rig(args.rig)
-    source, plan = plan_from_args(args, rig)
+    midi, source, plan = midi_and_plan_from_args(args, rig)
     with ProgressLine("retargeting") as progress:
         trajectory, report = retarget(plan, rig, progress)
     written = trajectory.save(args.output) if args.output else None
@@ -89,4 +91,5 @@ def run_retarget(args: argparse.Namespace) -> int:
         with ProgressLine("rendering") as progress:
             frames = render_motion(rig, times, trajectory.angles_rad[shown], args.preview, progress=progress)
         print(f"wrote {args.preview}: {rig.name}'s links, {frames} frames, {times[-1]:.1f} s")
+        sound_under_video(args, args.preview, midi)
     return 0
