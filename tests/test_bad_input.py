@@ -200,8 +200,8 @@ def test_a_half_written_output_never_stays(tmp_path):
 def test_ctrl_c_while_writing_a_bvh_exits_130_and_leaves_no_file(tmp_path, monkeypatch, capsys):
     real = bvh_module.bvh_motion
 
-    def interrupted(animation):
-        yield next(real(animation))
+    def interrupted(animation, *units):
+        yield next(real(animation, *units))
         raise KeyboardInterrupt
 
     monkeypatch.setattr("midi_dancer.robot.cli.character.bvh_motion", interrupted)
