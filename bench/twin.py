@@ -30,7 +30,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
-from midi_dancer.robot.bus.latency import measure_latency, measure_tracking_lag, rig_latency_ms  # noqa: E402
+from midi_dancer.robot.bus.latency import (  # noqa: E402
+    lag_beyond,
+    measure_latency,
+    measure_tracking_lag,
+    rig_latency_ms,
+)
 from midi_dancer.robot.dynamixel.motor import DRIVES  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions  # noqa: E402
 from midi_dancer.robot.retarget import retarget  # noqa: E402
@@ -53,7 +58,8 @@ def calibrated(rig: Rig, physics: bool) -> Rig:
             lags = measure_tracking_lag(bus)
         finally:
             bus.close()
-    joints = tuple(dataclasses.replace(j, tracking_lag_ms=max(0.0, lags[j.name] - latency)) for j in rig.joints)
+    joints = tuple(dataclasses.replace(j, tracking_lag_ms=lag_beyond(lags[j.name], latency, rig.control_hz))
+                   for j in rig.joints)
     return dataclasses.replace(rig, latency_ms=latency, joints=joints)
 
 

@@ -5,8 +5,9 @@ plan it must trail it — by what the motor's back-EMF, the links' inertia and g
 friction ask of it. Two ways to send goals that make up for it (`Rig.compensation`):
 
 - `lag` (model-free): each joint's goals are taken its measured `tracking_lag_ms` ahead along its own
-  trajectory (`calibrate --latency` measures it: robot/bus/latency.py). Right for the speed it was
-  measured at; a static error (friction, gravity) stays.
+  trajectory (`calibrate --latency` measures it: robot/bus/latency.py), plus, in dense streaming, the one
+  control period of the per-frame profile. Right for the speed it was measured at; a static error
+  (friction, gravity) stays.
 - `model`: the torque each joint needs to follow the plan — inverse dynamics of the rig's links from its
   `[physics]` table (MuJoCo: inertia, coupling, gravity), the rotor's inertia, the back-EMF and the gears'
   friction (robot/dynamixel/motor.py, from the datasheet) — turned into the PWM that gives it and so into the
@@ -47,8 +48,12 @@ def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = 
             return model_frames(rig, trajectory.times_s, angles, 0.0 if profiled else 1.0 / rig.control_hz), "model"
         except PhysicsError:
             pass  # no MuJoCo: the measured lags still help
-    leads = [j.tracking_lag_ms / 1000.0 for j in rig.joints]
-    return lag_frames(trajectory.times_s, frames, leads), "lag" if any(leads) else "latency only"
+    # Dense goals each carry a profile one period long (DynamixelBus.configure): the servo's own trajectory
+    # reaches a goal one period after it is written, so every goal goes that much ahead as well.
+    profile = 0.0 if profiled else 1.0 / rig.control_hz
+    leads = [j.tracking_lag_ms / 1000.0 + profile for j in rig.joints]
+    measured = any(j.tracking_lag_ms for j in rig.joints)
+    return lag_frames(trajectory.times_s, frames, leads), "lag" if measured else "latency and profile only"
 
 
 def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:

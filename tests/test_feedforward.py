@@ -52,7 +52,8 @@ def test_model_compensation_brings_the_twin_onto_the_beat(demo):
 
 def test_lag_compensation_puts_the_ideal_servos_on_the_plan(demo):
     rig, plan, trajectory = demo
-    lagged = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=27.0) for j in rig.joints))
+    # 27 ms measured (2 ms dead time, the 6 ms lag, the 20 ms per-frame profile): 7 ms beyond the profile
+    lagged = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=7.0) for j in rig.joints))
     frames, how = compensated_frames(lagged, trajectory, profiled=False)
     assert how == "lag"
     figures = replayed(rig, plan, trajectory, frames, physics=False)
@@ -115,6 +116,7 @@ def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
     copy.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text())
     assert main(["calibrate", "--latency", "--rig", str(copy), "--sim", "--physics"]) == 0
     lags = [j.tracking_lag_ms for j in load_rig(copy).joints]
-    # P control at the default gains trails ~42 ms, the per-frame profile 20 ms more, friction some more.
-    assert all(50.0 <= lag <= 110.0 for lag in lags), lags
+    # P control at the default gains trails ~42 ms and friction some more (beyond the latency and the
+    # per-frame profile's 20 ms, which perform leads by anyway).
+    assert all(30.0 <= lag <= 90.0 for lag in lags), lags
     assert "trails a moving goal by" in capsys.readouterr().out

@@ -128,16 +128,22 @@ def rig_latency_ms(results: dict[str, list[float]]) -> float:
     return float(statistics.median(v for values in results.values() for v in values))
 
 
+def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
+    """What a joint trails beyond the rig's latency and dense streaming's one-period profile (which
+    `perform` leads by anyway), never below 0 — the joint's `tracking_lag_ms`."""
+    return max(0.0, lag_ms - latency_ms - 1000.0 / control_hz)
+
+
 def write_latency(rig_path: Path, latency_ms: float, tracking_lags_ms: dict[str, float] | None = None) -> Path:
-    """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
-    beyond the latency, never below 0) (robot.rig_file: comments kept, validated, atomic). A default rig
-    is refused: copy it first."""
+    """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (`lag_beyond`)
+    (robot.rig_file: comments kept, validated, atomic). A default rig is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:
             raise RigError(f"{rig_path}: no [bus] table")
         set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
         for name, lag in (tracking_lags_ms or {}).items():
-            set_joint_values(document, name, {"tracking_lag_ms": round(max(0.0, lag - latency_ms), 1)},
+            control_hz = float(document["bus"].get("control_hz", 50.0))
+            set_joint_values(document, name, {"tracking_lag_ms": round(lag_beyond(lag, latency_ms, control_hz), 1)},
                              str(rig_path))
 
     rig = edit_rig_file(rig_path, edit)
