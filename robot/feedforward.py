@@ -31,7 +31,6 @@ from .rig import Rig
 COMPENSATIONS = ("lag", "model")
 MAX_OFFSET_DEG = 15.0
 FRICTION_SPEED_RAD_S = 0.05  # the friction's sign is smoothed over this speed (no jump at a reversal)
-CHUNK = 4096  # samples per inverse-dynamics block
 
 
 def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = True) -> tuple[np.ndarray, str]:
@@ -72,25 +71,13 @@ def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> 
     """The position error (k, J) radians, in each joint's sense, at which each servo's P control gives the
     torque the trajectory `angles_rad` (k, J, rig joint order) needs at `times_s`."""
     from .dynamixel.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
-    from .rig_model import require_physics, rig_mjcf
+    from .rig_model import inverse_dynamics
 
-    mujoco = require_physics()
-    model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
-    model.dof_frictionloss[:] = 0.0  # the friction is added below, smoothed
-    data = mujoco.MjData(model)
     t = np.asarray(times_s, dtype=np.float64)
     q = np.asarray(angles_rad, dtype=np.float64)
     if len(t) < 2:
         return np.zeros_like(q)
-    velocity = np.gradient(q, t, axis=0)
-    acceleration = np.gradient(velocity, t, axis=0)
-    qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
-    dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
-    torque = np.empty_like(q)
-    for k in range(len(t)):
-        data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k], velocity[k], acceleration[k]
-        mujoco.mj_inverse(model, data)
-        torque[k] = data.qfrc_inverse[dadr]
+    torque, velocity = inverse_dynamics(rig, t, q)  # the friction is added below, its sign smoothed
     pwm = np.empty_like(q)
     gains = np.empty((2, len(rig.joints)))  # P and D per joint, the table's units over 128 and 16
     for i, joint in enumerate(rig.joints):

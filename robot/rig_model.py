@@ -195,25 +195,34 @@ def rig_urdf(rig: Rig) -> str:
     return "\n".join(lines)
 
 
-def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
-    """Each joint's peak torque (N·m, rig joint order) a trajectory asks of its servo: inverse dynamics of
-    the rig's links (inertia, coupling, gravity) with the rotors' inertia, plus the gears' friction while
-    moving. `angles_rad` is (k, joints) in rig joint order, sampled at `times_s`. Needs MuJoCo."""
+def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(torque, velocity), each (k, joints) in rig joint order: the torque (N·m) each joint needs to follow
+    `angles_rad` (k, joints; radians at `times_s`) — the rig's links (inertia, coupling, gravity) and the
+    rotors' inertia, without the gears' friction (callers add it as they need) — and the joints' speed
+    (rad/s). Needs MuJoCo and at least two samples."""
     mujoco = require_physics()
     model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
-    model.dof_frictionloss[:] = 0.0  # added below, only while the joint moves
+    model.dof_frictionloss[:] = 0.0
     data = mujoco.MjData(model)
     q = np.asarray(angles_rad, dtype=np.float64)
-    if len(q) < 3:
-        return np.zeros(q.shape[1])
     velocity = np.gradient(q, times_s, axis=0)
     acceleration = np.gradient(velocity, times_s, axis=0)
     qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
     dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
-    peak = np.zeros(len(rig.joints))
+    torque = np.empty_like(q)
     for k in range(len(q)):
         data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k], velocity[k], acceleration[k]
         mujoco.mj_inverse(model, data)
-        np.maximum(peak, np.abs(data.qfrc_inverse[dadr]), out=peak)
+        torque[k] = data.qfrc_inverse[dadr]
+    return torque, velocity
+
+
+def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
+    """Each joint's peak torque (N·m, rig joint order) a trajectory asks of its servo: `inverse_dynamics`
+    plus the gears' friction. `angles_rad` is (k, joints) in rig joint order, sampled at `times_s`."""
+    q = np.asarray(angles_rad, dtype=np.float64)
+    if len(q) < 3:
+        return np.zeros(q.shape[1])
+    torque, _ = inverse_dynamics(rig, times_s, q)
     friction = np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
-    return peak + friction
+    return np.abs(torque).max(axis=0) + friction
