@@ -9,8 +9,6 @@ time; the true shafts are read at 1 kHz. Used by tests and by design work on the
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from midi_dancer.robot.dynamixel.control_table import TIME_BASED_PROFILE
 from midi_dancer.robot.perform.analysis import beat_arrival, fidelity_deg, wrist_path
@@ -32,9 +30,7 @@ def replay_dense(rig: Rig, times_s: np.ndarray, frames: np.ndarray, physics: boo
         servo.write(PROFILE_VELOCITY, period_ms.to_bytes(4, "little"))
         servo.motor = servo.traj = servo.goal = float(frames[0, k])
         if sim.twin is not None:
-            drive = sim.twin.drives[k]
-            sim.twin.data.qpos[drive.qpos] = math.radians((servo.motor - drive.joint.zero_tick)
-                                                          * drive.joint.direction * 360 / 4096)
+            sim.twin.place(servo.servo_id, servo.motor)
         servo.write(TORQUE_ENABLE, bytes([1]))
     steps = int(round((times_s[-1] + tail_s) * 1000))
     out_t, out = np.arange(1, steps + 1) / 1000.0, np.empty((steps, len(servos)))

@@ -53,8 +53,7 @@ def start(rig, at_deg: float = 0.0):
     servo = next(iter(sim.bus.servos.values()))
     if at_deg:
         servo.motor = 2048 + at_deg * 4096 / 360
-        sim.twin.data.qpos[0] = math.radians(at_deg)
-        mujoco.mj_forward(sim.twin.model, sim.twin.data)
+        sim.twin.place(servo.servo_id, servo.motor)
     return sim, servo
 
 

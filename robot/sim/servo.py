@@ -37,7 +37,7 @@ from ..dynamixel.control_table import (
     ModelTable,
 )
 from ..dynamixel.models import TICKS_PER_REV, ServoModel
-from ..dynamixel.motor import DRIVES, Motor, PositionController
+from ..dynamixel.motor import Motor, PositionController
 
 STEP_S = 0.001
 MOTOR_LAG_S = 0.006  # time constant of the motor following the profile
@@ -86,12 +86,11 @@ class SimServo:
         self.hand_position: float | None = None  # torque off: someone moves the joint by hand
         self.dead_time_s = DEAD_TIME_S
         self._pending_goal: tuple[float, float] | None = None  # (start time s, goal ticks)
-        self.physical = False  # the physical twin moves the shaft (robot/sim/twin.py)
+        self.motor_model: Motor | None = None  # set by the physical twin, which then moves the shaft
         self.drive_pwm = 0.0  # the firmware's output, −885…885 (physical)
         self.shaft_torque_nm = 0.0  # the motor's torque at the output shaft (physical)
         self.controller = PositionController()
         self._saturated_s = 0.0
-        self._motor: Motor | None = None  # set by the twin's first step
         self._load = 0.0
         self._sync_present()
 
@@ -126,6 +125,11 @@ class SimServo:
         item = self.table.item(name)
         self._put(item.address, item.size, value, item.signed)
         self._values[name] = int(value)
+
+    @property
+    def physical(self) -> bool:
+        """The physical twin (robot/sim/twin.py) moves this servo's shaft."""
+        return self.motor_model is not None
 
     @property
     def servo_id(self) -> int:
@@ -339,10 +343,10 @@ class SimServo:
         self.drive_pwm = self.controller.pwm(gains, self.traj - self.motor, self.traj_velocity * dt,
                                              (self.traj_velocity - before) * dt, self.get("pwm_limit"))
 
-    def moved_by_physics(self, ticks: float, ticks_per_s: float, torque_nm: float, motor: Motor, dt: float) -> None:
+    def moved_by_physics(self, ticks: float, ticks_per_s: float, torque_nm: float, dt: float) -> None:
         """The twin's result for this period: the true shaft, its speed and the motor's torque."""
         self.motor, self.motor_velocity, self.shaft_torque_nm = ticks, ticks_per_s, torque_nm
-        self._motor = motor
+        motor = self.motor_model
         limit = self.current_limit_a()
         saturated = self.torque and (abs(self.drive_pwm) >= self.get("pwm_limit") - 0.5 or (
             limit is not None and abs(torque_nm) >= limit * motor.torque_per_amp - 1e-9))
@@ -355,8 +359,8 @@ class SimServo:
         return (self.table.nominal_voltage_01v - self.voltage_sag_01v) / 10.0
 
     def current_limit_a(self) -> float | None:
-        """The Current Limit in amperes (models that measure current), else None."""
-        unit = DRIVES[self.spec.name].current_unit_a if self.spec.name in DRIVES else None
+        """The Current Limit in amperes (physical, of a model that measures current), else None."""
+        unit = self.motor_model.drive.current_unit_a if self.motor_model is not None else None
         return None if unit is None else self.get("current_limit") * unit
 
     def _heat(self, effort: float, dt: float) -> None:
@@ -372,13 +376,11 @@ class SimServo:
     def _load_register(self) -> int:
         """Present Load (XL430, 0.1 % of stall torque) or Present Current (its model's unit)."""
         item = self.table.at(126)
-        if not self.physical:
+        motor = self.motor_model
+        if motor is None:
             sign = 1 if self.motor_velocity >= 0 else -1
             value = round(1000 * self._load * sign)
-        elif self._motor is None:
-            value = 0
         else:
-            motor = self._motor
             if motor.drive.current_unit_a is None:
                 value = round(1000 * self.shaft_torque_nm / motor.peak_torque_nm)
             else:

@@ -50,38 +50,40 @@ class PhysicalTwin:
             drive = _Drive(servo, joint, int(model_joint.qposadr[0]), int(model_joint.dofadr[0]),
                            Motor(DRIVES[joint.model.name], rig.load.friction))
             self.drives.append(drive)
-            servo.physical = True
-            self.data.qpos[drive.qpos] = self._angle(drive, servo.motor)
+            servo.motor_model = drive.motor
+            self.data.qpos[drive.qpos] = float(joint.from_ticks(servo.motor))
         mujoco.mj_forward(self.model, self.data)
 
-    @staticmethod
-    def _angle(drive: _Drive, ticks: float) -> float:
-        return (ticks - drive.joint.zero_tick) * drive.joint.direction * RADS_PER_TICK
+    def place(self, servo_id: int, ticks: float) -> None:
+        """Put a servo's shaft at `ticks`, at rest (a start pose; the servo's own state is the caller's)."""
+        drive = next(d for d in self.drives if d.joint.servo_id == servo_id)
+        self.data.qpos[drive.qpos], self.data.qvel[drive.dof] = float(drive.joint.from_ticks(ticks)), 0.0
+        self._mj.mj_forward(self.model, self.data)
 
     def step(self) -> None:
         """One firmware period: each servo's PWM → motor torque → `SUBSTEPS` physics steps → the servos' shafts."""
         data, qvel, force = self.data, self.data.qvel, self.data.qfrc_applied
         for drive in self.drives:
             if drive.servo.hand_position is not None:  # torque off, someone holds the joint: it goes where moved
-                data.qpos[drive.qpos] = self._angle(drive, drive.servo.hand_position)
+                data.qpos[drive.qpos] = float(drive.joint.from_ticks(drive.servo.hand_position))
                 qvel[drive.dof] = 0.0
+        # What the firmware set for this period (PWM, supply, Current Limit; None: the inverter is off).
+        inputs = [(d.servo.drive_pwm, d.servo.supply_volts(), d.servo.current_limit_a()) if d.servo.torque else None
+                  for d in self.drives]
         torques = [0.0] * len(self.drives)
         for _ in range(SUBSTEPS):
             for k, drive in enumerate(self.drives):
-                servo, direction = drive.servo, drive.joint.direction
-                if not servo.torque:  # the inverter is off: the shaft is free but for friction
-                    torques[k] = 0.0
-                else:
-                    speed = qvel[drive.dof] * direction  # the servo's own sense of rotation
-                    torques[k] = drive.motor.torque_nm(servo.drive_pwm, speed, servo.supply_volts(),
-                                                       servo.current_limit_a())
+                direction = drive.joint.direction
+                if inputs[k] is not None:  # else the shaft is free but for friction
+                    pwm, volts, limit = inputs[k]
+                    torques[k] = drive.motor.torque_nm(pwm, qvel[drive.dof] * direction, volts, limit)
                 force[drive.dof] = torques[k] * direction
             self._mj.mj_step(self.model, data)
         for k, drive in enumerate(self.drives):
             direction, joint = drive.joint.direction, drive.joint
             ticks = joint.zero_tick + direction * data.qpos[drive.qpos] / RADS_PER_TICK
             drive.servo.moved_by_physics(float(ticks), float(direction * qvel[drive.dof] / RADS_PER_TICK), torques[k],
-                                         drive.motor, STEP_S)
+                                         STEP_S)
 
     def gravity_torques_nm(self) -> dict[str, float]:
         """Each joint's gravity torque in the present pose (N·m, in the joint's sense)."""
