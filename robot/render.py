@@ -61,23 +61,23 @@ def render_motion(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray, out: st
     camera.distance, camera.azimuth, camera.elevation = 2.2 * (waist + reach), 70.0, -10.0
     fps = 1000.0 / GIF_FRAME_MS if out.suffix == ".gif" else MP4_FPS
     frame_times = _frames_at(np.asarray(times_s), fps)
+    poses = np.stack([np.interp(frame_times, times_s, angles_rad[:, i]) for i in range(len(rig.joints))], axis=1)
     columns = [int(model.joint(j.name).qposadr[0]) for j in rig.joints]
     with replacing(out, RenderError) as temporary:
-        _write(mujoco, renderer, model, data, camera, frame_times, columns, times_s, angles_rad, temporary, fps,
-               progress)
+        _write(mujoco, renderer, model, data, camera, columns, poses, temporary, fps, progress)
     return len(frame_times)
 
 
-def _write(mujoco, renderer, model, data, camera, frame_times, columns, times_s, angles_rad, out: Path,
+def _write(mujoco, renderer, model, data, camera, columns: list[int], poses: np.ndarray, out: Path,
            fps: float, progress) -> None:
-    """Every frame into `out`: piped to ffmpeg (.mp4) or kept, 64 colours each, for one GIF."""
+    """Every frame (a row of `poses`: the joints' angles at the model's `columns`) into `out`: piped to
+    ffmpeg (.mp4) or kept, 64 colours each, for one GIF."""
     images = []
     height, width = renderer.height, renderer.width
     sink = _ffmpeg(out, width, height, fps) if out.suffix == ".mp4" else None
     try:
-        for n, t in enumerate(frame_times):
-            for i, column in enumerate(columns):
-                data.qpos[column] = np.interp(t, times_s, angles_rad[:, i])
+        for n, pose in enumerate(poses):
+            data.qpos[columns] = pose
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
             image = renderer.render()
@@ -88,7 +88,7 @@ def _write(mujoco, renderer, model, data, camera, frame_times, columns, times_s,
 
                 images.append(Image.fromarray(image).convert("P", palette=Image.Palette.ADAPTIVE, colors=64))
             if progress is not None and n % 25 == 0:
-                progress(n / len(frame_times))
+                progress(n / len(poses))
     finally:
         renderer.close()
         if sink is not None:

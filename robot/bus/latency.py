@@ -21,6 +21,7 @@ import statistics
 import time
 from pathlib import Path
 
+from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from ..rig import RigError
 from ..rig_file import edit_rig_file, set_joint_values, set_values
@@ -93,17 +94,17 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, flo
             for sign in (direction, -direction):  # out and back
                 origin = float(bus.present_ticks()[k])
                 duration = span / speed
-                t0 = now()
+                clock = DeadlineClock(now(), now)
                 n = 0
                 while True:
                     n += 1
                     t = n * period
                     if t > duration:
                         break
-                    _sleep_until(t0 + t, now)
+                    clock.wait_until(t)
                     bus.write(joint, GOAL_POSITION, 4, int(round(origin + sign * speed * t)))
                     present = bus.read_items(PRESENT_POSITION, 4, [joint], signed=True)[joint.servo_id]
-                    seen = now() - t0
+                    seen = clock.elapsed()
                     if seen > RAMP_SETTLE_S:
                         samples.append((origin + sign * speed * seen - present) * sign / speed)
                 time.sleep(0.3)  # let it settle at the end of the ramp
@@ -118,12 +119,6 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, flo
     return lags
 
 
-def _sleep_until(deadline: float, now) -> None:
-    remaining = deadline - now()
-    if remaining > 0:
-        time.sleep(remaining)
-
-
 def rig_latency_ms(results: dict[str, list[float]]) -> float:
     return float(statistics.median(v for values in results.values() for v in values))
 
@@ -135,16 +130,15 @@ def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
 
 
 def write_latency(rig_path: Path, latency_ms: float, tracking_lags_ms: dict[str, float] | None = None) -> Path:
-    """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (`lag_beyond`)
-    (robot.rig_file: comments kept, validated, atomic). A default rig is refused: copy it first."""
+    """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
+    beyond latency and profile: `lag_beyond`) (robot.rig_file: comments kept, validated, atomic). A default
+    rig is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:
             raise RigError(f"{rig_path}: no [bus] table")
         set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
         for name, lag in (tracking_lags_ms or {}).items():
-            control_hz = float(document["bus"].get("control_hz", 50.0))
-            set_joint_values(document, name, {"tracking_lag_ms": round(lag_beyond(lag, latency_ms, control_hz), 1)},
-                             str(rig_path))
+            set_joint_values(document, name, {"tracking_lag_ms": round(lag, 1)}, str(rig_path))
 
     rig = edit_rig_file(rig_path, edit)
     if abs(rig.latency_ms - round(latency_ms, 1)) > 1e-9:  # read back: the file says what we printed

@@ -131,7 +131,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_latency(bus, path) -> None:
-    from ..bus.latency import measure_latency, measure_tracking_lag, rig_latency_ms, write_latency
+    from ..bus.latency import lag_beyond, measure_latency, measure_tracking_lag, rig_latency_ms, write_latency
 
     results = measure_latency(bus)
     for name, values in results.items():
@@ -141,7 +141,8 @@ def _calibrate_latency(bus, path) -> None:
     lags = measure_tracking_lag(bus)
     for name, lag in lags.items():
         print(f"{name:20s} trails a moving goal by {lag:5.1f} ms")
-    print(f"written to {write_latency(path, latency, lags)}")
+    beyond = {name: lag_beyond(lag, latency, bus.rig.control_hz) for name, lag in lags.items()}
+    print(f"written to {write_latency(path, latency, beyond)}")
 
 
 def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:

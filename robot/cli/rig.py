@@ -51,6 +51,7 @@ def run_export(args: argparse.Namespace) -> int:
 def run_render(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..perform.analysis import true_angles
     from ..render import render_motion
     from ..sim import load_recording
     from ..trajectory import load_trajectory
@@ -76,9 +77,7 @@ def run_render(args: argparse.Namespace) -> int:
         missing = [j.name for j in rig.joints if j.servo_id not in ids]
         if missing:
             raise MidiDancerError(f"{args.record}: no servo of {', '.join(missing)} in the record ({rig.name}'s IDs)")
-        times = recording["t_s"]
-        angles = np.stack([j.from_ticks(recording["position_ticks"][:, ids.index(j.servo_id)]) for j in rig.joints],
-                          axis=1)
+        times, angles, _ = true_angles(rig, recording, 0.0)
     with ProgressLine("rendering") as progress:
         frames = render_motion(rig, times, angles, args.output, progress=progress)
     print(f"wrote {args.output}: {rig.name}'s links, {frames} frames, {times[-1] - times[0]:.1f} s")
