@@ -41,6 +41,10 @@ def find_soundfont(explicit: str | os.PathLike[str] | None = None) -> Path:
         path = Path(explicit).expanduser()
         if not path.is_file():
             raise AudioError(f"{explicit}: no such SoundFont file")
+        with path.open("rb") as file:
+            head = file.read(12)
+        if head[:4] != b"RIFF" or head[8:12] != b"sfbk":  # SF2 and SF3 are RIFF 'sfbk' files
+            raise AudioError(f"{explicit}: not a SoundFont (an .sf2 or .sf3 file)")
         return path
     for place in SOUNDFONT_PLACES:
         path = Path(place).expanduser()

@@ -75,6 +75,10 @@ def test_bad_sound_options_are_one_line(tmp_path, capsys, monkeypatch):
     assert "must end in .wav or .flac" in capsys.readouterr().err
     assert main(["animate", "--audio", str(tmp_path / "x.wav"), "--soundfont", str(tmp_path / "none.sf2")]) == 2
     assert "none.sf2: no such SoundFont file" in capsys.readouterr().err
+    text = tmp_path / "notes.sf2"
+    text.write_text("not a soundfont")
+    assert main(["animate", "--audio", str(tmp_path / "x.wav"), "--soundfont", str(text)]) == 2
+    assert "notes.sf2: not a SoundFont" in capsys.readouterr().err and not (tmp_path / "x.wav").exists()
     assert main(["animate", "-o", str(tmp_path / "x.bvh"), "--soundfont", "x.sf2"]) == 2
     assert "--soundfont needs --audio" in capsys.readouterr().err
     monkeypatch.setattr(shutil, "which", lambda name: None)

@@ -72,8 +72,9 @@ def run_render(args: argparse.Namespace) -> int:
             recording = load_recording(args.record)
             ids = [int(i) for i in recording["ids"]]
             recording["t_s"], recording["position_ticks"]  # noqa: B018 - both must be there
-        except (OSError, ValueError, KeyError, EOFError) as exc:
-            raise MidiDancerError(f"{args.record}: not a simulator record ({exc})") from None
+        except (OSError, ValueError, KeyError, EOFError):
+            raise MidiDancerError(f"{args.record}: not a simulator record (an .npz that "
+                                  "`perform --sim --record` or `sim --record` writes)") from None
         missing = [j.name for j in rig.joints if j.servo_id not in ids]
         if missing:
             raise MidiDancerError(f"{args.record}: no servo of {', '.join(missing)} in the record ({rig.name}'s IDs)")
