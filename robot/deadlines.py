@@ -1,9 +1,12 @@
-"""Absolute deadlines on one monotonic clock: late frames are counted, never accumulated as drift."""
+"""Absolute deadlines on one monotonic clock: late frames are counted, never accumulated as drift; and
+no pause of the garbage collector long enough to miss them (`collector_kept_short`)."""
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 SPIN_S = 0.0015  # the last stretch before a deadline is spun, not slept (sleep overshoots ~0.1–1 ms)
@@ -36,3 +39,19 @@ class DeadlineClock:
     @property
     def overruns(self) -> int:
         return int(sum(late > self.overrun_s for late in self.lateness))
+
+
+@contextlib.contextmanager
+def collector_kept_short() -> Iterator[None]:
+    """Meanwhile, Python's cyclic garbage collector leaves alone every object made before (`gc.freeze`).
+
+    A full collection stops every thread of the process while it scans all objects: in a process that
+    has planned a song, loaded MuJoCo or run a test suite that is 100–300 ms (measured: 110–140 ms with
+    150 000 objects in the test run, 370 ms with two million) — longer than a Bus Watchdog's 200 ms, so
+    the servos stopped mid-song with the controller "silent". The show's own objects are still
+    collected as usual; the frozen ones go back to the collector after."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()

@@ -1,5 +1,6 @@
 """Performing end to end over the pty, with faults, signals and MIDI output."""
 
+import gc
 import json
 import os
 import signal
@@ -105,6 +106,29 @@ def test_a_short_song_performs_and_the_servos_follow_the_plan(streaming):
         assert rms_deg < (8.0 if streaming == "profiled" else 3.0), (name, rms_deg)
     # Torque off at the end, everywhere (read back by the performer before it returned).
     assert not recording["torque"][-1].any()
+
+
+def test_a_full_garbage_collection_mid_show_leaves_the_objects_made_before_it_alone():
+    # A full collection stops every thread while it scans every object: 100–300 ms in a big process
+    # (a test run, MuJoCo loaded), longer than the 200 ms Bus Watchdog — CI saw it trip mid-song with the
+    # controller "silent". The show freezes what existed before it; what it makes itself is collected.
+    plan, trajectory, recorder, server, bus, keys = setup()
+    made_before = [[k] for k in range(200_000)]
+    frozen_mid_show = []
+
+    def collect_mid_show(t, report):
+        if not frozen_mid_show and t > 1.0:
+            frozen_mid_show.append(gc.get_freeze_count())
+            gc.collect()
+
+    try:
+        report = perform(bus, trajectory, keys, progress=collect_mid_show)
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of song"
+    assert frozen_mid_show[0] >= len(made_before)
+    assert gc.get_freeze_count() == 0  # all of it back to the collector after the show
 
 
 @pytest.mark.parametrize("retries", [3, 1])

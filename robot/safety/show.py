@@ -27,7 +27,7 @@ import numpy as np
 
 from ..bus.driver import BusError, DynamixelBus
 from ..bus.errors import LinkLost
-from ..deadlines import DeadlineClock
+from ..deadlines import DeadlineClock, collector_kept_short
 from ..dynamixel.control_table import (
     BUS_WATCHDOG,
     PRESENT_POSITION,
@@ -162,7 +162,7 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
     present = start_safely(bus, profiled=profiled)
     watchdog = watchdog_20ms or options.watchdog_20ms
     bus.arm_watchdog(watchdog)
-    with stopping_safely(bus, music, report, watchdog):
+    with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
         show = Show(bus, options, report, stop, present, present.copy())
         yield show
         position = show.position
