@@ -32,13 +32,23 @@ def write_midi(tmp_path: Path):
 @pytest.fixture
 def jack_server():
     """A dummy JACK server (no sound card needed) for the MIDI port tests; skips when jackd is missing."""
+    yield from _dummy_jack(period_frames=64)
+
+
+@pytest.fixture
+def jack_sound_card():
+    """A dummy JACK server with a sound card's period (256 frames at 48 kHz: 5.3 ms): the sound tests."""
+    yield from _dummy_jack(period_frames=256)
+
+
+def _dummy_jack(period_frames: int):
     if shutil.which("jackd") is None:
-        pytest.skip("jackd is not installed (apt-get install jackd2): no JACK MIDI test")
+        pytest.skip("jackd is not installed (apt-get install jackd2): no JACK test")
     # -S (synchronous): the server waits for every client each cycle. In JACK2's default asynchronous
     # mode a client that is late on a busy machine has its cycle dropped — notes were lost that way
     # (about 1 in 60 on 2 loaded cores); -t gives a starved client time before it is thrown out.
-    proc = subprocess.Popen(["jackd", "-S", "-t", "5000", "--no-realtime", "-d", "dummy", "-r", "48000", "-p", "64"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(["jackd", "-S", "-t", "5000", "--no-realtime", "-d", "dummy", "-r", "48000",
+                             "-p", str(period_frames)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(1.5)
     if proc.poll() is not None:
         pytest.skip("jackd did not start here")
@@ -51,7 +61,7 @@ def jack_server():
 # line in a process of its own — is marked `realtime`, so `pytest -m "not realtime"` is a fast suite
 # whose outcome does not depend on how busy the machine is. Marked by hand (@pytest.mark.realtime), or
 # found here by what its code uses:
-REALTIME_CODE = ("PtyServer", "SimProcess", "subprocess", "jack_server", "setup(", "run_live(", "perform(",
+REALTIME_CODE = ("PtyServer", "SimProcess", "subprocess", "jack_server", "jack_sound_card", "setup(", "run_live(", "perform(",
                  "watchdog_armed", "keep_writing_goals", "bus_session", "--sim", "perform_cli", "cli(")
 
 

@@ -289,6 +289,22 @@ class FakeOutput:
         pass
 
 
+def test_the_music_goes_out_early_by_its_ports_latency_so_it_is_heard_with_the_motion():
+    plan, trajectory, recorder, server, bus, keys = setup(midi=short_midi(2))
+    port = FakeOutput()
+    port.latency_s = 0.04  # e.g. the built-in synth's audio buffer
+    music = MidiPlayer(port, midi_schedule(short_midi(2)), DeadlineClock(0.0))
+    try:
+        report = perform(bus, trajectory, keys, PerformOptions(audio_offset_s=0.01), music=music)
+    finally:
+        bus.close()
+        server.stop()
+    assert report.ended == "end of song"
+    assert music.offset_s == pytest.approx(report.start_ramp_s + 0.01 - 0.04)  # 10 ms later, 40 ms early
+    assert all(actual >= scheduled - 1e-4 for scheduled, actual in music.sent)
+    assert [m for _, m in port.sent] == [m for _, m in midi_schedule(short_midi(2))]
+
+
 def test_midi_output_follows_the_schedule_on_the_performance_clock():
     midi = short_midi(2)
     schedule = midi_schedule(midi)

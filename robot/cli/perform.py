@@ -13,14 +13,14 @@ from midi_dancer.planner.motion import plan_song
 from ..deadlines import DeadlineClock
 from ..feedforward import COMPENSATIONS
 from ..midi.player import MidiPlayer
-from ..midi.ports import input_names, open_output, output_names
+from ..midi.ports import input_names, output_names
 from ..midi.schedule import midi_schedule
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording
 from ..retarget import retarget, style_for_rig
 from ..rig import load_rig
 from ..safety import SafetyOptions
-from .common import add_song_command, midi_from_args, number, style_from_args
+from .common import add_song_command, midi_from_args, style_from_args
 from .progress import ProgressLine
 from .session import (
     add_bus_options,
@@ -33,7 +33,7 @@ from .session import (
     stop_on_signals,
     write_report,
 )
-from .sound import add_audio_options, check_audio_options, write_audio
+from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
 
 NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
 
@@ -47,10 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--compensation", choices=COMPENSATIONS,
                         help="how goals make up for the servos' tracking: lag (measured lags) or model (the rig's "
                              "physics; docs/performing.md) (default: the rig file's)")
-    parser.add_argument("--midi-out", metavar="NAME", help="MIDI output for the music (`midi-dancer ports`)")
-    parser.add_argument("--no-music", action="store_true", help="perform silently")
-    parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
-                        help="shift the music (ms)")
+    add_music_options(parser)
     add_audio_options(parser)
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
@@ -77,7 +74,7 @@ def run_ports(args: argparse.Namespace) -> int:
 
 def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
-    check_audio_options(args)
+    check_audio_options(args, synth=True)
     rig = load_rig(args.rig)
     if args.compensation:
         rig = dataclasses.replace(rig, compensation=args.compensation)
@@ -89,11 +86,8 @@ def run_perform(args: argparse.Namespace) -> int:
     key_times = plan.key_times_s
     options = PerformOptions(streaming=args.stream or rig.streaming, latency_compensation=not args.no_latency,
                              audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
-    music = None
-    if not args.no_music:
-        port = open_output(args.midi_out)
-        if port is not None:
-            music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0))
+    port = open_music(args)
+    music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
     session: dict = {}
 
     def show():
@@ -113,7 +107,11 @@ def run_perform(args: argparse.Namespace) -> int:
                 if progress is not None:
                     print(file=sys.stderr)
 
-    report, failure = attempt(show)
+    try:
+        report, failure = attempt(show)
+    finally:
+        if port is not None:
+            port.close()
     result = {"source": song.source, "rig": rig.name, **outcome(report, failure),
               "retarget": {"limited_samples": retarget_report.limited_samples,
                            "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}

@@ -1,8 +1,10 @@
-"""`--audio OUT.wav|OUT.flac` and `--soundfont FILE` (animate, perform): the song's sound beside the motion."""
+"""The song's sound beside the motion: `--audio OUT.wav|OUT.flac` and `--soundfont FILE` (animate, perform),
+and perform's music — to a MIDI output (`--midi-out`), else the built-in synth on the sound card."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 import mido
 
@@ -12,14 +14,55 @@ from .paths import checked_output
 def add_audio_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--audio", metavar="OUT.wav|OUT.flac",
                         help="also render the song's sound (FluidSynth with a General MIDI SoundFont)")
-    parser.add_argument("--soundfont", metavar="FILE.sf2", help="the SoundFont for --audio (default: the system's)")
+    parser.add_argument("--soundfont", metavar="FILE.sf2",
+                        help="the SoundFont for the song's sound (default: the system's General MIDI one)")
 
 
-def check_audio_options(args: argparse.Namespace) -> None:
-    """The --audio path is writable with its extension, and --soundfont is not given alone (before any work)."""
+def add_music_options(parser: argparse.ArgumentParser) -> None:
+    """perform's music: --midi-out, --sound-driver, --no-music, --audio-offset."""
+    from .common import number
+
+    parser.add_argument("--midi-out", metavar="NAME",
+                        help="MIDI output for the music (`midi-dancer ports`; default: the built-in synth)")
+    parser.add_argument("--sound-driver", metavar="NAME",
+                        help="the built-in synth's audio driver: alsa, pulseaudio, jack, coreaudio, … "
+                             "(default: FluidSynth's for this system)")
+    parser.add_argument("--no-music", action="store_true", help="perform silently")
+    parser.add_argument("--audio-offset", type=number(-10_000, 10_000, "ms"), default=0.0, metavar="MS",
+                        help="shift the music (ms; later when positive)")
+
+
+def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.stderr)):
+    """Where perform's music goes: the --midi-out port; else the built-in synth (FluidSynth on the sound
+    card, its latency made up for by the player); else, with one line saying why, the first MIDI output;
+    else nothing (that line says so). None with --no-music."""
+    from ..audio import AudioError
+    from ..midi.ports import open_output
+    from ..midi.synth import open_synth
+
+    if args.no_music:
+        return None
+    if args.midi_out:
+        return open_output(args.midi_out, warn)
+    try:
+        synth = open_synth(args.soundfont, args.sound_driver)
+    except AudioError as no_synth:
+        if args.sound_driver:  # asked for by name: its failure is the error
+            raise
+        why = str(no_synth)
+    else:
+        print(f"music: {synth.describe()}", file=sys.stderr)
+        return synth
+    return open_output(None, lambda text: warn(f"{text} (the built-in synth: {why})"))
+
+
+def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
+    """The --audio path is writable with its extension, and --soundfont is not given alone (before any
+    work) — it may be, for the built-in `synth`."""
     from midi_dancer.planner.errors import MidiDancerError
 
-    if args.soundfont and not args.audio and not str(getattr(args, "preview", "") or "").endswith(".mp4"):
+    alone = not args.audio and not str(getattr(args, "preview", "") or "").endswith(".mp4")
+    if args.soundfont and alone and not synth:
         raise MidiDancerError("--soundfont needs --audio OUT.wav (or a --preview OUT.mp4)")
     checked_output(args, args.audio, (".wav", ".flac"))
     if args.soundfont:
@@ -33,8 +76,6 @@ def sound_under_video(args: argparse.Namespace, video: str, midi: mido.MidiFile)
     one line on stderr says why (the video itself is written)."""
     if not str(video).endswith(".mp4"):
         return
-    import sys
-
     from ..audio import AudioError, add_sound_to_video
 
     try:

@@ -14,7 +14,9 @@ from ..deadlines import DeadlineClock
 @dataclass
 class MidiPlayer:
     """Sends the schedule on its own thread, each message at clock time `offset_s + t` (give it its own
-    DeadlineClock with the performance's start, so both run on one clock)."""
+    DeadlineClock with the performance's start, so both run on one clock). `latency_s`: how long after
+    a message its sound is heard (the port's own `latency_s`, e.g. the built-in synth's audio buffer;
+    0 for a MIDI port) — the performer sends that much early."""
 
     port: object
     schedule: list[tuple[float, mido.Message]]
@@ -22,6 +24,10 @@ class MidiPlayer:
     offset_s: float = 0.0
     sent: list[tuple[float, float]] = field(default_factory=list)  # (scheduled, actual) seconds
     _stop: threading.Event = field(default_factory=threading.Event)
+
+    @property
+    def latency_s(self) -> float:
+        return float(getattr(self.port, "latency_s", 0.0))
 
     def start(self) -> MidiPlayer:
         self._thread = threading.Thread(target=self._run, name="midi-out", daemon=True)

@@ -101,7 +101,7 @@ def _stream(show: Show, trajectory: JointTrajectory, schedule: Iterable[tuple[fl
     offset = report.start_ramp_s
     if music is not None:
         music.clock = DeadlineClock(clock.start, clock.now)
-        music.offset_s = offset + options.audio_offset_s
+        music.offset_s = offset + options.audio_offset_s - music.latency_s  # heard on time
         music.start()
     clock.lateness.clear()
     profiled = options.streaming == "profiled"
