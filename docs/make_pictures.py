@@ -15,10 +15,13 @@ IMAGES = Path(__file__).resolve().parent / "images"
 
 def main() -> None:
     IMAGES.mkdir(exist_ok=True)
-    melody = melody_of(song_from_midi(demo_midi(), "demo"))
+    song = song_from_midi(demo_midi(), "demo")
+    melody = melody_of(song)
     for name in ("default", "paper-a", "paper-b"):
-        plot_plan(plan_motion(melody, preset(name)), IMAGES / f"plan-{name}.png", 4,
-                  title=f"Bach, Air (bundled demo) — style {name}")
+        plan = plan_motion(melody, preset(name))
+        first_segments = (0.0, list(plan.segmentation)[:4][-1].end_s)
+        plot_plan(plan, IMAGES / f"plan-{name}.png", first_segments, title=f"Bach, Air (bundled demo) — style {name}",
+                  song_beats_s=song.grid.seconds)
     variations = {
         "y_scale": (3, 14), "smooth": (11, 150), "reflectance": (0, 100), "l1": (10, 120),
         "l2": (0, 120), "x_available": (150, 400),

@@ -3,6 +3,7 @@ every channel against time with the beats marked."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -62,26 +63,31 @@ def _register_and_phrases(ax, plan: MotionPlan, shown: np.ndarray) -> None:
                 mew=1.6, label="phrase end")
 
 
-def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str = "") -> Path:
-    """Write a PNG: the right wrist path of the first `segments` segments (keys, control points, phrase
-    ends, the height of each C when the style keeps the register), and the channels against time for
-    the same stretch, with beat lines. Returns the path written."""
+def plot_plan(plan: MotionPlan, path: str | Path, window_s: tuple[float, float] | None = None,
+              title: str = "", song_beats_s: np.ndarray | None = None) -> Path:
+    """Write a picture (PNG, SVG or PDF by the suffix) of the plan from `window_s` = (start, end) seconds
+    (default: the whole song): the right wrist path (keys, control points, phrase ends, the height of
+    each C when the style keeps the register), the channels against time with beat lines, and a piano
+    roll of the melody the motion follows with the song's beats (`song_beats_s`: its beat grid, s; default
+    the plan's beat keys). Returns the path written."""
     plt = _pyplot()
-    segs = list(plan.segmentation)[: max(1, segments)]
-    t_end = segs[-1].end_s
+    t0, t1 = window_s if window_s is not None else (0.0, plan.duration_s)
+    segs = [(n, s) for n, s in enumerate(plan.segmentation, 1) if s.end_s > t0 and s.start_s < t1]
     keys = plan.keys
-    shown = keys.times_s <= t_end + 1e-9
-    t = np.arange(0.0, t_end, 1.0 / SAMPLE_HZ)
+    shown = (keys.times_s >= t0 - 1e-9) & (keys.times_s <= t1 + 1e-9)
+    t = np.arange(t0, t1, 1.0 / SAMPLE_HZ)
     frames = plan.sample(t)
 
-    fig = plt.figure(figsize=(12, 9), constrained_layout=True)
-    grid = fig.add_gridspec(3, 2, height_ratios=[2.2, 1, 1])
+    fig = plt.figure(figsize=(12, 11), constrained_layout=True)
+    grid = fig.add_gridspec(4, 2, height_ratios=[2.2, 1, 1, 1])
     ax = fig.add_subplot(grid[0, :])
     colours = plt.cm.tab10(np.arange(len(segs)) % 10)
-    for k, s in enumerate(segs):
+    labelled = len(segs) <= 10  # a legend line per segment only when they are few
+    for k, (number, s) in enumerate(segs):
         inside = (t >= s.start_s) & (t <= s.end_s)
-        ax.plot(frames.right[inside, 0], frames.right[inside, 1], color=colours[k], lw=1.8,
-                label=f"segment {k} ({s.size} entries, {s.end_beat - s.start_beat:.1f} beats)")
+        label = f"segment {number} ({s.size} entries, {s.end_beat - s.start_beat:.1f} beats)" if labelled else None
+        ax.plot(frames.right[inside, 0], frames.right[inside, 1], color=colours[k], lw=1.8 if labelled else 1.0,
+                label=label)
     idx = np.flatnonzero(shown)
     for i in idx:  # control points: the handles of each key
         for handle in (keys.incoming[i], keys.outgoing[i]):
@@ -107,7 +113,7 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
         (grid[2, 0], "waist (deg)", [(frames.waist_lean, "lean"), (frames.waist_yaw, "twist")]),
         (grid[2, 1], "head pitch (deg)", [(frames.head_pitch, "pitch")]),
     ]
-    beats = plan.beat_times[plan.beat_times <= t_end]
+    beats = keys.times_s[idx[keys.is_beat[idx]]]
     for cell, label, series in channels:
         a = fig.add_subplot(cell)
         for b in beats:
@@ -116,9 +122,40 @@ def plot_plan(plan: MotionPlan, path: str | Path, segments: int = 4, title: str 
             a.plot(t, values, label=name, lw=1.2)
         a.set_title(label, fontsize=10)
         a.set_xlabel("time (s); red lines: beat keys")
+        a.set_xlim(t0, t1)
         if len(series) > 1:
             a.legend(fontsize=8)
+    song_beats = plan.beat_times if song_beats_s is None else np.asarray(song_beats_s)
+    _piano_roll(fig.add_subplot(grid[3, :]), plan, song_beats, t0, t1)
     return save_figure(fig, path, dpi=110)
+
+
+def _piano_roll(ax, plan: MotionPlan, beats_s: np.ndarray, t0: float, t1: float) -> None:
+    """The melody the motion follows as a piano roll (a bar per note, its shade its intensity, beat notes
+    outlined), with the beats `beats_s` as grey lines under it."""
+    from midi_dancer.planner.music.pitch import note_name
+
+    for b in beats_s[(beats_s >= t0) & (beats_s <= t1)]:
+        ax.axvline(b, color="0.8", lw=0.6, zorder=0)
+    melody = plan.melody
+    if melody is not None:
+        notes = np.flatnonzero(~melody.is_rest & (melody.onset_s < t1) & (melody.onset_s + melody.sound_s > t0))
+        played = melody.intensity[~melody.is_rest]
+        low = float(played.min(initial=0.0))
+        intensity = (melody.intensity - low) / max(float(played.max(initial=0.0)) - low, 1e-9)
+        for i in notes:
+            ax.barh(melody.pitch[i], melody.sound_s[i], left=melody.onset_s[i], height=0.8,
+                    color=_pyplot().cm.Blues(0.3 + 0.7 * float(intensity[i])),
+                    edgecolor="crimson" if melody.is_beat[i] else "none", lw=1.0)
+        if len(notes):
+            low, high = int(melody.pitch[notes].min()), int(melody.pitch[notes].max())
+            ax.set_ylim(low - 1.5, high + 1.5)
+            ticks = [p for p in range(low, high + 1) if p % 12 in (0, 7)] or [low]
+            ax.set_yticks(ticks, [note_name(p) for p in ticks])
+    ax.set_xlim(t0, t1)
+    ax.set_title("melody the motion follows (shade: intensity; red edge: on a beat); grey lines: the song's beats",
+                 fontsize=10)
+    ax.set_xlabel("time (s)")
 
 
 def plot_parameter_effects(
@@ -189,10 +226,11 @@ def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: 
 
 
 def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps: float = 15.0,
-                      seconds: float | None = None) -> Path:
+                      seconds: float | None = None, progress: Callable[[int, int], None] | None = None) -> Path:
     """A 3-D stick figure performing (GIF, or MP4 when the name ends in .mp4 and ffmpeg is present),
     with a red dot on each beat. The head is drawn as a line with a nose (the nod shows) and the
-    shoulders as a bar across the chest (the lean and twist show)."""
+    shoulders as a bar across the chest (the lean and twist show). `progress(frame, frames)` after
+    each frame drawn."""
     plt = _pyplot()
     from matplotlib import animation as mpl_animation
     from midi_dancer.planner.character import world_positions
@@ -248,7 +286,7 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     try:
         with replacing(out) as temporary:
             writer = mpl_animation.FFMpegWriter if out.suffix == ".mp4" else mpl_animation.PillowWriter
-            movie.save(temporary, writer=writer(fps=1.0 / interval))
+            movie.save(temporary, writer=writer(fps=1.0 / interval), progress_callback=progress)
     except RuntimeError as exc:  # no ffmpeg, ...
         raise MidiDancerError(f"{out}: cannot write the preview ({exc})") from exc
     finally:

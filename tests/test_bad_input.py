@@ -299,12 +299,13 @@ class Terminal(io.StringIO):
 
 
 def test_long_work_shows_progress_on_a_terminal_only():
-    clock = iter(float(k) for k in range(100))
     shown = Terminal()
-    with ProgressLine("retargeting", shown, now=lambda: next(clock)) as progress:
+    with ProgressLine("retargeting", shown) as progress:
         for fraction in (0.0, 0.5, 1.0):
             progress(fraction)
-    assert "\rretargeting  50 %" in shown.getvalue() and shown.getvalue().endswith("\r")
+            progress.bar.refresh()
+    assert "\rretargeting" in shown.getvalue() and " 50 %" in shown.getvalue() and "100 %" in shown.getvalue()
+    assert shown.getvalue().endswith("\r")  # cleared at the end
     logged = io.StringIO()
     with ProgressLine("retargeting", logged) as progress:
         progress(0.5)

@@ -132,6 +132,27 @@ def test_plan_command_json(capsys):
     assert "segment" in capsys.readouterr().out
 
 
+def test_plot_covers_the_whole_song_or_a_window_in_seconds_or_bars(tmp_path, capsys):
+    out = tmp_path / "plan.png"
+    assert main(["plot", "-o", str(out)]) == 0
+    assert "0.0–24.0 s of 24.0 s (the whole song), segments 1–6 of 6, with the melody's piano roll" in capsys.readouterr().out
+    assert main(["plot", "-o", str(out), "--from", "3b", "--to", "5b"]) == 0  # the demo: 4 s bars
+    assert "wrote " + str(out) + ": 8.0–20.0 s of 24.0 s, segments" in capsys.readouterr().out
+    assert main(["plot", "-o", str(out), "--from", "2.5s", "--to", "7"]) == 0
+    assert ": 2.5–7.0 s of 24.0 s, segments 1–" in capsys.readouterr().out
+    for argv, said in [
+        (["--from", "9", "--to", "4"], "plot: the window 9.0–4.0 s is empty (--to must come after --from)"),
+        (["--to", "99b"], "plot: bar 99 is past the song's end (it has 6 bars)"),
+        (["--from", "soon"], "argument --from: 'soon' is not a time: seconds (12.5) or a bar (9b)"),
+        (["--from", "0b"], "argument --from: '0b': seconds from 0, bars from 1"),
+        (["--from", "2.5b"], "argument --from: '2.5b': a bar is a whole number (9b)"),
+        (["--from", "1", "--segments", "2"], "plot: give --segments or a window (--from/--to), not both"),
+    ]:
+        assert main(["plot", "-o", str(out), *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert said in err and len(err.strip().splitlines()) == 1, (argv, err)
+
+
 def test_plot_command_writes_a_png(tmp_path, capsys):
     out = tmp_path / "plan.png"
     assert main(["plot", "-o", str(out), "--segments", "3"]) == 0

@@ -120,4 +120,4 @@ def test_version_and_plot_say_what_they_are(tmp_path, capsys):
     out = tmp_path / "p.png"
     assert main(["plot", "-o", str(out), "--segments", "2"]) == 0
     said = capsys.readouterr().out
-    assert f"wrote {out}: segments 1–2 of " in said and "--segments" in said and out.exists()
+    assert f"wrote {out}: 0.0–" in said and ", segments 1–2 of " in said and out.exists()

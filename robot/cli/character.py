@@ -51,8 +51,9 @@ def run_animate(args: argparse.Namespace) -> int:
         times = frame_times(plan, args.fps)
         if args.seconds is not None:
             times = times[times < args.seconds]
-        out = preview_animation(animate(plan, args.fps, times=times), plan.beat_times, args.preview,
-                                seconds=args.seconds)
+        with ProgressLine("drawing the preview") as progress:
+            out = preview_animation(animate(plan, args.fps, times=times), plan.beat_times, args.preview,
+                                    seconds=args.seconds, progress=progress.frames)
         print(f"wrote {out}")
         sound_under_video(args, str(out), midi)
     return 0

@@ -7,6 +7,7 @@ from typing import Any
 
 import mido
 import numpy as np
+from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan, plan_song
 
 from ..retarget import style_for_rig
@@ -25,8 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     plot = add_song_command(sub, "plot", "draw the wrist paths and the channels of a song's plan (PNG)",
                             run_plot, style=True, json=False)
     plot.add_argument("-o", "--output", required=True, metavar="FILE.png", help="picture to write")
-    plot.add_argument("--segments", type=number(1, 10_000, integer=True), default=4, metavar="N",
-                      help="segments to draw (default 4)")
+    plot.add_argument("--from", dest="start", type=song_time, metavar="T",
+                      help="start of the window: seconds (12.5) or a bar (9b: where bar 9 starts; bars from 1)")
+    plot.add_argument("--to", dest="end", type=song_time, metavar="T",
+                      help="end of the window: seconds, or a bar (16b: where bar 16 ends) (default: the song's end)")
+    plot.add_argument("--segments", type=number(1, 10_000, integer=True), metavar="N",
+                      help="only the first N segments (default: the whole song, or the window)")
 
 
 def plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[str, MotionPlan]:
@@ -90,11 +95,56 @@ def run_plot(args: argparse.Namespace) -> int:
     from ..plots import plot_plan
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
-    source, plan = plan_from_args(args)
-    out = plot_plan(plan, args.output, args.segments, title=f"{source} — style {args.style}")
-    shown = list(plan.segmentation)[: max(1, args.segments)]
-    total = len(plan.segmentation)
-    more = f"; --segments {total} for the whole song" if len(shown) < total else ""
-    print(f"wrote {out}: segments 1–{len(shown)} of {total}, {shown[0].start_s:.1f}–{shown[-1].end_s:.1f} s "
-          f"of {plan.duration_s:.1f} s{more}")
+    if args.segments is not None and (args.start is not None or args.end is not None):
+        raise MidiDancerError("plot: give --segments or a window (--from/--to), not both")
+    _, song = midi_from_args(args)
+    plan = plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
+    start, end = plot_window(args, song.grid.bar_seconds, plan)
+    out = plot_plan(plan, args.output, (start, end), title=f"{song.source} — style {args.style}",
+                    song_beats_s=song.grid.seconds)
+    segments = [n for n, s in enumerate(plan.segmentation, 1) if s.end_s > start and s.start_s < end]
+    whole = start <= 0.0 and end >= plan.duration_s
+    print(f"wrote {out}: {start:.1f}–{end:.1f} s of {plan.duration_s:.1f} s"
+          f"{' (the whole song)' if whole else ''}, segments {segments[0]}–{segments[-1]} of "
+          f"{len(plan.segmentation)}, with the melody's piano roll")
     return 0
+
+
+def song_time(text: str) -> tuple[str, float]:
+    """A time in a song as the options give it: ("s", seconds) for `12.5` / `12.5s`, ("bar", N) for `9b`."""
+    value = text.strip().lower()
+    kind = "bar" if value.endswith("b") else "s"
+    try:
+        number_given = float(value.rstrip("bs"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a time: seconds (12.5) or a bar (9b)") from None
+    if not np.isfinite(number_given) or number_given < (1 if kind == "bar" else 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: seconds from 0, bars from 1")
+    if kind == "bar" and not number_given.is_integer():
+        raise argparse.ArgumentTypeError(f"{text!r}: a bar is a whole number (9b)")
+    return kind, number_given
+
+
+def plot_window(args: argparse.Namespace, bar_seconds: np.ndarray, plan: MotionPlan) -> tuple[float, float]:
+    """The (start, end) seconds the plot shows: --from/--to, or the first --segments, or the whole song."""
+    if args.segments is not None:
+        segments = list(plan.segmentation)[: args.segments]
+        return 0.0, segments[-1].end_s
+    bars = len(bar_seconds)
+    ends = np.append(bar_seconds[1:], plan.duration_s)
+
+    def at(given: tuple[str, float] | None, default: float, edge: np.ndarray) -> float:
+        if given is None:
+            return default
+        kind, value = given
+        if kind == "s":
+            return min(value, plan.duration_s)
+        if value > bars:
+            raise MidiDancerError(f"plot: bar {value:g} is past the song's end (it has {bars} bars)")
+        return float(edge[int(value) - 1])
+
+    start, end = at(args.start, 0.0, bar_seconds), at(args.end, plan.duration_s, ends)
+    if end <= start:
+        raise MidiDancerError(f"plot: the window {start:.1f}–{end:.1f} s is empty (--to must come after --from)")
+    return start, end
+
