@@ -292,3 +292,38 @@ def preview_animation(animation, beat_times_s: np.ndarray, path: str | Path, fps
     finally:
         plt.close(fig)
     return out
+
+
+def plot_report(result: dict, path: str | Path) -> Path:
+    """A performance report (`perform --report R.json`) as a picture: each joint's planned and true angle
+    against time (true: the positions read on the bus, 10 Hz), its limits, the beats and the comm errors;
+    the title says how the show ended."""
+    plt = _pyplot()
+    motion = result["motion"]
+    t = np.asarray(motion["t_s"])
+    joints = motion["joints"]
+    fig, axes = plt.subplots(len(joints), 1, figsize=(12, 1.5 * len(joints) + 1.2), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    for ax, joint in zip(axes[:, 0], joints, strict=True):
+        for b in motion["beats_s"]:
+            ax.axvline(b, color="crimson", lw=0.5, alpha=0.35)
+        values = np.concatenate([joint["planned_deg"], joint["true_deg"]])
+        low, high = (float(values.min()), float(values.max())) if len(values) else (-1.0, 1.0)
+        margin = max(0.15 * (high - low), 2.0)  # the motion fills the panel; a limit shows when it is near
+        for limit in joint["limits_deg"]:
+            if low - margin <= limit <= high + margin:
+                ax.axhline(limit, color="0.4", lw=1.0, ls="--")
+        ax.plot(t, joint["planned_deg"], color="tab:blue", lw=2.6, alpha=0.45, label="planned")
+        ax.plot(t, joint["true_deg"], color="tab:orange", lw=1.0, marker=".", ms=2.5, label="true (read on the bus)")
+        for when in result.get("comm_error_t_s", []):
+            ax.plot(when, high + 0.5 * margin, "kx", ms=6)
+        ax.set_ylim(low - margin, high + margin)
+        ax.set_ylabel(f"{joint['name']}\n(deg)", fontsize=8)
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
+    axes[-1, 0].set_xlabel("time in the song (s); red lines: beats; dashed: a joint limit (drawn when near); "
+                           "×: a comm error")
+    fidelity = result.get("simulated", {}).get("fidelity_rms_deg")
+    worst = f", fidelity worst {max(fidelity.values()):.2f}°" if fidelity else ""
+    fig.suptitle(f"{result.get('source', '?')} on {result.get('rig', '?')}: {result.get('ended', '?')}, "
+                 f"{result.get('comm_errors', 0)} comm errors{worst}", fontsize=10)
+    return save_figure(fig, path, dpi=100)

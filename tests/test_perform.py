@@ -332,6 +332,37 @@ def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
     assert main(["perform", str(song), "--record", "x.npz"]) == 2
 
 
+def test_a_report_becomes_a_picture_of_planned_and_true_motion_beats_and_comm_errors(tmp_path, capsys):
+    from midi_dancer.robot.cli import main
+
+    song, report, picture = tmp_path / "s.mid", tmp_path / "r.json", tmp_path / "r.png"
+    short_midi(3).save(song)
+    assert main(["perform", str(song), "--rig", "arm-torso-4", "--sim", "--no-music", "--quiet",
+                 "--faults", "drop=0.1,seed=2", "--report", str(report)]) == 0
+    result = json.loads(report.read_text())
+    motion = result["motion"]
+    assert [j["name"] for j in motion["joints"]] == [j.name for j in RIG.joints]
+    assert len(motion["t_s"]) > 20 and all(len(j["true_deg"]) == len(motion["t_s"]) for j in motion["joints"])
+    for joint in motion["joints"]:  # the simulated servos follow the plan: true within a few degrees of planned
+        gap = np.abs(np.array(joint["true_deg"]) - np.array(joint["planned_deg"]))
+        assert np.median(gap) < 2.0, joint["name"]
+    assert len(result["comm_error_t_s"]) == result["comm_errors"]  # 10 % of replies lost: a few reads fail
+    assert all(0 <= t <= 3.5 for t in result["comm_error_t_s"])
+    assert motion["beats_s"] and all(0 <= b <= 3.0 for b in motion["beats_s"])
+    capsys.readouterr()
+    assert main(["report", str(report), "-o", str(picture)]) == 0
+    assert f"wrote {picture}: 4 joints over {len(motion['t_s'])} telemetry reads" in capsys.readouterr().out
+    assert picture.read_bytes()[:4] == b"\x89PNG"
+    # Anything else is one line naming the file.
+    (tmp_path / "other.json").write_text(json.dumps({"ended": "start-up failed: no port"}))
+    (tmp_path / "bad.json").write_text("{not json")
+    for name, said in [("missing.json", "no such report"), ("bad.json", "not a JSON report"),
+                       ("other.json", "no motion to draw")]:
+        assert main(["report", str(tmp_path / name), "-o", str(picture)]) == 2
+        err = capsys.readouterr().err
+        assert f"{tmp_path / name}: {said}" in err and len(err.strip().splitlines()) == 1, err
+
+
 def test_ports_command_lists_or_explains(capsys):
     from midi_dancer.robot.cli import main
 

@@ -16,7 +16,7 @@ from ..midi.player import MidiPlayer
 from ..midi.ports import input_names, output_names
 from ..midi.schedule import midi_schedule
 from ..perform import PerformOptions, perform
-from ..perform.analysis import analyse_recording
+from ..perform.analysis import analyse_recording, motion_record
 from ..retarget import retarget, style_for_rig
 from ..rig import load_rig
 from ..safety import SafetyOptions
@@ -124,6 +124,7 @@ def run_perform(args: argparse.Namespace) -> int:
         result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}
     if report is not None:
         _print_report(result)
+        result["motion"] = motion_record(rig, trajectory, report, plan.beat_times)  # for `midi-dancer report`
     write_report(args.report, result)
     if failure is not None:
         raise failure

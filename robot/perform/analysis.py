@@ -1,4 +1,5 @@
-"""What the audience sees, from the simulator's 1 kHz truth: fidelity to the plan and beat timing."""
+"""What the audience sees, from the simulator's 1 kHz truth: fidelity to the plan and beat timing; and,
+on any bus, the planned and the true motion a report keeps for its picture (`motion_record`)."""
 
 from __future__ import annotations
 
@@ -127,3 +128,19 @@ def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.nd
         arrival = beat_arrival(planned_t, wrist_path(rig, planned, names), true_path, beats)
         out["arrival"] = {k: round(v, 4) for k, v in arrival.items()}
     return out
+
+
+def motion_record(rig: Rig, trajectory: JointTrajectory, report, beats_s: np.ndarray) -> dict:
+    """What `midi-dancer report` draws, from what the performance read on the bus (real or simulated): the
+    true angle of each joint at every telemetry read (degrees; 10 Hz), the planned angle at the same
+    times, each joint's limits, the beats (s) and when comm errors were — JSON-ready."""
+    t = np.asarray(report.telemetry_t_s, dtype=np.float64)
+    ticks = np.asarray(report.telemetry_ticks, dtype=np.float64).reshape(len(t), len(rig.joints))
+    joints = []
+    for k, joint in enumerate(rig.joints):
+        planned = np.interp(t, trajectory.times_s, trajectory.column(joint.name)) if len(t) else t
+        joints.append({"name": joint.name, "limits_deg": [joint.min_deg, joint.max_deg],
+                       "true_deg": np.round(np.degrees(joint.from_ticks(ticks[:, k])), 2).tolist(),
+                       "planned_deg": np.round(np.degrees(planned), 2).tolist()})
+    return {"t_s": np.round(t, 3).tolist(), "joints": joints,
+            "beats_s": np.round(beats_s[beats_s <= float(trajectory.times_s[-1])], 3).tolist()}

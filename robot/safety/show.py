@@ -80,6 +80,7 @@ class PerformanceReport:
     ended: str = END_OF_SONG
     telemetry_t_s: list[float] = field(default_factory=list)
     telemetry_ticks: list[list[int]] = field(default_factory=list)
+    comm_error_t_s: list[float] = field(default_factory=list)  # when each comm error was (s of the performance)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
 
@@ -87,6 +88,7 @@ class PerformanceReport:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
         when (s of the performance) — after a safety stop, where the robot was."""
         out = {k: v for k, v in self.__dict__.items() if not k.startswith("telemetry")}
+        out["comm_error_t_s"] = [round(t, 3) for t in self.comm_error_t_s]
         out["last_telemetry"] = ({"t_s": round(self.telemetry_t_s[-1], 3), "ticks": self.telemetry_ticks[-1]}
                                  if self.telemetry_t_s else None)
         return out
@@ -363,6 +365,7 @@ def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: Deadline
         if isinstance(exc, LinkLost):  # the link is gone: no retry
             raise
         report.comm_errors += 1
+        report.comm_error_t_s.append(clock.elapsed() - offset)
         if failures + 1 >= options.max_failures:
             raise PerformanceStopped(f"{exc} — {failures + 1} telemetry reads in a row failed") from None
         return failures + 1

@@ -1,0 +1,53 @@
+"""`midi-dancer report`: a performance's JSON report (`perform --report R.json`) as a picture."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from midi_dancer.planner.errors import MidiDancerError
+
+from .motion import PICTURE_SUFFIXES
+from .paths import checked_output
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("report", help="draw a performance report (perform --report R.json): planned vs "
+                                           "true motion of each joint, beats, comm errors")
+    parser.add_argument("report", metavar="R.json", help="the report perform wrote")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture to write (.png, .svg, .pdf)")
+    parser.set_defaults(handler=run_report)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    from ..plots import plot_report
+
+    checked_output(args, args.output, PICTURE_SUFFIXES)
+    result = read_report(Path(args.report))
+    out = plot_report(result, args.output)
+    print(f"wrote {out}: {len(result['motion']['joints'])} joints over {len(result['motion']['t_s'])} "
+          f"telemetry reads, {len(result['motion']['beats_s'])} beats, {result.get('comm_errors', 0)} comm errors")
+    return 0
+
+
+def read_report(path: Path) -> dict:
+    """A perform report with its motion record; one line naming the file for anything else."""
+    try:
+        result = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MidiDancerError(f"{path}: no such report") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MidiDancerError(f"{path}: not a JSON report ({exc})") from None
+    motion = result.get("motion") if isinstance(result, dict) else None
+    if not isinstance(motion, dict) or not motion.get("t_s"):
+        raise MidiDancerError(f"{path}: no motion to draw (a report of `perform --report`, from a show that "
+                              "started, has it)")
+    try:
+        for joint in motion["joints"]:
+            if not (len(joint["true_deg"]) == len(joint["planned_deg"]) == len(motion["t_s"])):
+                raise ValueError(f"joint {joint.get('name')!r} has series of other lengths than t_s")
+        motion["beats_s"] = list(motion.get("beats_s", []))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MidiDancerError(f"{path}: a broken motion record ({exc})") from None
+    return result
