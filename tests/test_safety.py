@@ -299,6 +299,8 @@ def song_file(tmp_path):
     (["animate", "SONG", "-o", "SONG"], "is an input of this command"),
     (["animate", "SONG", "--preview", "SONG"], "is an input of this command"),
     (["plot", "SONG", "-o", "NAME"], "the output must end in .png or .svg or .pdf"),
+    (["report", "SONG", "-o", "SONG"], "is an input of this command"),
+    (["report", "SONG", "-o", "NAME.json"], "the output must end in .png or .svg or .pdf"),
     (["retarget", "SONG", "--rig", "arm-torso-4", "-o", "NAME.mid"], "the output must end in .csv or .npz"),
     (["animate", "SONG", "-o", "NAME.txt"], "the output must end in .bvh"),
     (["demo-song", "-o", "NAME"], "the output must end in .mid or .midi"),

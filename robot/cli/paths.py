@@ -33,7 +33,8 @@ def _same_file(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve()
 
 
-INPUT_OPTIONS = ("song", "rig", "style", "from_file", "faults")  # the arguments that name files a command reads
+# the arguments that name files a command reads
+INPUT_OPTIONS = ("song", "rig", "style", "from_file", "faults", "report_file")
 
 
 def command_inputs(args: argparse.Namespace) -> tuple[str | None, ...]:

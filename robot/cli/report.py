@@ -15,7 +15,7 @@ from .paths import checked_output
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("report", help="draw a performance report (perform --report R.json): planned vs "
                                            "true motion of each joint, beats, comm errors")
-    parser.add_argument("report", metavar="R.json", help="the report perform wrote")
+    parser.add_argument("report_file", metavar="R.json", help="the report perform wrote")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture to write (.png, .svg, .pdf)")
     parser.set_defaults(handler=run_report)
 
@@ -24,7 +24,7 @@ def run_report(args: argparse.Namespace) -> int:
     from ..plots import plot_report
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
-    result = read_report(Path(args.report))
+    result = read_report(Path(args.report_file))
     out = plot_report(result, args.output)
     print(f"wrote {out}: {len(result['motion']['joints'])} joints over {len(result['motion']['t_s'])} "
           f"telemetry reads, {len(result['motion']['beats_s'])} beats, {result.get('comm_errors', 0)} comm errors")
