@@ -1,6 +1,7 @@
 """The built-in synth (robot/midi/synth.py): the song played by FluidSynth on a sound card — here JACK's
 dummy driver — every note in time; without a sound card, one line."""
 
+import threading
 import time
 
 import numpy as np
@@ -28,7 +29,7 @@ class JackRecorder:
     """A JACK client recording one input port, each block at its JACK frame (nothing is lost to a late
     Python callback: JACK's -S mode waits for it), with the monotonic time of each cycle's callback."""
 
-    def __init__(self, source: str, seconds: float):
+    def __init__(self, source: str, seconds: float, wait_s: float = 0.0):
         jack = pytest.importorskip("jack", reason="JACK-Client (pip install JACK-Client) records the sound")
         self.client = jack.Client("midi-dancer-recorder", no_start_server=True)
         self.port = self.client.inports.register("in")
@@ -38,7 +39,20 @@ class JackRecorder:
         self.cycles = []  # (frame at the cycle's start, time.monotonic() in its callback)
         self.client.set_process_callback(self._process)
         self.client.activate()
-        self.client.connect(source, self.port)
+        self.source = source
+        if wait_s:  # the source comes later (a command starting its synth): connect when it appears
+            self._connecting = threading.Thread(target=self._connect_when_there, args=(wait_s,), daemon=True)
+            self._connecting.start()
+        else:
+            self.client.connect(source, self.port)
+
+    def _connect_when_there(self, wait_s: float) -> None:
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            if self.client.get_ports(self.source):
+                self.client.connect(self.source, self.port)
+                return
+            time.sleep(0.005)
 
     def _process(self, frames):
         if self.first_frame is None:
@@ -112,3 +126,18 @@ def test_without_a_sound_card_the_song_performs_with_one_line_saying_why(capsys,
     assert status == 0
     assert lines == ["midi-dancer: warning: no MIDI output port; performing without music (the built-in synth: "
                      "no sound card: FluidSynth could not start its 'alsa' audio driver)"], err
+
+
+def test_live_rehearsal_with_sound_plays_the_song_on_the_synth(jack_sound_card, capsys):
+    synth_or_skip("jack").close()
+    recorder = JackRecorder("midi-dancer:left", seconds=20.0, wait_s=15.0)
+    try:
+        status = main(["live", "--sim", "--from-file", "--duration", "4", "--quiet", "--sound",
+                       "--sound-driver", "jack"])
+    finally:
+        recorder.close()
+    err = capsys.readouterr().err
+    assert status == 0, err
+    assert "sound: FluidSynth on jack" in err
+    level = np.abs(recorder.samples)
+    assert level.max() > 0.01 and (level > 0.01).sum() > recorder.rate  # over a second of sound: the song

@@ -17,6 +17,7 @@ from ..live.runner import LiveReport, run_live
 from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
 from ..midi.ports import MidiPortError, input_names, open_output
 from ..midi.schedule import schedule_with_clock
+from ..midi.synth import open_synth
 from ..retarget import style_for_rig
 from ..rig import load_rig
 from ..safety import INPUT_GONE, SafetyOptions
@@ -48,7 +49,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="delay everything (motion and --midi-thru music) by MS: the planner sees MS ahead")
     parser.add_argument("--reaction", type=number(0, 10_000, "ms"), default=150.0, metavar="MS",
                         help="react mode: how long the wrist takes to reach each new note (default 150)")
-    parser.add_argument("--midi-thru", metavar="NAME", help="forward the input to this output (a synth), delayed")
+    thru = parser.add_mutually_exclusive_group()
+    thru.add_argument("--midi-thru", metavar="NAME", help="forward the input to this output (a synth), delayed")
+    thru.add_argument("--sound", action="store_true",
+                      help="play the input on the built-in synth (FluidSynth on the sound card), delayed as "
+                           "--midi-thru; with --from-file: hear the song being rehearsed")
+    parser.add_argument("--sound-driver", metavar="NAME", help="with --sound: the audio driver (alsa, jack, …)")
+    parser.add_argument("--soundfont", metavar="FILE.sf2", help="with --sound: the SoundFont (default: the system's)")
     parser.add_argument("--bpm", type=number(MIN_BPM, MAX_BPM, "bpm"),
                         help="tempo when no MIDI clock comes (default: from the onsets)")
     split = parser.add_mutually_exclusive_group()
@@ -110,7 +117,14 @@ def run_live_command(args: argparse.Namespace) -> int:
     options = _options(args)
     engine = LiveEngine(rig, style_for_rig(style_from_args(args), rig), options, _split(args))
     inbox = _inbox(args)  # the input first: without it there is no show
-    if args.midi_thru:
+    if (args.sound_driver or args.soundfont) and not args.sound:
+        raise MidiDancerError("--sound-driver and --soundfont need --sound")
+    port = None
+    if args.sound:  # the synth's own latency comes off the delay: heard with the motion (in delay mode)
+        port = open_synth(args.soundfont, args.sound_driver)
+        print(f"sound: {port.describe()}", file=sys.stderr)
+        inbox.thru = DelayedThru(port, max(0.0, options.delay_s - port.latency_s))
+    elif args.midi_thru:
         port = open_output(args.midi_thru)
         inbox.thru = DelayedThru(port, options.delay_s) if port is not None else None
     mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
@@ -138,6 +152,8 @@ def run_live_command(args: argparse.Namespace) -> int:
         report, failure = attempt(show)
     finally:
         inbox.close()
+        if args.sound:
+            port.close()
     if report is not None and failure is None and report.ended == INPUT_GONE:
         failure = MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
     server = session.get("server")
