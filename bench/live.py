@@ -1,7 +1,8 @@
 """Live mode on the simulated bus: note → motion latency, and beat timing in react and delay modes.
 
 For the demo song and the shortest real songs, the first CLIP_S seconds are played into the live loop
-in real time (with MIDI clock, as a DAW sends it; the offline melody track on a channel of its own), the
+in real time (with MIDI clock, as a DAW sends it; the offline melody track on a channel of its own;
+every note message moved by a random ±10 ms, as a player's, off the control grid), the
 simulated bus running in a process of its own, as a real bus would:
 - react mode (`--lookahead 0`): note-on arrival → the first Goal Position write that reflects it, p50
   and p99 over every melody note (goal: under one control period + 2 ms), and how long replans take;
@@ -47,6 +48,7 @@ from songs import available_songs  # noqa: E402
 
 CLIP_S = 20.0
 DELAY_MS = 1000.0
+HUMAN_S = 0.010  # a note message arrives up to this far from its time in the file (zero mean)
 
 
 def clips(count: int) -> list[tuple[str, mido.MidiFile]]:
@@ -93,9 +95,19 @@ def melody_on_its_own_channel(midi: mido.MidiFile, song) -> tuple[mido.MidiFile,
     return out, channel
 
 
+def played_by_hand(schedule: list[tuple[float, mido.Message]], seed: int = 7) -> list[tuple[float, mido.Message]]:
+    """The schedule as a player would send it: every note message moved by a random ±HUMAN_S (zero mean,
+    the clock untouched). A file's notes fall on the 20 ms control grid (0.5 s at 120 BPM is 25
+    periods), so each arrived just at a frame's deadline; a player's come at any phase of the period."""
+    rng = np.random.default_rng(seed)
+    moved = [(t + (rng.uniform(-HUMAN_S, HUMAN_S) if m.type in ("note_on", "note_off") else 0.0), m)
+             for t, m in schedule]
+    return sorted(moved, key=lambda item: item[0])
+
+
 def live(midi, song, rig, delay_ms: float) -> dict:
     midi, channel = melody_on_its_own_channel(midi, song)
-    schedule = [(t, m) for t, m in schedule_with_clock(midi) if t < CLIP_S]
+    schedule = played_by_hand([(t, m) for t, m in schedule_with_clock(midi) if t < CLIP_S])
     engine = LiveEngine(rig, options=LiveOptions(delay_s=delay_ms / 1000.0, idle_s=1.0),
                         split=Split(melody_channels=(channel,)))
     with SimProcess(rig, record=True) as server:

@@ -111,10 +111,37 @@ def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatc
     inbox = ScriptedInbox([], now=lambda: fake["now"])
     inbox.begin(100.0)
     replans = len(engine.stats.replan_cpu_s)
-    runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"])
+    early = runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], True)
     assert len(engine.stats.replan_cpu_s) == replans + 1 and not engine.replan_due(t)
+    assert not early and fake["now"] >= 100.0 + t - runner.SPIN_S  # no new note: the frame waits its deadline
     engine.frame(t)
     assert len(engine.stats.replan_cpu_s) == replans + 1
+
+
+@pytest.mark.parametrize("react", [True, False])
+def test_in_react_mode_a_new_note_is_planned_at_once_and_its_frame_goes_out_then(monkeypatch, react):
+    # A note 15 ms before a frame's deadline: react mode plans it and ends the wait at once (the frame is
+    # written now, not 15 ms later); delay mode, whose notes are planned ahead anyway, keeps the deadline.
+    from collections import deque
+
+    from midi_dancer.robot.live import runner
+
+    engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
+    engine.start(engine.rest, 0.0)
+    engine.frame(0.0)
+    t = 0.04
+    fake = {"now": 100.0 + t - 0.015}
+    monkeypatch.setattr(runner.time, "sleep", lambda s: fake.__setitem__("now", fake["now"] + s))
+    inbox = ScriptedInbox([(t - 0.015, mido.Message("note_on", note=72, velocity=100))], now=lambda: fake["now"])
+    inbox.begin(100.0)
+    early = runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], react)
+    assert early is react
+    if react:
+        assert fake["now"] == pytest.approx(100.0 + t - 0.015) and not engine.waiting_arrivals  # planned, now
+        engine.frame(t)
+        assert engine.reflected == [pytest.approx(t - 0.015)]  # the frame written then is the note's first
+    else:
+        assert fake["now"] >= 100.0 + t - runner.SPIN_S
 
 
 def test_without_clock_the_tempo_comes_from_bpm_or_the_onsets():

@@ -1,5 +1,11 @@
 """The live loop: MIDI input → LiveEngine → one sync write per control period, safely.
 
+In react mode a new melody note is planned the moment it arrives and the frame that reflects it is
+written as soon as it is planned — before its deadline, or after it by the replan's time: a note waits
+for its replan (a few ms), not for the next deadline too. Each frame is still written once; one written
+early ends its per-frame profile early and the servo holds until the next frame (a pause of less than a
+period, as the motion turns to the note).
+
 The input is an `Inbox` (robot/midi/inbox.py: a MIDI port, or a schedule played in).
 Safety is the safety room's (`robot.safety.safe_show`, as for perform): verify and configure, refuse a
 servo outside its limits, ramp from the present pose to rest, Bus Watchdog armed, telemetry and health
@@ -50,21 +56,31 @@ def _feed(engine: LiveEngine, inbox: Inbox, start: float) -> None:
 
 
 def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: float, start: float,
-                  budget: deque, now: Callable[[], float]) -> None:
+                  budget: deque, now: Callable[[], float], write_early: bool) -> bool:
     """Until the frame's deadline (monotonic s): take what arrives and, when there is time before the
     deadline, replan at once for that frame — a note that came just before is reflected in it, and a
-    periodic replan is done early instead of delaying the frame's write."""
+    periodic replan is done early instead of delaying the frame's write. With `write_early` (react
+    mode) a new melody note is planned at once, however close the deadline, and the frame goes out as
+    soon as it is planned: True (a note waits for its replan, not for the next deadline too)."""
     while True:
         remaining = deadline - now()
+        if remaining > SPIN_S or write_early:
+            _feed(engine, inbox, start)
+        if write_early and engine.waiting_arrivals:
+            _timed_replan(engine, frame_t, budget, now)
+            return True
         if remaining <= SPIN_S:
-            return
-        _feed(engine, inbox, start)
+            return False
         if engine.replan_due(frame_t) and remaining > statistics.median(budget) * BUDGET_MARGIN:
-            began = now()
-            engine.prepare(frame_t)
-            budget.append(now() - began)
+            _timed_replan(engine, frame_t, budget, now)
             continue
         time.sleep(min(POLL_S, remaining - SPIN_S))
+
+
+def _timed_replan(engine: LiveEngine, frame_t: float, budget: deque, now: Callable[[], float]) -> None:
+    began = now()
+    engine.prepare(frame_t)
+    budget.append(now() - began)
 
 
 @dataclass
@@ -135,6 +151,7 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     inbox.begin(start)
     clock = DeadlineClock(start, now)
     budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
+    react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)
     k = 0
     while True:
         t = k * dt
@@ -151,9 +168,9 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
         if inbox.finished() and engine.idle and t > 1.0:
             report.ended = END_OF_INPUT
             break
-        _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now)
-        clock.wait_until(t)
-        _feed(engine, inbox, start)
+        if not _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now, react):
+            clock.wait_until(t)
+            _feed(engine, inbox, start)
         show.write(engine.frame(t + latency))
         if engine.reflected:  # the frame just written is the first to reflect these notes
             written = now() - start
