@@ -15,6 +15,7 @@ def test_demo_runs_on_the_bundled_song(capsys):
     assert main(["demo"]) == 0
     out = capsys.readouterr().out
     assert "Air" in out and "Melody (Violin I)" in out and "43 notes" in out
+    assert "Planned vs true motion of each joint: demo-output/perform-report.png" in out
 
 
 @pytest.mark.realtime
@@ -25,6 +26,8 @@ def test_demo_without_matplotlib_says_what_it_skipped(capsys, monkeypatch, tmp_p
     out = capsys.readouterr().out
     assert "Wrist paths and channels: skipped (plotting needs matplotlib: pip install matplotlib)" in out
     assert "Dry run on the simulated bus" in out and not (tmp_path / "plan.png").exists()
+    assert "Planned vs true motion of each joint: skipped (plotting needs matplotlib" in out
+    assert (tmp_path / "perform-report.json").exists() and not (tmp_path / "perform-report.png").exists()
 
 
 def test_tracks_table_marks_the_choice(capsys):

@@ -1,7 +1,8 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
 It grows as the product grows; today it shows the music model of the bundled song, its segments, and
-the motion plan (with a picture), a dry run on the simulated bus, and a short live-mode rehearsal.
+the motion plan (with a picture), a dry run on the simulated bus (with a picture of its report), and a
+short live-mode rehearsal.
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"Full report: {report}")
     if status:
         return status
+    _report_picture(report, args.output_dir / "perform-report.png")
     print()
     print("Live mode, rehearsed: the song played into the live engine as a keyboard would (react mode, 10 s):",
           flush=True)
@@ -81,6 +83,18 @@ def run_demo(args: argparse.Namespace) -> int:
     status = live_args.handler(live_args)
     print(f"Full report: {live_report}")
     return status
+
+
+def _report_picture(report: Path, out: Path) -> None:
+    """The dry run's report as a picture (planned vs true motion of each joint), when matplotlib is there."""
+    from ..plots import PlottingUnavailable, plot_report
+    from .report import read_report
+
+    try:
+        plot_report(read_report(report), out)
+        print(f"Planned vs true motion of each joint: {out}")
+    except PlottingUnavailable as missing:
+        print(f"Planned vs true motion of each joint: skipped ({missing})")
 
 
 def _command_line(argv: list[str]) -> argparse.Namespace:
