@@ -12,7 +12,9 @@ stop dead, are reshaped before this, by `stop_warp`). Each step keeps key times 
    could not make in time: it lagged in the stretch's last `STOP_WINDOW_S`), that stretch is scaled
    down further and both steps run again — the exact pass over the reshaped stretches only, until it
    rejoins the last pass (`rerun_stretches`). After it every sample is within all limits (the clamp can
-   only shorten a move).
+   only shorten a move). A stretch where a joint asks more torque than its servo has (`overloaded`:
+   the rig's physics, when MuJoCo is there) is scaled down the same way: gravity eats into the budget
+   acceleration has.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class Limits:
 def make_feasible(
     q: np.ndarray, limits: Limits, dt: float, anchors: np.ndarray | None = None,
     initial_step: np.ndarray | None = None, progress: Callable[[float], None] | None = None,
+    overloaded: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int]:
     """A trajectory within every limit, near q (J, k), with its timing.
 
@@ -52,7 +55,9 @@ def make_feasible(
     The motion starts at q[:, 0] at rest, or moving by `initial_step` (rad per sample) when it continues
     a motion already under way (live streaming). Returns the trajectory and the number of stretches that
     were scaled down. `progress` is told the fraction of the samples followed (by pass: a later pass,
-    which starts where the first lagging stretch does, counts from there).
+    which starts where the first lagging stretch does, counts from there). `overloaded(path)` (J, k
+    bool; e.g. `rig_model.overload_check`: too much torque) marks more samples to be made smaller: a
+    stretch where a joint is overloaded is scaled down further for that joint, as one where it lagged.
     """
     target = _clamp(q, limits)
     anchor_samples = np.asarray(anchors if anchors is not None else [], dtype=np.int64)
@@ -74,9 +79,12 @@ def make_feasible(
         else:
             rerun_stretches(x, path, limits, dt, initial_step, stretches, redo)
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
+        over = overloaded(_clamp(path, limits)) if overloaded is not None and round_ < MAX_LAG_ROUNDS - 1 else None
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
             worse = np.abs(_clamp(path[:, c : b + 1], limits) - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD
+            if over is not None:
+                worse |= over[:, a : b + 1].any(axis=1)
             if worse.any():
                 extra[worse, n] *= LAG_SHRINK
                 redo.append(n)

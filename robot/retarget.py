@@ -41,6 +41,7 @@ REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of t
 MAX_BRAKING_FRACTION = 1.0  # a beat's braking takes at most this share of the curve into it
 BRAKING_MARGIN = 1.25  # brake a little longer than the limit needs, so the exact pass never lags
 LIMITED_DEG = 0.05  # a sample moved more than this by the limits counts as limited
+TORQUE_BUDGET = 0.8  # a joint may ask this share of its stall torque (the rest: the P control's error, the model's)
 
 
 @dataclass(frozen=True)
@@ -150,13 +151,25 @@ def retarget(plan: MotionPlan, rig: Rig,
     if not np.all(np.isfinite(q)):
         raise RetargetError(f"{rig.source}: the rig's kinematics give joint angles that are not numbers "
                             "(NaN or inf): check its arm lengths and shoulder positions")
-    feasible, iterations = make_feasible(q, limits, dt, anchors, progress=progress)
+    overloaded = _torque_check(rig, times) if joints == list(rig.joints) else None
+    feasible, iterations = make_feasible(q, limits, dt, anchors, progress=progress, overloaded=overloaded)
     reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
     if joints == list(rig.joints):
         reports = _with_torque(reports, rig, times, feasible.T)
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
     return trajectory, report
+
+
+def _torque_check(rig: Rig, times: np.ndarray):
+    """Where a joint asks more than TORQUE_BUDGET of its stall torque (the rig's physics), for the
+    feasibility pass; None without MuJoCo (the report then says nothing of torque)."""
+    from .rig_model import PhysicsError, overload_check
+
+    try:
+        return overload_check(rig, times, TORQUE_BUDGET)
+    except PhysicsError:
+        return None
 
 
 def _with_torque(reports: tuple[JointReport, ...], rig: Rig, times: np.ndarray,

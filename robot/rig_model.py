@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
@@ -195,11 +196,12 @@ def rig_urdf(rig: Rig) -> str:
     return "\n".join(lines)
 
 
-def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray,
+                     still: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(torque, velocity), each (k, joints) in rig joint order: the torque (N·m) each joint needs to follow
     `angles_rad` (k, joints; radians at `times_s`) — the rig's links (inertia, coupling, gravity) and the
     rotors' inertia, without the gears' friction (callers add it as they need) — and the joints' speed
-    (rad/s). Needs MuJoCo and at least two samples."""
+    (rad/s); `still`: to hold each pose at rest instead (gravity only). Needs MuJoCo and two samples."""
     mujoco = require_physics()
     model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
     model.dof_frictionloss[:] = 0.0
@@ -207,6 +209,8 @@ def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> t
     q = np.asarray(angles_rad, dtype=np.float64)
     velocity = np.gradient(q, times_s, axis=0)
     acceleration = np.gradient(velocity, times_s, axis=0)
+    if still:
+        velocity, acceleration = np.zeros_like(q), np.zeros_like(q)
     qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
     dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
     torque = np.empty_like(q)
@@ -215,6 +219,25 @@ def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> t
         mujoco.mj_inverse(model, data)
         torque[k] = data.qfrc_inverse[dadr]
     return torque, velocity
+
+
+def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np.ndarray], np.ndarray]:
+    """For the feasibility pass: a function of a trajectory (joints, k; rad at `times_s`, rig joint order)
+    giving where (joints, k, bool) a joint needs more than `budget` × its stall torque — and could need
+    less by moving less: where holding the pose still (gravity and friction only) is within the budget.
+    Needs MuJoCo (raises PhysicsError)."""
+    require_physics()
+    stall = np.array([DRIVES[j.model.name].stall_torque_nm for j in rig.joints])
+    friction = np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
+    allowed = budget * stall - friction
+
+    def overloaded(angles_rad: np.ndarray) -> np.ndarray:
+        q = np.asarray(angles_rad, dtype=np.float64).T
+        moving, _ = inverse_dynamics(rig, times_s, q)
+        holding, _ = inverse_dynamics(rig, times_s, q, still=True)
+        return ((np.abs(moving) > allowed) & (np.abs(holding) <= allowed)).T
+
+    return overloaded
 
 
 def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:

@@ -103,6 +103,33 @@ def _render_or_skip(rig, t, angles, out):
         raise
 
 
+def test_retarget_makes_a_motion_that_asks_too_much_torque_smaller_keeping_its_beats(monkeypatch):
+    """Gravity eats into the acceleration budget: with a 0.6 kg payload the demo's beat accents ask the
+    right shoulder for more than 80 % of its stall torque; the feasibility pass then makes those stretches
+    smaller (not later) until every joint is within that budget, and the beat stops stay where they were."""
+    import dataclasses
+
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import song_from_midi
+    from midi_dancer.planner.music.demo import demo_midi
+    from midi_dancer.planner.style import Style
+    from midi_dancer.robot import retarget as retargeting
+
+    rig = load_rig("upper-body-8")
+    heavy = dataclasses.replace(rig, load=dataclasses.replace(rig.load, payload_kg=0.6))
+    plan = plan_song(song_from_midi(demo_midi(), "demo"), retargeting.style_for_rig(Style(), heavy))
+    checked, report = retargeting.retarget(plan, heavy)
+    monkeypatch.setattr(retargeting, "_torque_check", lambda *_: None)
+    unchecked, unchecked_report = retargeting.retarget(plan, heavy)
+    budget = retargeting.TORQUE_BUDGET
+    assert max(j.torque_ratio for j in unchecked_report.joints) > budget  # the case is real
+    assert max(j.torque_ratio for j in report.joints) <= budget
+    beats = np.unique(np.clip(np.rint(plan.beat_times * rig.control_hz).astype(int), 0, len(checked.times_s) - 1))
+    assert np.allclose(checked.angles_rad[beats], unchecked.angles_rad[beats], atol=1e-9)
+    moved = np.abs(checked.angles_rad - unchecked.angles_rad).max(axis=0)
+    assert moved.max() > np.radians(0.5)  # it did change the motion, between the beats
+
+
 def test_render_draws_the_robot_moving(tmp_path):
     from PIL import Image, ImageChops
 
