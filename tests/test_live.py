@@ -144,6 +144,27 @@ def test_in_react_mode_a_new_note_is_planned_at_once_and_its_frame_goes_out_then
         assert fake["now"] >= 100.0 + t - runner.SPIN_S
 
 
+def test_frames_written_early_never_run_ahead_of_the_clock(monkeypatch):
+    # The frame before was itself written early (a note): this frame's deadline is 35 ms away, and a new
+    # note comes at once. It is planned now, but the frame waits until it is at most a period (20 ms)
+    # early — a flood of notes cannot write frames back to back (the motion faster than its limits).
+    from collections import deque
+
+    from midi_dancer.robot.live import runner
+
+    engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
+    engine.start(engine.rest, 0.0)
+    engine.frame(0.0)
+    t = 0.06
+    fake = {"now": 100.0 + t - 0.035}
+    monkeypatch.setattr(runner.time, "sleep", lambda s: fake.__setitem__("now", fake["now"] + s))
+    inbox = ScriptedInbox([(t - 0.035, mido.Message("note_on", note=72, velocity=100))], now=lambda: fake["now"])
+    inbox.begin(100.0)
+    assert runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], True)
+    assert fake["now"] >= 100.0 + t - engine.dt - 1e-9 and fake["now"] <= 100.0 + t - engine.dt + runner.POLL_S
+    assert not engine.waiting_arrivals and engine.notes_to_reflect  # planned at once, written a period early
+
+
 def test_without_clock_the_tempo_comes_from_bpm_or_the_onsets():
     schedule = demo_schedule(12.0, clock=False)
     for options, source in ((LiveOptions(bpm=60.0), "bpm"), (LiveOptions(), "onsets")):

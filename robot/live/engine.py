@@ -163,6 +163,11 @@ class LiveEngine:
     def idle(self) -> bool:
         return self._idle
 
+    @property
+    def notes_to_reflect(self) -> bool:
+        """Notes are in the plan that no frame has reflected yet (the next frame is their first)."""
+        return bool(self._planned)
+
     def _replan(self, t_s: float) -> None:
         began = time.perf_counter()
         self._plan_buffer(t_s)

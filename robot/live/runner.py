@@ -1,10 +1,11 @@
 """The live loop: MIDI input → LiveEngine → one sync write per control period, safely.
 
 In react mode a new melody note is planned the moment it arrives and the frame that reflects it is
-written as soon as it is planned — before its deadline, or after it by the replan's time: a note waits
-for its replan (a few ms), not for the next deadline too. Each frame is still written once; one written
-early ends its per-frame profile early and the servo holds until the next frame (a pause of less than a
-period, as the motion turns to the note).
+written as soon as it is planned — before its deadline (never more than a period before: frames cannot
+run ahead of the clock), or after it by the replan's time: a note waits for its replan (a few ms), not
+for the next deadline too. Each frame is still written once; one written early ends its per-frame
+profile early and the servo holds until the next frame (a pause of less than a period, as the motion
+turns to the note).
 
 The input is an `Inbox` (robot/midi/inbox.py: a MIDI port, or a schedule played in).
 Safety is the safety room's (`robot.safety.safe_show`, as for perform): verify and configure, refuse a
@@ -61,13 +62,17 @@ def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: fl
     deadline, replan at once for that frame — a note that came just before is reflected in it, and a
     periodic replan is done early instead of delaying the frame's write. With `write_early` (react
     mode) a new melody note is planned at once, however close the deadline, and the frame goes out as
-    soon as it is planned: True (a note waits for its replan, not for the next deadline too)."""
+    soon as it is planned: True (a note waits for its replan, not for the next deadline too) — but never
+    more than one period before its deadline, so frames written early cannot run ahead of the clock (a
+    flood of notes would otherwise write them back to back: the motion faster than its limits)."""
     while True:
         remaining = deadline - now()
         if remaining > SPIN_S or write_early:
             _feed(engine, inbox, start)
         if write_early and engine.waiting_arrivals:
             _timed_replan(engine, frame_t, budget, now)
+            remaining = deadline - now()
+        if write_early and engine.notes_to_reflect and remaining <= engine.dt:
             return True
         if remaining <= SPIN_S:
             return False
