@@ -141,3 +141,11 @@ def test_live_rehearsal_with_sound_plays_the_song_on_the_synth(jack_sound_card, 
     assert "sound: FluidSynth on jack" in err
     level = np.abs(recorder.samples)
     assert level.max() > 0.01 and (level > 0.01).sum() > recorder.rate  # over a second of sound: the song
+
+
+@pytest.mark.parametrize("other", [["--no-music"], ["--midi-out", "Some Synth"]])
+def test_a_sound_driver_beside_another_music_choice_is_one_line(capsys, other):
+    assert main(["perform", "--sim", "--quiet", "--sound-driver", "jack", *other]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == ("midi-dancer: error: --sound-driver is for the built-in synth: not with --midi-out "
+                           "or --no-music"), err

@@ -64,6 +64,8 @@ def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
     alone = not args.audio and not str(getattr(args, "preview", "") or "").endswith(".mp4")
     if args.soundfont and alone and not synth:
         raise MidiDancerError("--soundfont needs --audio OUT.wav (or a --preview OUT.mp4)")
+    if synth and args.sound_driver and (args.no_music or args.midi_out):
+        raise MidiDancerError("--sound-driver is for the built-in synth: not with --midi-out or --no-music")
     checked_output(args, args.audio, (".wav", ".flac"))
     if args.soundfont:
         from ..audio import find_soundfont
