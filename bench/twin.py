@@ -58,8 +58,8 @@ def calibrated(rig: Rig, physics: bool) -> Rig:
             lags = measure_tracking_lag(bus)
         finally:
             bus.close()
-    joints = tuple(dataclasses.replace(j, tracking_lag_ms=lag_beyond(lags[j.name], latency, rig.control_hz))
-                   for j in rig.joints)
+    joints = tuple(dataclasses.replace(j, tracking_lag_ms=lag_beyond(lags[j.name].lag_ms, latency, rig.control_hz),
+                                       friction_offset_deg=lags[j.name].friction_deg) for j in rig.joints)
     return dataclasses.replace(rig, latency_ms=latency, joints=joints)
 
 
@@ -133,6 +133,8 @@ def main() -> None:
         "measured_lags_ms": {("twin" if p else "ideal"): {"latency_ms": round(r.latency_ms, 1),
                                                           **{j.name: round(j.tracking_lag_ms, 1) for j in r.joints}}
                              for p, r in measured.items()},
+        "measured_friction_deg": {("twin" if p else "ideal"): {j.name: round(j.friction_offset_deg, 2)
+                                                               for j in r.joints} for p, r in measured.items()},
         "summary_median": summary,
         "sag_deg_at_a_third_of_stall": {m: round(lever_sag(m), 2) for m in DRIVES},
         "torque_margin_of_stall": margin,

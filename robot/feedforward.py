@@ -6,8 +6,9 @@ friction ask of it. Two ways to send goals that make up for it (`Rig.compensatio
 
 - `lag` (model-free): each joint's goals are taken its measured `tracking_lag_ms` ahead along its own
   trajectory (`calibrate --latency` measures it: robot/bus/latency.py), plus, in dense streaming, the one
-  control period of the per-frame profile. Right for the speed it was measured at; a static error
-  (friction, gravity) stays.
+  control period of the per-frame profile, and moved by its measured `friction_offset_deg` the way it
+  moves (the error its P control needs against the gears' friction, at any speed). Gravity's static
+  error stays (it depends on the pose: `model` knows it).
 - `model`: the torque each joint needs to follow the plan — inverse dynamics of the rig's links from its
   `[physics]` table (MuJoCo: inertia, coupling, gravity), the rotor's inertia, the back-EMF and the gears'
   friction (robot/dynamixel/motor.py, from the datasheet) — turned into the PWM that gives it and so into the
@@ -31,6 +32,7 @@ from .rig import Rig
 COMPENSATIONS = ("lag", "model")
 MAX_OFFSET_DEG = 15.0
 FRICTION_SPEED_RAD_S = 0.05  # the friction's sign is smoothed over this speed (no jump at a reversal)
+FRICTION_FADE_DPS = 2.0  # `lag`: the friction offset fades in over this speed (deg/s): none at rest
 
 
 def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = True) -> tuple[np.ndarray, str]:
@@ -52,7 +54,28 @@ def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = 
     profile = 0.0 if profiled else 1.0 / rig.control_hz
     leads = [j.tracking_lag_ms / 1000.0 + profile for j in rig.joints]
     measured = any(j.tracking_lag_ms for j in rig.joints)
-    return lag_frames(trajectory.times_s, frames, leads), "lag" if measured else "latency and profile only"
+    led = friction_frames(rig, trajectory, lag_frames(trajectory.times_s, frames, leads), leads)
+    if any(j.friction_offset_deg for j in rig.joints):
+        return led, "lag and friction"
+    return led, "lag" if measured else "latency and profile only"
+
+
+def friction_frames(rig: Rig, trajectory, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:
+    """Each joint's frames (ticks; its trajectory `leads_s` ahead) moved by its `friction_offset_deg` the way
+    it moves there (fading in over the slowest FRICTION_FADE_DPS: at rest nothing is added), inside its
+    calibrated limits: the error its P control needs against friction, given ahead. Unchanged where no
+    joint has one."""
+    if not any(j.friction_offset_deg for j in rig.joints):
+        return frames
+    out, t = frames.copy(), trajectory.times_s
+    for k, joint in enumerate(rig.joints):
+        if joint.friction_offset_deg:
+            speed_dps = np.interp(t + leads_s[k], t, np.degrees(np.gradient(trajectory.column(joint.name), t)))
+            offset_deg = joint.friction_offset_deg * np.clip(speed_dps / FRICTION_FADE_DPS, -1.0, 1.0)
+            low, high = joint.tick_limits()
+            moved = frames[:, k] + joint.direction * offset_deg * TICKS_PER_REV / 360.0
+            out[:, k] = np.clip(np.rint(moved), low, high)
+    return out
 
 
 def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:

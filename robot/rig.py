@@ -77,6 +77,7 @@ class Joint:
     max_acceleration_dps2: float
     rest_deg: float
     tracking_lag_ms: float = 0.0  # how far the shaft trails a moving goal; `calibrate --latency` measures it
+    friction_offset_deg: float = 0.0  # ... and how far behind it stays at any speed (friction), the same
 
     @property
     def limits_rad(self) -> tuple[float, float]:
@@ -301,7 +302,7 @@ def _load(table: _Section) -> RigLoad:
 
 
 _JOINT_KEYS = {"name", "role", "id", "model", "zero_tick", "direction", "min_deg", "max_deg", "max_velocity_dps",
-               "max_acceleration_dps2", "rest_deg", "tracking_lag_ms"}
+               "max_acceleration_dps2", "rest_deg", "tracking_lag_ms", "friction_offset_deg"}
 
 
 def _joint(data: Any, index: int) -> Joint:
@@ -333,6 +334,7 @@ def _joint(data: Any, index: int) -> Joint:
         max_acceleration_dps2=j.number("max_acceleration_dps2", "deg/s²", low=1e-3, high=1e6),
         rest_deg=j.number("rest_deg", "deg", 0.0, low=-360, high=360),
         tracking_lag_ms=j.number("tracking_lag_ms", "ms", 0.0, low=0, high=500),
+        friction_offset_deg=j.number("friction_offset_deg", "deg", 0.0, low=0, high=10),
     )
     if not joint.min_deg < joint.max_deg:
         raise RigError(f"{where}: min_deg {joint.min_deg:g} must be below max_deg {joint.max_deg:g}")

@@ -60,6 +60,28 @@ def test_lag_compensation_puts_the_ideal_servos_on_the_plan(demo):
     assert figures["fidelity_worst_deg"] < 0.3 and figures["arrival_error_p95_ms"] <= 10.0
 
 
+def test_friction_offsets_bring_lag_compensation_near_the_model_on_the_twin(demo):
+    # What `calibrate --latency` measures on the twin (upper-body-8): a lag of 55 ms (33 ms beyond the
+    # latency and the per-frame profile) and 1.4° of friction the P control needs an error to overcome.
+    rig, plan, trajectory = demo
+
+    def with_lag(friction_deg):
+        joints = tuple(dataclasses.replace(j, tracking_lag_ms=33.0, friction_offset_deg=friction_deg)
+                       for j in rig.joints)
+        return dataclasses.replace(rig, joints=joints)
+
+    lag_only, how = compensated_frames(with_lag(0.0), trajectory, profiled=False)
+    assert how == "lag"
+    with_friction, how = compensated_frames(with_lag(1.4), trajectory, profiled=False)
+    assert how == "lag and friction"
+    before = replayed(rig, plan, trajectory, lag_only, physics=True)
+    after = replayed(rig, plan, trajectory, with_friction, physics=True)
+    assert after["fidelity_mean_deg"] < 0.6 * before["fidelity_mean_deg"]
+    assert after["fidelity_worst_deg"] < 0.9 < before["fidelity_worst_deg"]
+    assert after["arrival_arrived"] > before["arrival_arrived"]  # more beats reached within 3 mm
+    assert after["arrival_error_median_ms"] < 40 < before["arrival_error_median_ms"]
+
+
 def test_compensated_goals_never_leave_the_limits():
     rig = load_rig("arm-torso-4")
     t = np.arange(0, 4, 0.02)
@@ -68,8 +90,8 @@ def test_compensated_goals_never_leave_the_limits():
     angles = low + (high - low) * (0.5 - 0.5 * np.cos(2 * np.pi * t[:, None] / 1.0))
     trajectory = JointTrajectory(t, tuple(j.name for j in rig.joints), angles, 50.0)
     for compensation in ("model", "lag"):
-        shaped = dataclasses.replace(rig, compensation=compensation,
-                                     joints=tuple(dataclasses.replace(j, tracking_lag_ms=80.0) for j in rig.joints))
+        shaped = dataclasses.replace(rig, compensation=compensation, joints=tuple(
+            dataclasses.replace(j, tracking_lag_ms=80.0, friction_offset_deg=10.0) for j in rig.joints))
         frames, _ = compensated_frames(shaped, trajectory, profiled=False)
         for k, joint in enumerate(rig.joints):
             lo, hi = joint.tick_limits()
@@ -104,6 +126,8 @@ def test_compensation_and_tracking_lag_keys_are_checked():
         rig_from_toml(text.replace('streaming = "dense"', 'streaming = "dense"\ncompensation = "magic"'), "x.toml")
     with pytest.raises(RigError, match=r"tracking_lag_ms: -5 ms is outside 0…500"):
         rig_from_toml(text.replace("rest_deg = 0.0", "rest_deg = 0.0\ntracking_lag_ms = -5", 1), "x.toml")
+    with pytest.raises(RigError, match=r"friction_offset_deg: 12 deg is outside 0…10"):
+        rig_from_toml(text.replace("rest_deg = 0.0", "rest_deg = 0.0\nfriction_offset_deg = 12", 1), "x.toml")
 
 
 @pytest.mark.realtime
@@ -115,8 +139,10 @@ def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
     copy = tmp_path / "mine.toml"
     copy.write_text((CALIBRATION_DIR / "arm-torso-4.toml").read_text())
     assert main(["calibrate", "--latency", "--rig", str(copy), "--sim", "--physics"]) == 0
-    lags = [j.tracking_lag_ms for j in load_rig(copy).joints]
-    # P control at the default gains trails ~42 ms and friction some more (beyond the latency and the
-    # per-frame profile's 20 ms, which perform leads by anyway).
-    assert all(30.0 <= lag <= 90.0 for lag in lags), lags
+    joints = load_rig(copy).joints
+    lags, friction = [j.tracking_lag_ms for j in joints], [j.friction_offset_deg for j in joints]
+    # P control at the default gains trails ~42 ms, beyond the latency and the per-frame profile's 20 ms
+    # (which perform leads by anyway), and the gears' friction keeps it ~1.4° behind at any speed.
+    assert all(15.0 <= lag <= 70.0 for lag in lags), lags
+    assert all(0.5 <= f <= 3.0 for f in friction), friction
     assert "trails a moving goal by" in capsys.readouterr().out

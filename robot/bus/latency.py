@@ -6,12 +6,15 @@ with the joint held; Present Position polled as fast as the bus allows. Latency 
 from the write's return to the first read showing the joint ≥ `MOVED_TICKS` away, minus half a read
 (the move happened, on average, half a read before we saw it). The rig's figure is the median.
 
-Tracking lag: each joint in turn follows a ramp of goals streamed at the rig's control rate (as a
-performance streams them) at `RAMP_SPEED_SHARE` of its speed limit, out toward the middle of its range
-and back, over at most `RAMP_DEG`; after the first `RAMP_SETTLE_S` the shaft trails the goal by a steady
-distance, and that distance over the speed is the lag (the median of both directions: gravity makes them
-differ). A position servo under proportional control trails by about 885 / (KPP · no-load speed) — 40 ms
-and more on an XL430 at its default gains — which the plan would otherwise see as every beat arriving late.
+Tracking lag: each joint in turn follows ramps of goals streamed at the rig's control rate (as a
+performance streams them) at two speeds (`RAMP_SPEED_SHARES` of its limit), out toward the middle of its
+range and back, over at most `RAMP_DEG`; after the first `RAMP_SETTLE_S` the shaft trails the goal by a
+steady distance (the median of both directions: gravity makes them differ). That distance grows with the
+speed — a position servo under proportional control trails by about 885 / (KPP · no-load speed), 40 ms
+and more on an XL430 at its default gains — and has a part that does not: the friction the P control
+needs an error to overcome. A line through the two speeds gives both: the lag (ms) and the friction
+offset (deg). Measured on the twin (upper-body-8): 92 ms at 15 % of the speed limit, 71 ms at 40 %,
+62 ms at 80 % — a lag of 55 ms and 1.4° of friction.
 """
 
 from __future__ import annotations
@@ -19,11 +22,12 @@ from __future__ import annotations
 import contextlib
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
-from ..rig import RigError
+from ..rig import TICKS_PER_REV, RigError
 from ..rig_file import edit_rig_file, set_joint_values, set_values
 from .driver import BusError, DynamixelBus
 
@@ -31,7 +35,7 @@ STEP_DEG = 3.0
 MOVED_TICKS = 2
 STEPS = 5
 TIMEOUT_S = 0.5
-RAMP_SPEED_SHARE = 0.4
+RAMP_SPEED_SHARES = (0.2, 0.6)  # the ramps' speeds, as shares of each joint's speed limit
 RAMP_DEG = 40.0
 RAMP_SETTLE_S = 0.15
 
@@ -75,40 +79,35 @@ def measure_latency(bus: DynamixelBus, steps: int = STEPS, now=time.monotonic) -
     return results
 
 
-def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, float]:
-    """Per joint, how far (ms) its shaft trails goals streamed along a ramp (the servos end at their start pose)."""
+@dataclass(frozen=True)
+class TrackingLag:
+    """How a joint trails goals streamed along a ramp: `lag_ms` — the part that grows with speed, as a
+    time — and `friction_deg`, the part that does not: the shaft stays that far behind at any speed
+    (the gears' friction; the servo's P control needs that much error to overcome it)."""
+
+    lag_ms: float
+    friction_deg: float
+
+
+def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, TrackingLag]:
+    """Per joint, how its shaft trails goals streamed along ramps at two speeds (`RAMP_SPEED_SHARES` of its
+    limit), out toward the middle of its range and back (the servos end at their start pose). The error
+    e = lag · speed + friction is fitted to both speeds (each the median of both directions: gravity,
+    which adds on the way up what it takes on the way down, cancels)."""
     bus.configure(profiled=False)
     start = bus.present_ticks()
     bus.write_goals(start)
     bus.torque(True)
-    period = 1.0 / bus.rig.control_hz
-    lags: dict[str, float] = {}
+    lags: dict[str, TrackingLag] = {}
     try:
         for k, joint in enumerate(bus.rig.joints):
-            low, high = joint.tick_limits()
-            middle = (low + high) / 2
-            span = min(RAMP_DEG * 4096 / 360, (high - low) / 3)
-            speed = RAMP_SPEED_SHARE * joint.max_velocity_dps * 4096 / 360  # ticks/s
-            direction = 1 if start[k] < middle else -1
-            samples: list[float] = []
-            for sign in (direction, -direction):  # out and back
-                origin = float(bus.present_ticks()[k])
-                duration = span / speed
-                clock = DeadlineClock(now(), now)
-                n = 0
-                while True:
-                    n += 1
-                    t = n * period
-                    if t > duration:
-                        break
-                    clock.wait_until(t)
-                    bus.write(joint, GOAL_POSITION, 4, int(round(origin + sign * speed * t)))
-                    present = bus.read_items(PRESENT_POSITION, 4, [joint], signed=True)[joint.servo_id]
-                    seen = clock.elapsed()
-                    if seen > RAMP_SETTLE_S:
-                        samples.append((origin + sign * speed * seen - present) * sign / speed)
-                time.sleep(0.3)  # let it settle at the end of the ramp
-            lags[joint.name] = 1000.0 * statistics.median(samples) if samples else 0.0
+            errors = {}  # speed (deg/s) → the error it trails by (deg)
+            for share in RAMP_SPEED_SHARES:
+                speed_dps = share * joint.max_velocity_dps
+                lag_s = _ramp_lag_s(bus, k, joint, speed_dps * TICKS_PER_REV / 360, start, now)
+                if lag_s is not None:
+                    errors[speed_dps] = lag_s * speed_dps
+            lags[joint.name] = _fit_lag(errors)
             bus.write(joint, GOAL_POSITION, 4, int(start[k]))
             time.sleep(0.3)
     except BaseException:
@@ -117,6 +116,46 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, flo
         raise
     bus.torque_off_confirmed()
     return lags
+
+
+def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now) -> float | None:
+    """The median lag (s) of joint k behind ramps at `speed` (ticks/s), out and back; None when the ramps
+    are too short to settle."""
+    low, high = joint.tick_limits()
+    span = min(RAMP_DEG * TICKS_PER_REV / 360, (high - low) / 3)
+    direction = 1 if start[k] < (low + high) / 2 else -1
+    period = 1.0 / bus.rig.control_hz
+    samples: list[float] = []
+    for sign in (direction, -direction):  # out and back
+        origin = float(bus.present_ticks()[k])
+        duration = span / speed
+        clock = DeadlineClock(now(), now)
+        n = 0
+        while (t := (n := n + 1) * period) <= duration:
+            clock.wait_until(t)
+            bus.write(joint, GOAL_POSITION, 4, int(round(origin + sign * speed * t)))
+            present = bus.read_items(PRESENT_POSITION, 4, [joint], signed=True)[joint.servo_id]
+            seen = clock.elapsed()
+            if seen > RAMP_SETTLE_S:
+                samples.append((origin + sign * speed * seen - present) * sign / speed)
+        time.sleep(0.3)  # let it settle at the end of the ramp
+    return statistics.median(samples) if samples else None
+
+
+def _fit_lag(errors: dict[float, float]) -> TrackingLag:
+    """lag and friction from (speed deg/s → error deg) at one or two speeds: a line through them; with one
+    speed (or a line that makes no physical sense) all of it is lag."""
+    if not errors:
+        return TrackingLag(0.0, 0.0)
+    speeds = sorted(errors)
+    if len(speeds) >= 2:
+        (v1, e1), (v2, e2) = (speeds[0], errors[speeds[0]]), (speeds[-1], errors[speeds[-1]])
+        lag = (e2 - e1) / (v2 - v1)
+        friction = e1 - lag * v1
+        if lag > 0 and friction >= 0:
+            return TrackingLag(1000.0 * lag, friction)
+    v = speeds[len(speeds) // 2]
+    return TrackingLag(1000.0 * max(0.0, errors[v] / v), 0.0)
 
 
 def rig_latency_ms(results: dict[str, list[float]]) -> float:
@@ -129,16 +168,17 @@ def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
     return max(0.0, lag_ms - latency_ms - 1000.0 / control_hz)
 
 
-def write_latency(rig_path: Path, latency_ms: float, tracking_lags_ms: dict[str, float] | None = None) -> Path:
+def write_latency(rig_path: Path, latency_ms: float, tracking_lags: dict[str, TrackingLag] | None = None) -> Path:
     """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
-    beyond latency and profile: `lag_beyond`) (robot.rig_file: comments kept, validated, atomic). A default
-    rig is refused: copy it first."""
+    beyond latency and profile: `lag_beyond`) and `friction_offset_deg` (robot.rig_file: comments kept,
+    validated, atomic). A default rig is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:
             raise RigError(f"{rig_path}: no [bus] table")
         set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
-        for name, lag in (tracking_lags_ms or {}).items():
-            set_joint_values(document, name, {"tracking_lag_ms": round(lag, 1)}, str(rig_path))
+        for name, lag in (tracking_lags or {}).items():
+            set_joint_values(document, name, {"tracking_lag_ms": round(lag.lag_ms, 1),
+                                              "friction_offset_deg": round(lag.friction_deg, 2)}, str(rig_path))
 
     rig = edit_rig_file(rig_path, edit)
     if abs(rig.latency_ms - round(latency_ms, 1)) > 1e-9:  # read back: the file says what we printed

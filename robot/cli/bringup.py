@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 
 from midi_dancer.planner.errors import MidiDancerError
 
@@ -140,8 +141,10 @@ def _calibrate_latency(bus, path) -> None:
     print(f"latency {latency:.1f} ms (median)")
     lags = measure_tracking_lag(bus)
     for name, lag in lags.items():
-        print(f"{name:20s} trails a moving goal by {lag:5.1f} ms")
-    beyond = {name: lag_beyond(lag, latency, bus.rig.control_hz) for name, lag in lags.items()}
+        print(f"{name:20s} trails a moving goal by {lag.lag_ms:5.1f} ms, and {lag.friction_deg:4.2f}° at any speed "
+              "(friction)")
+    beyond = {name: dataclasses.replace(lag, lag_ms=lag_beyond(lag.lag_ms, latency, bus.rig.control_hz))
+              for name, lag in lags.items()}
     print(f"written to {write_latency(path, latency, beyond)}")
 
 
