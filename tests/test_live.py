@@ -414,6 +414,30 @@ def test_a_long_show_keeps_the_planning_window_short():
 
 
 
+def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
+    options = LiveOptions(delay_s=1.0)
+    plain, offset = LiveEngine(RIG, options=options), LiveEngine(RIG, options=options)
+    roll = [j.name for j in RIG.joints].index("r_shoulder_roll")
+    offset.friction_rad = np.radians([1.5 if k == roll else 0.0 for k in range(len(RIG.joints))])
+    schedule = demo_schedule(8.0)
+    _, before, plain_goals = drive(plain, schedule, 8.0)
+    _, after, goals = drive(offset, schedule, 8.0)
+    assert np.array_equal(after, before)  # the planning state stays on the plan
+    low, high = np.array([j.tick_limits() for j in RIG.joints]).T
+    assert np.all(goals >= low) and np.all(goals <= high)
+    others = [k for k in range(len(RIG.joints)) if k != roll]
+    assert np.array_equal(goals[:, others], plain_goals[:, others])
+    joint = RIG.joints[roll]
+    speed = np.degrees(np.gradient(joint.from_ticks(plain_goals[:, roll]), 1 / RIG.control_hz))
+    moved = (goals[:, roll] - plain_goals[:, roll]) * joint.direction * 360 / 4096  # degrees
+    fast = np.abs(speed) > 10
+    still = np.r_[False, np.diff(before[:, roll]) == 0]  # the engine's own step is zero (not known at frame 0)
+    off = np.abs(moved[fast] - 1.5 * np.sign(speed[fast]))
+    assert fast.sum() > 20 and np.mean(off <= 0.09) > 0.95  # within a tick (0.088°), where it moves fast
+    assert np.abs(moved).max() <= 1.5 + 0.09  # never more than the offset
+    assert still.sum() > 20 and np.all(moved[still] == 0)  # at rest nothing is added
+
+
 def test_each_joints_goals_lead_by_its_tracking_lag():
     """With a lead, a joint's goals follow its own plan that much ahead (within every limit); the plan
     itself, and every other joint, are as without it."""

@@ -29,6 +29,7 @@ import numpy as np
 from midi_dancer.planner.style import Style
 
 from ..feasibility import limited_step, make_feasible, within_limits
+from ..feedforward import FRICTION_FADE_DPS
 from ..retarget import joint_limits, plan_angles
 from ..rig import Rig, angle_to_ticks
 from .beats import LiveBeats, OnsetTempo
@@ -101,6 +102,8 @@ class LiveEngine:
         # Each joint's goals this far ahead along its plan (its tracking lag, set by the runner). They are
         # followed by a limiter of their own: the planning state (`position`, `step`) stays on the plan.
         self.leads_s = np.zeros(len(self.joints))
+        # ... and moved by each joint's friction offset (rad) the way it moves (robot/feedforward.py).
+        self.friction_rad = np.zeros(len(self.joints))
 
     def start(self, angles_rad: np.ndarray, now_s: float = 0.0) -> None:
         """Begin from the present pose (rad per joint), at rest."""
@@ -156,6 +159,9 @@ class LiveEngine:
             led = self._buffer[np.arange(len(ahead)), ahead]
             self._out_step = limited_step(self._out_position, self._out_step, led, self.limits, self.dt)
             self._out_position = out = np.clip(self._out_position + self._out_step, self.limits.low, self.limits.high)
+        if self.friction_rad.any():  # (the tick clip below keeps every goal inside the limits)
+            speed_dps = np.degrees((self._out_step if self.leads_s.any() else self.step) / self.dt)
+            out = out + self.friction_rad * np.clip(speed_dps / FRICTION_FADE_DPS, -1.0, 1.0)
         ticks = angle_to_ticks(self._zero, self._direction, out)  # Joint.to_ticks, for all at once
         return np.clip(ticks, self._tick_limits[0], self._tick_limits[1])
 
