@@ -414,19 +414,32 @@ def test_a_long_show_keeps_the_planning_window_short():
 
 
 
-def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
+def one_joint_shaped(shape) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """The demo played into two engines, one with `shape(engine, k)` applied to its joint k
+    (r_shoulder_roll): (k, the plain engine's positions, its goals, the shaped engine's goals). The
+    planning state stays on the plan, every goal within its limits, and the other joints are as plain."""
     options = LiveOptions(delay_s=1.0)
-    plain, offset = LiveEngine(RIG, options=options), LiveEngine(RIG, options=options)
+    plain, shaped = LiveEngine(RIG, options=options), LiveEngine(RIG, options=options)
     roll = [j.name for j in RIG.joints].index("r_shoulder_roll")
-    offset.friction_rad = np.radians([1.5 if k == roll else 0.0 for k in range(len(RIG.joints))])
+    shape(shaped, roll)
     schedule = demo_schedule(8.0)
     _, before, plain_goals = drive(plain, schedule, 8.0)
-    _, after, goals = drive(offset, schedule, 8.0)
-    assert np.array_equal(after, before)  # the planning state stays on the plan
+    _, after, goals = drive(shaped, schedule, 8.0)
+    assert np.array_equal(after, before)
     low, high = np.array([j.tick_limits() for j in RIG.joints]).T
     assert np.all(goals >= low) and np.all(goals <= high)
     others = [k for k in range(len(RIG.joints)) if k != roll]
     assert np.array_equal(goals[:, others], plain_goals[:, others])
+    return roll, before, plain_goals, goals
+
+
+def only(k: int, value: float) -> np.ndarray:
+    return np.array([value if n == k else 0.0 for n in range(len(RIG.joints))])
+
+
+def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
+    roll, before, plain_goals, goals = one_joint_shaped(
+        lambda engine, k: setattr(engine, "friction_rad", np.radians(only(k, 1.5))))
     joint = RIG.joints[roll]
     speed = np.degrees(np.gradient(joint.from_ticks(plain_goals[:, roll]), 1 / RIG.control_hz))
     moved = (goals[:, roll] - plain_goals[:, roll]) * joint.direction * 360 / 4096  # degrees
@@ -441,18 +454,7 @@ def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
 def test_each_joints_goals_lead_by_its_tracking_lag():
     """With a lead, a joint's goals follow its own plan that much ahead (within every limit); the plan
     itself, and every other joint, are as without it."""
-    options = LiveOptions(delay_s=1.0)
-    plain, led = LiveEngine(RIG, options=options), LiveEngine(RIG, options=options)
-    roll = [j.name for j in RIG.joints].index("r_shoulder_roll")
-    led.leads_s = np.array([0.06 if k == roll else 0.0 for k in range(len(RIG.joints))])
-    schedule = demo_schedule(8.0)
-    _, before, plain_goals = drive(plain, schedule, 8.0)
-    _, after, goals = drive(led, schedule, 8.0)
-    assert np.array_equal(after, before)  # the planning state stays on the plan
-    low, high = np.array([j.tick_limits() for j in RIG.joints]).T
-    assert np.all(goals >= low) and np.all(goals <= high)
-    others = [k for k in range(len(RIG.joints)) if k != roll]
-    assert np.array_equal(goals[:, others], plain_goals[:, others])
+    roll, _, plain_goals, goals = one_joint_shaped(lambda engine, k: setattr(engine, "leads_s", only(k, 0.06)))
     moving = np.abs(np.diff(plain_goals[:, roll])) > 0
     assert moving.sum() > 50
     error = [np.abs(goals[: len(goals) - n, roll] - plain_goals[n:, roll]).mean() for n in range(8)]
