@@ -118,10 +118,9 @@ def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatc
     assert len(engine.stats.replan_cpu_s) == replans + 1
 
 
-@pytest.mark.parametrize("react", [True, False])
-def test_in_react_mode_a_new_note_is_planned_at_once_and_its_frame_goes_out_then(monkeypatch, react):
-    # A note 15 ms before a frame's deadline: react mode plans it and ends the wait at once (the frame is
-    # written now, not 15 ms later); delay mode, whose notes are planned ahead anyway, keeps the deadline.
+def wait_for_a_note(monkeypatch, t: float, note_before_s: float, react: bool):
+    """The loop's wait for the frame at session time t (on a fake clock, started `note_before_s` before its
+    deadline), with a melody note arriving at once: (engine, the fake clock, what the wait returned)."""
     from collections import deque
 
     from midi_dancer.robot.live import runner
@@ -129,12 +128,23 @@ def test_in_react_mode_a_new_note_is_planned_at_once_and_its_frame_goes_out_then
     engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
     engine.start(engine.rest, 0.0)
     engine.frame(0.0)
-    t = 0.04
-    fake = {"now": 100.0 + t - 0.015}
+    fake = {"now": 100.0 + t - note_before_s}
     monkeypatch.setattr(runner.time, "sleep", lambda s: fake.__setitem__("now", fake["now"] + s))
-    inbox = ScriptedInbox([(t - 0.015, mido.Message("note_on", note=72, velocity=100))], now=lambda: fake["now"])
+    note = mido.Message("note_on", note=72, velocity=100)
+    inbox = ScriptedInbox([(t - note_before_s, note)], now=lambda: fake["now"])
     inbox.begin(100.0)
     early = runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], react)
+    return engine, fake, early
+
+
+@pytest.mark.parametrize("react", [True, False])
+def test_in_react_mode_a_new_note_is_planned_at_once_and_its_frame_goes_out_then(monkeypatch, react):
+    # A note 15 ms before a frame's deadline: react mode plans it and ends the wait at once (the frame is
+    # written now, not 15 ms later); delay mode, whose notes are planned ahead anyway, keeps the deadline.
+    from midi_dancer.robot.live import runner
+
+    engine, fake, early = wait_for_a_note(monkeypatch, t=0.04, note_before_s=0.015, react=react)
+    t = 0.04
     assert early is react
     if react:
         assert fake["now"] == pytest.approx(100.0 + t - 0.015) and not engine.waiting_arrivals  # planned, now
@@ -148,19 +158,11 @@ def test_frames_written_early_never_run_ahead_of_the_clock(monkeypatch):
     # The frame before was itself written early (a note): this frame's deadline is 35 ms away, and a new
     # note comes at once. It is planned now, but the frame waits until it is at most a period (20 ms)
     # early — a flood of notes cannot write frames back to back (the motion faster than its limits).
-    from collections import deque
-
     from midi_dancer.robot.live import runner
 
-    engine = LiveEngine(RIG, options=LiveOptions(bpm=120.0))
-    engine.start(engine.rest, 0.0)
-    engine.frame(0.0)
     t = 0.06
-    fake = {"now": 100.0 + t - 0.035}
-    monkeypatch.setattr(runner.time, "sleep", lambda s: fake.__setitem__("now", fake["now"] + s))
-    inbox = ScriptedInbox([(t - 0.035, mido.Message("note_on", note=72, velocity=100))], now=lambda: fake["now"])
-    inbox.begin(100.0)
-    assert runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], True)
+    engine, fake, early = wait_for_a_note(monkeypatch, t=t, note_before_s=0.035, react=True)
+    assert early
     assert fake["now"] >= 100.0 + t - engine.dt - 1e-9 and fake["now"] <= 100.0 + t - engine.dt + runner.POLL_S
     assert not engine.waiting_arrivals and engine.notes_to_reflect  # planned at once, written a period early
 
