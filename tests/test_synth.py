@@ -108,6 +108,7 @@ def test_the_synth_plays_on_a_sound_card_every_note_in_time(jack_sound_card):
 
 
 def test_a_sound_driver_asked_for_that_cannot_start_is_one_line(capsys):
+    pytest.importorskip("fluidsynth", reason="FluidSynth's library is not installed (apt install fluidsynth)")
     status = main(["perform", "--sim", "--quiet", "--sound-driver", "oss"])
     err = capsys.readouterr().err
     assert status == 2 and len(err.splitlines()) == 1, repr(err)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import io
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,8 +85,8 @@ def open_synth(soundfont: str | os.PathLike[str] | None = None, driver: str | No
     raises AudioError naming what is missing (the library, a SoundFont, a sound card / server)."""
     font = find_soundfont(soundfont)
     os.environ.setdefault("JACK_NO_START_SERVER", "1")  # JACK's client would start a server of its own
-    try:
-        with c_stderr_silenced():  # pyfluidsynth prints its own lines; ours is one
+    try:  # pyfluidsynth prints where it found the library when $CI is set, and C libraries their own lines
+        with c_stderr_silenced(), contextlib.redirect_stdout(io.StringIO()):
             import fluidsynth
     except (ImportError, OSError) as exc:
         raise AudioError(f"the built-in synth needs FluidSynth's library ({exc}): apt install libfluidsynth3 "
