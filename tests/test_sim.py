@@ -543,3 +543,22 @@ def watchdog_armed(port_class=PortHandler):
     finally:
         port.closePort()
         server.stop()
+
+
+def test_a_long_record_gives_the_garbage_collector_nothing_to_scan():
+    # A list of tuples a millisecond made the simulator's full garbage collections take 35–55 ms in a
+    # 24 s song (it was starved 3 times a dry run); the record keeps numpy blocks instead.
+    import gc
+
+    recorder = Recorder()
+    sim = SimulatedBus.from_servos([(1, "XL430-W250", 2048.0), (2, "XL430-W250", 1024.0)], recorder=recorder)
+    gc.collect()
+    before = len(gc.get_objects())
+    sim.advance(20.0)  # 20 000 samples
+    gc.collect()
+    samples = len(recorder.times)
+    assert 19_990 <= samples <= 20_000
+    assert len(gc.get_objects()) - before < 100
+    arrays = recorder.arrays()
+    assert arrays["position_ticks"].shape == (samples, 2) and arrays["torque"].dtype == bool
+    assert arrays["position_ticks"][-1].tolist() == [2048.0, 1024.0]

@@ -17,15 +17,21 @@ from ..dynamixel import protocol as p
 from ..output_file import replacing
 from .bus import SimBus
 
+BLOCK_ROWS = 4096  # samples kept per block (4 s at 1 kHz)
+
 
 @dataclass
 class Recorder:
+    """The servos' true state every `every_s`, kept in numpy blocks: no Python object per sample, so a
+    long session gives the garbage collector nothing to scan (a list of tuples per millisecond did: full
+    collections of 50 ms and more in the simulator, which starved it)."""
+
     every_s: float = 0.001
     times: list[float] = field(default_factory=list)
-    rows: list[list[tuple[float, float, float, bool]]] = field(default_factory=list)
     ids: list[int] = field(default_factory=list)
     instructions: list[tuple[float, str, str]] = field(default_factory=list)
     _next: float = 0.0
+    _blocks: list[np.ndarray] = field(default_factory=list)  # (BLOCK_ROWS, servos, 4): motor, traj, goal, torque
 
     def sample(self, now_s: float, bus: SimBus) -> None:
         if now_s + 1e-9 < self._next:
@@ -33,18 +39,22 @@ class Recorder:
         self._next = now_s + self.every_s
         if not self.ids:
             self.ids = sorted(bus.servos)
+        row = len(self.times) % BLOCK_ROWS
+        if row == 0:
+            self._blocks.append(np.empty((BLOCK_ROWS, len(self.ids), 4)))
         self.times.append(now_s)
-        self.rows.append(self._state(bus))
+        self._state(bus, self._blocks[-1][row])
 
     def refresh(self, bus: SimBus) -> None:
         """An instruction changed the servos between two samples: the latest row takes their new state (so
         a torque-off just before the end is in the record)."""
-        if self.rows:
-            self.rows[-1] = self._state(bus)
+        if self.times:
+            self._state(bus, self._blocks[-1][(len(self.times) - 1) % BLOCK_ROWS])
 
-    def _state(self, bus: SimBus) -> list[tuple[float, float, float, bool]]:
-        servos = [bus.servos.get(i) for i in self.ids]
-        return [(s.motor, s.traj, s.goal, s.torque) if s else (np.nan, np.nan, np.nan, False) for s in servos]
+    def _state(self, bus: SimBus, row: np.ndarray) -> None:
+        for n, servo_id in enumerate(self.ids):
+            s = bus.servos.get(servo_id)
+            row[n] = (s.motor, s.traj, s.goal, s.torque) if s else (np.nan, np.nan, np.nan, 0.0)
 
     def instruction(self, now_s: float, packet: p.Packet) -> None:
         self.instructions.append((now_s, packet.raw.hex(), packet.name))
@@ -57,11 +67,11 @@ class Recorder:
             "instr_raw": np.array([i[1] for i in self.instructions], dtype=str),
             "instr_name": np.array([i[2] for i in self.instructions], dtype=str),
         }
-        if self.rows:
-            rows = np.array(self.rows, dtype=object).reshape(len(self.rows), len(self.ids), 4)
+        if self.times:
+            rows = np.concatenate(self._blocks)[: len(self.times)]
             for k, name in enumerate(("position_ticks", "trajectory_ticks", "goal_ticks")):
-                arrays[name] = rows[:, :, k].astype(np.float64)
-            arrays["torque"] = rows[:, :, 3].astype(bool)
+                arrays[name] = rows[:, :, k].copy()
+            arrays["torque"] = rows[:, :, 3] != 0
         return arrays
 
     def save(self, path: str | Path, started_at_s: float | None = None) -> Path:
