@@ -47,11 +47,16 @@ class JackRecorder:
             self.client.connect(source, self.port)
 
     def _connect_when_there(self, wait_s: float) -> None:
+        import jack
+
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline:
             if self.client.get_ports(self.source):
-                self.client.connect(self.source, self.port)
-                return
+                try:  # the port is seen before its client is active: connecting may fail at first
+                    self.client.connect(self.source, self.port)
+                    return
+                except jack.JackError:
+                    pass
             time.sleep(0.005)
 
     def _process(self, frames):
