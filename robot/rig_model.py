@@ -196,29 +196,40 @@ def rig_urdf(rig: Rig) -> str:
     return "\n".join(lines)
 
 
-def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray,
-                     still: bool = False) -> tuple[np.ndarray, np.ndarray]:
+class _InverseModel:
+    """The rig's links on MuJoCo for inverse dynamics (built once; frictionless: callers add the gears')."""
+
+    def __init__(self, rig: Rig) -> None:
+        self._mj = require_physics()
+        self.model = self._mj.MjModel.from_xml_string(rig_mjcf(rig))
+        self.model.dof_frictionloss[:] = 0.0
+        self.data = self._mj.MjData(self.model)
+        self.qadr = np.array([self.model.joint(j.name).qposadr[0] for j in rig.joints])
+        self.dadr = np.array([self.model.joint(j.name).dofadr[0] for j in rig.joints])
+
+    def torques(self, q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+        """(k, joints) N·m for poses `q` (k, joints, rad) moving at `velocity` with `acceleration`."""
+        data, torque = self.data, np.empty_like(q)
+        for k in range(len(q)):
+            data.qpos[self.qadr], data.qvel[self.dadr], data.qacc[self.dadr] = q[k], velocity[k], acceleration[k]
+            self._mj.mj_inverse(self.model, data)
+            torque[k] = data.qfrc_inverse[self.dadr]
+        return torque
+
+
+def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(torque, velocity), each (k, joints) in rig joint order: the torque (N·m) each joint needs to follow
     `angles_rad` (k, joints; radians at `times_s`) — the rig's links (inertia, coupling, gravity) and the
     rotors' inertia, without the gears' friction (callers add it as they need) — and the joints' speed
-    (rad/s); `still`: to hold each pose at rest instead (gravity only). Needs MuJoCo and two samples."""
-    mujoco = require_physics()
-    model = mujoco.MjModel.from_xml_string(rig_mjcf(rig))
-    model.dof_frictionloss[:] = 0.0
-    data = mujoco.MjData(model)
+    (rad/s). Needs MuJoCo and at least two samples."""
     q = np.asarray(angles_rad, dtype=np.float64)
     velocity = np.gradient(q, times_s, axis=0)
-    acceleration = np.gradient(velocity, times_s, axis=0)
-    if still:
-        velocity, acceleration = np.zeros_like(q), np.zeros_like(q)
-    qadr = np.array([model.joint(j.name).qposadr[0] for j in rig.joints])
-    dadr = np.array([model.joint(j.name).dofadr[0] for j in rig.joints])
-    torque = np.empty_like(q)
-    for k in range(len(q)):
-        data.qpos[qadr], data.qvel[dadr], data.qacc[dadr] = q[k], velocity[k], acceleration[k]
-        mujoco.mj_inverse(model, data)
-        torque[k] = data.qfrc_inverse[dadr]
-    return torque, velocity
+    return _InverseModel(rig).torques(q, velocity, np.gradient(velocity, times_s, axis=0)), velocity
+
+
+def gear_friction_nm(rig: Rig) -> np.ndarray:
+    """Each joint's gear friction (N·m, rig joint order) at the output shaft."""
+    return np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
 
 
 def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np.ndarray], np.ndarray]:
@@ -226,15 +237,16 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
     giving where (joints, k, bool) a joint needs more than `budget` × its stall torque — and could need
     less by moving less: where holding the pose still (gravity and friction only) is within the budget.
     Needs MuJoCo (raises PhysicsError)."""
-    require_physics()
+    links = _InverseModel(rig)
     stall = np.array([DRIVES[j.model.name].stall_torque_nm for j in rig.joints])
-    friction = np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
-    allowed = budget * stall - friction
+    allowed = budget * stall - gear_friction_nm(rig)
 
     def overloaded(angles_rad: np.ndarray) -> np.ndarray:
         q = np.asarray(angles_rad, dtype=np.float64).T
-        moving, _ = inverse_dynamics(rig, times_s, q)
-        holding, _ = inverse_dynamics(rig, times_s, q, still=True)
+        velocity = np.gradient(q, times_s, axis=0)
+        moving = links.torques(q, velocity, np.gradient(velocity, times_s, axis=0))
+        rest = np.zeros_like(q)
+        holding = links.torques(q, rest, rest)
         return ((np.abs(moving) > allowed) & (np.abs(holding) <= allowed)).T
 
     return overloaded
@@ -247,5 +259,4 @@ def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> n
     if len(q) < 3:
         return np.zeros(q.shape[1])
     torque, _ = inverse_dynamics(rig, times_s, q)
-    friction = np.array([Motor(DRIVES[j.model.name], rig.load.friction).friction_nm for j in rig.joints])
-    return np.abs(torque).max(axis=0) + friction
+    return np.abs(torque).max(axis=0) + gear_friction_nm(rig)
