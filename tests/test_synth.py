@@ -155,3 +155,9 @@ def test_a_sound_driver_beside_another_music_choice_is_one_line(capsys, other):
     err = capsys.readouterr().err
     assert err.strip() == ("midi-dancer: error: --sound-driver is for the built-in synth: not with --midi-out "
                            "or --no-music"), err
+
+
+@pytest.mark.parametrize("option", [["--sound-driver", "jack"], ["--soundfont", "x.sf2"]])
+def test_live_sound_options_without_sound_are_one_line(capsys, option):
+    assert main(["live", "--sim", "--from-file", *option]) == 2
+    assert capsys.readouterr().err.strip() == "midi-dancer: error: --sound-driver and --soundfont need --sound"

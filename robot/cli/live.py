@@ -113,12 +113,12 @@ def _inbox(args: argparse.Namespace) -> Inbox:
 
 def run_live_command(args: argparse.Namespace) -> int:
     check_sim_options(args)
+    if (args.sound_driver or args.soundfont) and not args.sound:
+        raise MidiDancerError("--sound-driver and --soundfont need --sound")
     rig = load_rig(args.rig)
     options = _options(args)
     engine = LiveEngine(rig, style_for_rig(style_from_args(args), rig), options, _split(args))
     inbox = _inbox(args)  # the input first: without it there is no show
-    if (args.sound_driver or args.soundfont) and not args.sound:
-        raise MidiDancerError("--sound-driver and --soundfont need --sound")
     port = None
     if args.sound:  # the synth's own latency comes off the delay: heard with the motion (in delay mode)
         port = open_synth(args.soundfont, args.sound_driver)

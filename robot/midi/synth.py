@@ -73,8 +73,7 @@ class SynthOutput:
             fluidsynth.delete_fluid_audio_driver(self.driver)
             self.driver = None
         with contextlib.suppress(Exception):
-            fluidsynth.delete_fluid_synth(self.synth.synth)
-            fluidsynth.delete_fluid_settings(self.synth.settings)
+            _free(self.synth)
 
     def describe(self) -> str:
         return f"FluidSynth on {self.driver_name} ({self.soundfont.name}, {self.latency_s * 1000:.0f} ms latency)"
@@ -97,14 +96,21 @@ def open_synth(soundfont: str | os.PathLike[str] | None = None, driver: str | No
     with c_stderr_silenced():  # ALSA and JACK print their own lines when there is no device
         handle = fluidsynth.new_fluid_audio_driver(synth.settings, synth.synth)
     if not handle:
-        fluidsynth.delete_fluid_synth(synth.synth)
-        fluidsynth.delete_fluid_settings(synth.settings)
+        _free(synth)
         raise AudioError(f"no sound card: FluidSynth could not start its {name!r} audio driver")
     output = SynthOutput(synth, handle, name, font, _latency_s(synth, name))
     if synth.sfload(str(font), 1) < 0:
         output.close()
         raise AudioError(f"{font}: FluidSynth could not load this SoundFont")
     return output
+
+
+def _free(synth: Any) -> None:
+    """Free a pyfluidsynth Synth made without its own driver (`Synth.delete` would free one it never made)."""
+    import fluidsynth
+
+    fluidsynth.delete_fluid_synth(synth.synth)
+    fluidsynth.delete_fluid_settings(synth.settings)
 
 
 def _latency_s(synth: Any, driver: str) -> float:
