@@ -104,14 +104,24 @@ def warn_skipped(source: str, warnings: Sequence[str]) -> None:
         print(f"midi-dancer: warning: {printable(f'{source}: {text}')}", file=sys.stderr)
 
 
-def add_style_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--style", default="default", metavar="NAME|FILE.toml",
-                        help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default)")
+def add_style_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
+    """--style; `several`: it may be repeated, one per --rig (a list, None when not given)."""
+    if several:
+        parser.add_argument("--style", action="append", metavar="NAME|FILE.toml",
+                            help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default); "
+                                 "once for every rig, or once per --rig in their order")
+    else:
+        parser.add_argument("--style", default="default", metavar="NAME|FILE.toml",
+                            help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default)")
 
 
 def style_from_args(args: argparse.Namespace) -> Style:
     """The preset or TOML style file the command names."""
-    name = args.style
+    return named_style(args.style)
+
+
+def named_style(name: str) -> Style:
+    """A preset by name, or a TOML style file."""
     if name in PRESETS:
         return preset(name)
     path = Path(name)
@@ -121,14 +131,16 @@ def style_from_args(args: argparse.Namespace) -> Style:
 
 
 def add_song_command(
-    sub: argparse._SubParsersAction, name: str, help: str, handler, *, style: bool = False, json: bool = True
+    sub: argparse._SubParsersAction, name: str, help: str, handler, *, style: bool = False, json: bool = True,
+    several_styles: bool = False,
 ) -> argparse.ArgumentParser:
-    """A subcommand on one song: the SONG argument, track options, optionally --style and --json."""
+    """A subcommand on one song: the SONG argument, track options, optionally --style (repeatable with
+    `several_styles`) and --json."""
     parser = sub.add_parser(name, help=help)
     add_song_argument(parser)
     add_track_options(parser)
     if style:
-        add_style_option(parser)
+        add_style_option(parser, several_styles)
     if json:
         add_json_option(parser)
     parser.set_defaults(handler=handler)

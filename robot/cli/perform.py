@@ -18,10 +18,13 @@ from ..midi.schedule import midi_schedule
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording, motion_record
 from ..retarget import retarget, style_for_rig
-from ..rig import load_rig
+from ..rig import Rig, load_rig
 from ..safety import SafetyOptions
-from .common import add_song_command, midi_from_args, style_from_args
+from ..stage.ensemble import first_failure, run_together
+from ..stage.timeline import LinkTimeline, SharedStart, SongBeats
+from .common import add_song_command, midi_from_args, named_style
 from .progress import ProgressLine
+from .retarget import rig_paths
 from .session import (
     add_bus_options,
     attempt,
@@ -33,6 +36,7 @@ from .session import (
     stop_on_signals,
     write_report,
 )
+from .show_options import add_link_options, check_rig_ports, check_show_options, link_session, record_path
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
 
 NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
@@ -40,15 +44,16 @@ NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the su
 
 def register(sub: argparse._SubParsersAction) -> None:
     parser = add_song_command(sub, "perform", "perform a song on the robot (or, with --sim, on the simulated bus)",
-                              run_perform, style=True, json=False)
+                              run_perform, style=True, json=False, several_styles=True)
     add_bus_options(parser, sim_help="dry run: start the simulated bus and perform on it",
-                    quiet_help="no progress line")
+                    quiet_help="no progress line", several_rigs=True)
     parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
     parser.add_argument("--compensation", choices=COMPENSATIONS,
                         help="how goals make up for the servos' tracking: lag (measured lags) or model (the rig's "
                              "physics; docs/performing.md) (default: the rig file's)")
     add_music_options(parser)
     add_audio_options(parser)
+    add_link_options(parser)
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
     kind = ports.add_mutually_exclusive_group()
@@ -75,60 +80,122 @@ def run_ports(args: argparse.Namespace) -> int:
 def run_perform(args: argparse.Namespace) -> int:
     check_sim_options(args)
     check_audio_options(args, synth=True)
-    rig = load_rig(args.rig)
-    if args.compensation:
-        rig = dataclasses.replace(rig, compensation=args.compensation)
+    check_show_options(args)
+    rigs = [_rig(path, args) for path in rig_paths(args)]
+    check_rig_ports(rigs, args)
+    styles = _styles(args, len(rigs))
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
-    plan = plan_song(song, style_for_rig(style_from_args(args), rig), args.melody_track, args.rhythm_track)
-    with ProgressLine("retargeting") as progress:
-        trajectory, retarget_report = retarget(plan, rig, progress)
-    key_times = plan.key_times_s
-    options = PerformOptions(streaming=args.stream or rig.streaming, latency_compensation=not args.no_latency,
-                             audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
+    parts = [_prepare(song, rig, style, args) for rig, style in zip(rigs, styles, strict=True)]
+    shared = len(rigs) > 1 or args.link
     port = open_music(args)
     music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
-    session: dict = {}
+    try:
+        with link_session(args, song) as link, stop_on_signals() as stop:
+            timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play") if link
+                        else SharedStart(len(rigs)) if shared else None)
+            shows = [_show(part, args, stop, music if i == 0 else None, timeline, first=i == 0)
+                     for i, part in enumerate(parts)]
+            outcomes = run_together(shows, stop) if len(shows) > 1 else [attempt(shows[0])]
+            link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
+    finally:
+        if port is not None:
+            port.close()
+    results = [_result(song, part, report, failure, args, link_figures)
+               for part, (report, failure) in zip(parts, outcomes, strict=True)]
+    failure = first_failure(outcomes)
+    if len(results) == 1:
+        result = results[0]
+    else:
+        result = {"source": song.source, "exit_code": getattr(failure, "exit_code", 0),
+                  "ended": results[0]["ended"] if failure is None else str(failure), "rigs": results}
+    write_report(args.report, result)
+    if failure is not None:
+        raise failure
+    return 0
+
+
+@dataclasses.dataclass
+class _Part:
+    """One rig's share of the show: its plan, trajectory and options, and (once run) its simulator."""
+
+    rig: Rig
+    song: object
+    plan: object
+    trajectory: object
+    retarget_report: object
+    options: PerformOptions
+    session: dict = dataclasses.field(default_factory=dict)
+
+
+def _rig(path: str, args: argparse.Namespace) -> Rig:
+    rig = load_rig(path)
+    return dataclasses.replace(rig, compensation=args.compensation) if args.compensation else rig
+
+
+def _styles(args: argparse.Namespace, rigs: int) -> list:
+    names = args.style or ["default"]
+    if len(names) not in (1, rigs):
+        raise MidiDancerError(f"give --style once, or once per --rig ({rigs} rigs, {len(names)} styles)")
+    return [named_style(name) for name in (names * rigs if len(names) == 1 else names)]
+
+
+def _prepare(song, rig: Rig, style, args: argparse.Namespace) -> _Part:
+    plan = plan_song(song, style_for_rig(style, rig), args.melody_track, args.rhythm_track)
+    with ProgressLine(f"retargeting for {rig.name}") as progress:
+        trajectory, retarget_report = retarget(plan, rig, progress)
+    shared = args.link or len(rig_paths(args)) > 1
+    streaming = "dense" if shared else (args.stream or rig.streaming)
+    if shared and rig.streaming == "profiled" and not args.stream:
+        print(f"{rig.name}: dense streaming (its rig file's profiled streaming is timed at the song's own tempo, "
+              "not a shared timeline's)", file=sys.stderr)
+    options = PerformOptions(streaming=streaming, latency_compensation=not args.no_latency,
+                             audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
+    return _Part(rig, song, plan, trajectory, retarget_report, options)
+
+
+def _show(part: _Part, args: argparse.Namespace, stop, music, timeline, first: bool):
+    """The show of one rig on its own bus (the simulator's truth kept with --sim, for the report)."""
+    rig, plan, song = part.rig, part.plan, part.song
 
     def show():
-        # With --sim, the simulator's truth: for the report and --record.
-        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim,
-                         physics=args.physics) as (bus, server), \
-                stop_on_signals() as stop:
-            session["server"] = server
+        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim, physics=args.physics) as (bus, server):
+            part.session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
-            print(f"{song.source} → {rig.name} on {where}, {options.streaming} streaming at {rig.control_hz:g} Hz, "
-                  f"{plan.duration_s:.1f} s", file=sys.stderr)
-            live_line = not args.quiet and sys.stderr.isatty()  # a log or a pipe gets no `\r` status line
+            print(f"{song.source} → {rig.name} on {where}, {part.options.streaming} streaming at "
+                  f"{rig.control_hz:g} Hz, {plan.duration_s:.1f} s" + (", on the Link session" if args.link else ""),
+                  file=sys.stderr)
+            live_line = first and not args.quiet and sys.stderr.isatty()  # a log or a pipe gets no `\r` line
             progress = _progress_printer(plan, song.grid) if live_line else None
             try:
-                return perform(bus, trajectory, key_times, options, stop=stop, music=music, progress=progress)
+                return perform(bus, part.trajectory, plan.key_times_s, part.options, stop=stop, music=music,
+                               progress=progress, timeline=timeline)
             finally:
                 if progress is not None:
                     print(file=sys.stderr)
 
-    try:
-        report, failure = attempt(show)
-    finally:
-        if port is not None:
-            port.close()
+    return show
+
+
+def _result(song, part: _Part, report, failure, args: argparse.Namespace, link_figures: dict | None) -> dict:
+    """One rig's report: how it ended, its figures, the simulator's truth (with --sim), printed in short."""
+    rig, plan, trajectory = part.rig, part.plan, part.trajectory
     result = {"source": song.source, "rig": rig.name, **outcome(report, failure),
-              "retarget": {"limited_samples": retarget_report.limited_samples,
-                           "worst_speed_ratio": round(retarget_report.worst_speed_ratio, 4)}}
-    server = session.get("server")
+              "retarget": {"limited_samples": part.retarget_report.limited_samples,
+                           "worst_speed_ratio": round(part.retarget_report.worst_speed_ratio, 4)}}
+    if link_figures is not None:
+        result["link"] = link_figures
+    server = part.session.get("server")
     if server is not None and server.recording is not None:  # the simulator has stopped: its record is complete
-        save_record(args.record, server)
-        if report is not None:
+        save_record(record_path(args.record, rig, len(rig_paths(args))), server)
+        if report is not None and link_figures is None:  # (on a Link session the plan's clock is the session's)
             result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
                                                     server.started_at)
         result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}
     if report is not None:
         _print_report(result)
         result["motion"] = motion_record(rig, trajectory, report, plan.beat_times)  # for `midi-dancer report`
-    write_report(args.report, result)
-    if failure is not None:
-        raise failure
-    return 0
+    return result
 
 
 def _print_report(result: dict) -> None:

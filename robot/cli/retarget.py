@@ -18,9 +18,20 @@ from .sound import sound_under_video
 DEFAULT_RIG = "upper-body-8"
 
 
-def add_rig_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rig", default=DEFAULT_RIG, metavar="RIG",
-                        help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG})")
+def add_rig_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
+    """--rig; `several`: it may be repeated (a list, None when not given: use `rig_paths`)."""
+    if several:
+        parser.add_argument("--rig", action="append", metavar="RIG",
+                            help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG}); repeat it to "
+                                 "drive several robots, each on its own bus, from one song")
+    else:
+        parser.add_argument("--rig", default=DEFAULT_RIG, metavar="RIG",
+                            help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG})")
+
+
+def rig_paths(args: argparse.Namespace) -> list[str]:
+    """The --rig values of a command that takes several (the default rig when none is given)."""
+    return list(args.rig or [DEFAULT_RIG])
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -22,9 +22,11 @@ from .paths import checked_output
 from .retarget import add_rig_option
 
 
-def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str) -> None:
-    """--rig, --port | --sim, --no-latency, --hold, --faults, --record, --report, --quiet."""
-    add_rig_option(parser)
+def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str,
+                    several_rigs: bool = False) -> None:
+    """--rig (repeatable with `several_rigs`), --port | --sim, --no-latency, --hold, --faults, --record,
+    --report, --quiet."""
+    add_rig_option(parser, several_rigs)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
     where.add_argument("--sim", action="store_true", help=sim_help)

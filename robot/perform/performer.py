@@ -28,7 +28,9 @@ from ..safety import (
     record_timing,
     safe_show,
 )
+from ..stage.timeline import Timeline
 from ..trajectory import JointTrajectory
+from .following import follow_timeline
 from .profiled import MAX_PIECE_S, profile_commands
 
 CLOCK_LEAD_S = 0.05  # the show's clock starts this long after it is made: the first deadline is never late
@@ -54,9 +56,12 @@ def perform(
     music: MidiPlayer | None = None,
     progress: Callable[[float, PerformanceReport], None] | None = None,
     now: Callable[[], float] = time.monotonic,
+    timeline: Timeline | None = None,
 ) -> PerformanceReport:
     """Perform a trajectory on an open bus; returns the report (raises PerformanceStopped, with the
-    report of the part performed, on a safety stop)."""
+    report of the part performed, on a safety stop). With a `timeline` (robot/stage/timeline.py: several
+    rigs starting together, or an Ableton Link session) the song starts and runs on it — dense frames
+    only — and the robot holds its start pose until then."""
     rig = bus.rig
     stop = stop if stop is not None else StopRequest()
     report = PerformanceReport(options.streaming)
@@ -64,6 +69,8 @@ def perform(
         raise BusError("the trajectory's joints do not match the rig's (retarget for this rig)")
     latency = rig.latency_ms / 1000.0 if options.latency_compensation else 0.0
     profiled = options.streaming == "profiled"
+    if timeline is not None and profiled:
+        raise BusError("a song on a shared timeline streams dense frames (profiles are timed at the song's tempo)")
     frames, report.compensation = compensated_frames(rig, trajectory, profiled, options.latency_compensation)
     schedule = command_schedule(trajectory, frames, key_times_s, profiled)
     watchdog = None
@@ -74,7 +81,11 @@ def perform(
         with safe_show(bus, report, options.safety, stop, music, profiled, watchdog, now) as show:
             if show.ramp_to(frames[0], clock):
                 report.performance_start = clock.start + report.start_ramp_s
-                _stream(show, trajectory, schedule, options, music, progress, clock, latency)
+                if timeline is None:
+                    _stream(show, trajectory, schedule, options, music, progress, clock, latency)
+                else:
+                    follow_timeline(show, trajectory.times_s, frames, timeline, options.audio_offset_s, music,
+                                    progress, clock, latency)
             else:
                 report.ended = STOPPED_IN_START_RAMP
     finally:

@@ -83,6 +83,7 @@ class PerformanceReport:
     comm_error_t_s: list[float] = field(default_factory=list)  # when each comm error was (s of the performance)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
+    speed_limited_frames: int = 0  # on a shared timeline: frames held to the speed limits (a faster tempo)
 
     def as_dict(self) -> dict:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and

@@ -1,0 +1,75 @@
+"""Streaming a song on a timeline that is not the machine's own (robot/stage/timeline.py): several rigs
+started together, or an Ableton Link session whose tempo may change mid-song.
+
+The loop runs on the control grid of the wall clock — one dense frame a period, whatever the tempo, so
+the bus's load does not change with it — and each frame is the plan's at the song time the timeline
+gives for that frame's moment (`latency_s` ahead), linear between planned frames. Until the song starts
+the start pose is held (written every period: the Bus Watchdog stays fed). A session faster than the
+song asks each joint to move faster than planned: no step is ever larger than the joint's speed limit
+allows in a period (the robot then trails the plan, and the report counts those frames).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from ..deadlines import DeadlineClock
+from ..dynamixel.models import TICKS_PER_REV
+from ..midi.player import MidiPlayer
+from ..safety import END_OF_SONG, STOPPED, PerformanceReport, Show
+from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
+
+
+def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timeline: Timeline, audio_offset_s: float,
+                    music: MidiPlayer | None, progress: Callable[[float, PerformanceReport], None] | None,
+                    clock: DeadlineClock, latency_s: float) -> None:
+    """Hold the start pose until the timeline's song starts, then one frame a period at the timeline's
+    song time until the song's end, a stop request, or the timeline ending it (a Link session stopped)."""
+    report, stop, rig = show.report, show.stop, show.bus.rig
+    dt = 1.0 / rig.control_hz
+    max_step = np.array([j.max_velocity_dps * dt * TICKS_PER_REV / 360.0 for j in rig.joints])
+    offset = report.start_ramp_s
+    timeline.ready(clock.now())
+    if music is not None:
+        music.clock = TimelineClock(timeline, music.latency_s - audio_offset_s, clock.now)
+        music.offset_s = 0.0
+        music.start()
+    clock.lateness.clear()
+    position = np.asarray(frames[0], dtype=np.int64)
+    end_s = float(times_s[-1])
+    started = False
+    k = 0
+    while True:
+        if stop.is_set():
+            report.ended = STOPPED
+            return
+        why = timeline.ended_by()
+        if why is not None:
+            report.ended = why
+            return
+        clock.wait_until(offset + k * dt)
+        song_s = timeline.song_time(clock.start + offset + k * dt + latency_s)
+        if song_s is not None and song_s > end_s:
+            report.ended = END_OF_SONG
+            return
+        goal = frames[0] if song_s is None or song_s < 0 else interpolate_frame(times_s, frames, song_s)
+        step = np.clip(goal - position, -max_step, max_step)
+        if np.any(step != goal - position):
+            report.speed_limited_frames += 1
+        position = np.rint(position + step).astype(np.int64)
+        show.write(position)
+        if song_s is not None and song_s >= 0:
+            if not started:  # the telemetry's times from here on are seconds from the song's start
+                started = True
+                report.performance_start = timeline.wall_time(0.0) or clock.now()
+                offset_song = report.performance_start - clock.start
+            report.frames += 1
+            report.duration_s = song_s
+            show.telemetry(k, clock, offset_song)
+            if progress is not None:
+                progress(song_s, report)
+        else:
+            show.telemetry(k, clock, offset)
+        k += 1
