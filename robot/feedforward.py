@@ -51,13 +51,30 @@ def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = 
             pass  # no MuJoCo: the measured lags still help
     # Dense goals each carry a profile one period long (DynamixelBus.configure): the servo's own trajectory
     # reaches a goal one period after it is written, so every goal goes that much ahead as well.
-    profile = 0.0 if profiled else 1.0 / rig.control_hz
-    leads = [j.tracking_lag_ms / 1000.0 + profile for j in rig.joints]
+    leads = list(lag_leads_s(rig, profiled))
     measured = any(j.tracking_lag_ms for j in rig.joints)
     led = friction_frames(rig, trajectory, lag_frames(trajectory.times_s, frames, leads), leads)
     if any(j.friction_offset_deg for j in rig.joints):
         return led, "lag and friction"
     return led, "lag" if measured else "latency and profile only"
+
+
+def lag_leads_s(rig: Rig, profiled: bool) -> np.ndarray:
+    """How far ahead (s of the trajectory) `lag` compensation sends each joint's goals: its tracking lag,
+    and for dense streaming one control period (each goal's profile)."""
+    profile = 0.0 if profiled else 1.0 / rig.control_hz
+    return np.array([j.tracking_lag_ms / 1000.0 + profile for j in rig.joints])
+
+
+def frame_leads_s(rig: Rig, compensation: str, profiled: bool) -> np.ndarray:
+    """How far ahead (s of the trajectory) frames compensated as `compensation` (compensated_frames'
+    answer) send each joint: a timeline that runs the song faster or slower keeps these leads in wall
+    time (robot/perform/following.py)."""
+    if compensation == "none":
+        return np.zeros(len(rig.joints))
+    if compensation == "model":
+        return np.full(len(rig.joints), 0.0 if profiled else 1.0 / rig.control_hz)
+    return lag_leads_s(rig, profiled)
 
 
 def friction_frames(rig: Rig, trajectory, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:

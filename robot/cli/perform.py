@@ -92,7 +92,8 @@ def run_perform(args: argparse.Namespace) -> int:
     music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
     try:
         with link_session(args, song) as link, stop_on_signals() as stop:
-            timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play") if link
+            timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play",
+                                     announce=lambda text: print(text, file=sys.stderr)) if link
                         else SharedStart(len(rigs)) if shared else None)
             shows = [_show(part, args, stop, music if i == 0 else None, timeline, first=i == 0)
                      for i, part in enumerate(parts)]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,6 +14,8 @@ from midi_dancer.planner.errors import MidiDancerError
 
 from ..rig import Rig
 from ..stage.link import LinkSession
+
+DISCOVERY_S = 1.0  # a peer joining waits this long for the session's other peers (a DAW answers in ~0.2 s)
 
 
 def add_link_options(parser: argparse.ArgumentParser, song: bool = True) -> None:
@@ -74,8 +77,9 @@ def link_session(args: argparse.Namespace, song=None) -> Iterator[LinkSession | 
         return
     bpm = float(song.tempo.bpm()[0]) if song is not None else 120.0
     with LinkSession(bpm) as session:
+        deadline = time.monotonic() + DISCOVERY_S  # the session's peers first: their tempo, not ours
+        while session.state().peers == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
         state = session.state()
-        print(f"link: joined, {state.peers} peer(s), {state.tempo_bpm:.1f} BPM"
-              + (", waiting for the session to play" if getattr(args, "link_start", "") == "play" else ""),
-              file=sys.stderr)
+        print(f"link: joined, {state.peers} other peer(s), {state.tempo_bpm:.1f} BPM", file=sys.stderr)
         yield session

@@ -21,12 +21,19 @@ from ..midi.player import MidiPlayer
 from ..safety import END_OF_SONG, STOPPED, PerformanceReport, Show
 from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
 
+RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
+
 
 def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timeline: Timeline, audio_offset_s: float,
                     music: MidiPlayer | None, progress: Callable[[float, PerformanceReport], None] | None,
-                    clock: DeadlineClock, latency_s: float) -> None:
-    """Hold the start pose until the timeline's song starts, then one frame a period at the timeline's
-    song time until the song's end, a stop request, or the timeline ending it (a Link session stopped)."""
+                    clock: DeadlineClock, latency_s: float, from_s: float = 0.0,
+                    leads_s: np.ndarray | None = None) -> None:
+    """Hold the start pose (the frame at song time `from_s`) until the timeline's song starts there, then
+    one frame a period at the timeline's song time until the song's end, a stop request, or the timeline
+    ending it (a Link session stopped). `leads_s`: how far ahead in song time each joint's frames were
+    compensated (robot/feedforward.py `frame_leads_s`): kept in wall time when the song runs faster or
+    slower than written — each joint is sampled (rate − 1) × its lead further on."""
+    leads = np.zeros(frames.shape[1]) if leads_s is None else np.asarray(leads_s)
     report, stop, rig = show.report, show.stop, show.bus.rig
     dt = 1.0 / rig.control_hz
     max_step = np.array([j.max_velocity_dps * dt * TICKS_PER_REV / 360.0 for j in rig.joints])
@@ -37,7 +44,8 @@ def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timelin
         music.offset_s = 0.0
         music.start()
     clock.lateness.clear()
-    position = np.asarray(frames[0], dtype=np.int64)
+    hold = interpolate_frame(times_s, frames, from_s)
+    position = hold
     end_s = float(times_s[-1])
     started = False
     k = 0
@@ -50,18 +58,24 @@ def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timelin
             report.ended = why
             return
         clock.wait_until(offset + k * dt)
-        song_s = timeline.song_time(clock.start + offset + k * dt + latency_s)
+        due = clock.start + offset + k * dt + latency_s
+        song_s = timeline.song_time(due)
         if song_s is not None and song_s > end_s:
             report.ended = END_OF_SONG
             return
-        goal = frames[0] if song_s is None or song_s < 0 else interpolate_frame(times_s, frames, song_s)
+        playing = song_s is not None and song_s >= from_s
+        if playing:
+            rate = (timeline.song_time(due + RATE_PROBE_S) - song_s) / RATE_PROBE_S  # song s per wall s
+            goal = interpolate_frame(times_s, frames, song_s + (rate - 1.0) * leads)
+        else:
+            goal = hold
         step = np.clip(goal - position, -max_step, max_step)
         if np.any(step != goal - position):
             report.speed_limited_frames += 1
         position = np.rint(position + step).astype(np.int64)
         show.write(position)
-        if song_s is not None and song_s >= 0:
-            if not started:  # the telemetry's times from here on are seconds from the song's start
+        if playing:
+            if not started:  # the telemetry's times from here on are song seconds
                 started = True
                 report.performance_start = timeline.wall_time(0.0) or clock.now()
                 offset_song = report.performance_start - clock.start

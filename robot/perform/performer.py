@@ -16,7 +16,7 @@ import numpy as np
 from ..bus.driver import BusError, DynamixelBus
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
-from ..feedforward import compensated_frames
+from ..feedforward import compensated_frames, frame_leads_s
 from ..midi.player import MidiPlayer
 from ..safety import (
     STOPPED,
@@ -28,7 +28,7 @@ from ..safety import (
     record_timing,
     safe_show,
 )
-from ..stage.timeline import Timeline
+from ..stage.timeline import Timeline, interpolate_frame
 from ..trajectory import JointTrajectory
 from .following import follow_timeline
 from .profiled import MAX_PIECE_S, profile_commands
@@ -57,11 +57,12 @@ def perform(
     progress: Callable[[float, PerformanceReport], None] | None = None,
     now: Callable[[], float] = time.monotonic,
     timeline: Timeline | None = None,
+    from_s: float = 0.0,
 ) -> PerformanceReport:
     """Perform a trajectory on an open bus; returns the report (raises PerformanceStopped, with the
     report of the part performed, on a safety stop). With a `timeline` (robot/stage/timeline.py: several
     rigs starting together, or an Ableton Link session) the song starts and runs on it — dense frames
-    only — and the robot holds its start pose until then."""
+    only — and the robot holds its start pose until then; `from_s`: the song time it starts at (a bar)."""
     rig = bus.rig
     stop = stop if stop is not None else StopRequest()
     report = PerformanceReport(options.streaming)
@@ -79,13 +80,15 @@ def perform(
     clock = DeadlineClock(now() + CLOCK_LEAD_S, now)
     try:
         with safe_show(bus, report, options.safety, stop, music, profiled, watchdog, now) as show:
-            if show.ramp_to(frames[0], clock):
+            first = frames[0] if timeline is None else interpolate_frame(trajectory.times_s, frames, from_s)
+            if show.ramp_to(first, clock):
                 report.performance_start = clock.start + report.start_ramp_s
                 if timeline is None:
                     _stream(show, trajectory, schedule, options, music, progress, clock, latency)
                 else:
                     follow_timeline(show, trajectory.times_s, frames, timeline, options.audio_offset_s, music,
-                                    progress, clock, latency)
+                                    progress, clock, latency, from_s,
+                                    frame_leads_s(rig, report.compensation, profiled))
             else:
                 report.ended = STOPPED_IN_START_RAMP
     finally:

@@ -11,7 +11,8 @@ every rig of a show and by its music.
   of the song lasts a beat of the session: a tempo change of the session stretches the song's timing
   from that instant (the shapes are not re-planned). The session stopping its transport ends the show.
 
-A timeline answers `song_time(t)` (None until the start is known; negative before it) and
+A timeline answers `song_time(t)` (None until the start is known; before the start song time
+before it) and
 `wall_time(song_s)` (None until then), from the session's state at the moment of asking, so a tempo
 change is followed from the next frame on.
 """
@@ -41,7 +42,7 @@ class Timeline(Protocol):
         """One rig is at its start pose (and holding it)."""
 
     def song_time(self, t_s: float) -> float | None:
-        """Song seconds at monotonic time `t_s` (negative before the start; None until it is known)."""
+        """Song seconds at monotonic time `t_s` (less than the start's before it; None until it is known)."""
 
     def wall_time(self, song_s: float) -> float | None:
         """Monotonic time of song time `song_s` (None until the start is known)."""
@@ -61,10 +62,13 @@ class SongBeats:
     bpm: float  # the song's opening tempo (quarter notes a minute)
 
     @classmethod
-    def of(cls, song: Song) -> SongBeats:
+    def of(cls, song: Song, from_s: float = 0.0) -> SongBeats:
+        """The song's beats, from its first bar line — or from the bar line at `from_s` (a start at a bar)."""
         tpq = song.ticks_per_quarter
         bar_ticks = song.grid.ticks[song.grid.bar_start]
         first_bar = float(bar_ticks[0]) if len(bar_ticks) else 0.0
+        if from_s > 0:
+            first_bar = float(song.tempo.ticks(from_s))
         signature = song.meter.signature_at(first_bar)
         quantum = signature.numerator * 4.0 / signature.denominator
         return cls(song.tempo, first_bar / tpq, quantum, float(song.tempo.bpm()[0]))
@@ -83,10 +87,11 @@ class SongBeats:
 
 
 class SharedStart:
-    """`rigs` rigs start the song together, START_LEAD_S after the last is ready; time runs as written."""
+    """`rigs` rigs start the song (at song time `from_s`) together, START_LEAD_S after the last is ready;
+    time runs as written."""
 
-    def __init__(self, rigs: int) -> None:
-        self.rigs = rigs
+    def __init__(self, rigs: int, from_s: float = 0.0) -> None:
+        self.rigs, self.from_s = rigs, from_s
         self._ready: list[float] = []
         self._start: float | None = None
         self._lock = threading.Lock()
@@ -98,10 +103,10 @@ class SharedStart:
                 self._start = max(self._ready) + START_LEAD_S
 
     def song_time(self, t_s: float) -> float | None:
-        return None if self._start is None else t_s - self._start
+        return None if self._start is None else t_s - self._start + self.from_s
 
     def wall_time(self, song_s: float) -> float | None:
-        return None if self._start is None else self._start + song_s
+        return None if self._start is None else self._start + song_s - self.from_s
 
     def ended_by(self) -> str | None:
         return None
@@ -115,14 +120,14 @@ class LinkTimeline:
     the song's first bar line, once chosen; `tempo_log` keeps (monotonic s, BPM) at each tempo seen."""
 
     def __init__(self, session: LinkSession, beats: SongBeats, rigs: int = 1, wait_for_play: bool = True,
-                 now: Callable[[], float] = time.monotonic) -> None:
+                 announce: Callable[[str], None] = lambda text: None) -> None:
         self.session, self.beats, self.rigs, self.wait_for_play = session, beats, rigs, wait_for_play
+        self.announce = announce  # a line for the user when every rig is ready, and when the song starts
         self.start_beat: float | None = None
         self.tempo_log: list[tuple[float, float]] = []
         self._ready = 0
         self._played = False
         self._stopped = False
-        self._now = now
         self._lock = threading.Lock()
         session.set_quantum(beats.quantum)
 
@@ -134,6 +139,8 @@ class LinkTimeline:
                 self.tempo_log.append((state.at_s, state.tempo_bpm))
             if self.start_beat is None and self._ready >= self.rigs and (state.playing or not self.wait_for_play):
                 self.start_beat = self._start_bar(state)
+                self.announce(f"link: the song starts on beat {self.start_beat:g} of the session "
+                              f"({state.tempo_bpm:.1f} BPM, {state.peers} peer(s))")
             if state.playing:
                 self._played = True
             elif self._played and self.start_beat is not None and self.wait_for_play:
@@ -152,6 +159,10 @@ class LinkTimeline:
     def ready(self, now_s: float) -> None:
         with self._lock:
             self._ready += 1
+            everyone = self._ready == self.rigs
+        if everyone:
+            self.announce("link: ready at the start pose, waiting for the session to play" if self.wait_for_play
+                          else "link: ready at the start pose, starting on the next bar line")
 
     def song_time(self, t_s: float) -> float | None:
         state = self.state()
@@ -203,10 +214,13 @@ class TimelineClock:
         return 0.0 if t is None else t
 
 
-def interpolate_frame(times_s: np.ndarray, frames: np.ndarray, t_s: float) -> np.ndarray:
-    """The frame (ticks) at song time `t_s`, linear between the planned frames (held before the first
-    and after the last)."""
-    k = float(np.clip((t_s - times_s[0]) / (times_s[1] - times_s[0]), 0.0, len(times_s) - 1))
-    lo = int(k)
-    hi = min(lo + 1, len(times_s) - 1)
-    return np.rint(frames[lo] + (frames[hi] - frames[lo]) * (k - lo)).astype(np.int64)
+def interpolate_frame(times_s: np.ndarray, frames: np.ndarray, t_s: float | np.ndarray) -> np.ndarray:
+    """The frame (ticks) at song time `t_s` — or each joint at its own time (`t_s` per joint, (J,)) —
+    linear between the planned frames (held before the first and after the last)."""
+    t = np.broadcast_to(np.asarray(t_s, dtype=np.float64), frames.shape[1:])
+    k = np.clip((t - times_s[0]) / (times_s[1] - times_s[0]), 0.0, len(times_s) - 1)
+    lo = k.astype(np.int64)
+    hi = np.minimum(lo + 1, len(times_s) - 1)
+    columns = np.arange(frames.shape[1])
+    low, high = frames[lo, columns], frames[hi, columns]
+    return np.rint(low + (high - low) * (k - lo)).astype(np.int64)
