@@ -16,12 +16,28 @@ from collections.abc import Sequence
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 
-from . import bringup, character, demo, link, live, motion, music, perform, report, retarget, rig, segment, sim, style
+from . import (
+    bringup,
+    character,
+    demo,
+    link,
+    live,
+    motion,
+    music,
+    perform,
+    report,
+    retarget,
+    rig,
+    segment,
+    sim,
+    stage,
+    style,
+)
 from .common import command_parser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, perform, report, live, link, music, segment, motion, style, character, retarget, rig, sim,
-                  bringup)
+COMMAND_GROUPS = (demo, perform, report, live, link, stage, music, segment, motion, style, character, retarget, rig,
+                  sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,7 @@ from midi_dancer.planner.music.pitch import note_number
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS, read_midi
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
+from ..live.beats import LinkBeats
 from ..live.engine import LiveEngine, LiveOptions
 from ..live.notes import Split
 from ..live.runner import LiveReport, run_live
@@ -33,6 +34,7 @@ from .session import (
     stop_on_signals,
     write_report,
 )
+from .show_options import add_link_options, link_session
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,6 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="silence this long: back to rest")
     parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S", help="stop after S seconds")
     add_style_option(parser)
+    add_link_options(parser, song=False)
     parser.set_defaults(handler=run_live_command)
 
 
@@ -149,7 +152,10 @@ def run_live_command(args: argparse.Namespace) -> int:
                     print(file=sys.stderr)
 
     try:
-        report, failure = attempt(show)
+        with link_session(args) as link:
+            if link is not None:  # the session's beat, before MIDI clock and the onsets
+                engine.planner.beats.link = LinkBeats(link)
+            report, failure = attempt(show)
     finally:
         inbox.close()
         if args.sound:

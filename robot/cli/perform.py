@@ -86,7 +86,7 @@ def run_perform(args: argparse.Namespace) -> int:
     styles = _styles(args, len(rigs))
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
-    parts = [_prepare(song, rig, style, args) for rig, style in zip(rigs, styles, strict=True)]
+    parts = [prepare_part(song, rig, style, args) for rig, style in zip(rigs, styles, strict=True)]
     shared = len(rigs) > 1 or args.link
     port = open_music(args)
     music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
@@ -95,14 +95,14 @@ def run_perform(args: argparse.Namespace) -> int:
             timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play",
                                      announce=lambda text: print(text, file=sys.stderr)) if link
                         else SharedStart(len(rigs)) if shared else None)
-            shows = [_show(part, args, stop, music if i == 0 else None, timeline, first=i == 0)
+            shows = [part_show(part, args, stop, music if i == 0 else None, timeline, first=i == 0)
                      for i, part in enumerate(parts)]
             outcomes = run_together(shows, stop) if len(shows) > 1 else [attempt(shows[0])]
             link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
     finally:
         if port is not None:
             port.close()
-    results = [_result(song, part, report, failure, args, link_figures)
+    results = [part_result(song, part, report, failure, args, link_figures)
                for part, (report, failure) in zip(parts, outcomes, strict=True)]
     failure = first_failure(outcomes)
     if len(results) == 1:
@@ -117,7 +117,7 @@ def run_perform(args: argparse.Namespace) -> int:
 
 
 @dataclasses.dataclass
-class _Part:
+class Part:
     """One rig's share of the show: its plan, trajectory and options, and (once run) its simulator."""
 
     rig: Rig
@@ -141,7 +141,7 @@ def _styles(args: argparse.Namespace, rigs: int) -> list:
     return [named_style(name) for name in (names * rigs if len(names) == 1 else names)]
 
 
-def _prepare(song, rig: Rig, style, args: argparse.Namespace) -> _Part:
+def prepare_part(song, rig: Rig, style, args: argparse.Namespace) -> Part:
     plan = plan_song(song, style_for_rig(style, rig), args.melody_track, args.rhythm_track)
     with ProgressLine(f"retargeting for {rig.name}") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
@@ -152,11 +152,12 @@ def _prepare(song, rig: Rig, style, args: argparse.Namespace) -> _Part:
               "not a shared timeline's)", file=sys.stderr)
     options = PerformOptions(streaming=streaming, latency_compensation=not args.no_latency,
                              audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
-    return _Part(rig, song, plan, trajectory, retarget_report, options)
+    return Part(rig, song, plan, trajectory, retarget_report, options)
 
 
-def _show(part: _Part, args: argparse.Namespace, stop, music, timeline, first: bool):
-    """The show of one rig on its own bus (the simulator's truth kept with --sim, for the report)."""
+def part_show(part: Part, args: argparse.Namespace, stop, music, timeline, first: bool, from_s: float = 0.0):
+    """The show of one rig on its own bus (the simulator's truth kept with --sim, for the report), from
+    song time `from_s` (on a timeline)."""
     rig, plan, song = part.rig, part.plan, part.song
 
     def show():
@@ -170,7 +171,7 @@ def _show(part: _Part, args: argparse.Namespace, stop, music, timeline, first: b
             progress = _progress_printer(plan, song.grid) if live_line else None
             try:
                 return perform(bus, part.trajectory, plan.key_times_s, part.options, stop=stop, music=music,
-                               progress=progress, timeline=timeline)
+                               progress=progress, timeline=timeline, from_s=from_s)
             finally:
                 if progress is not None:
                     print(file=sys.stderr)
@@ -178,7 +179,8 @@ def _show(part: _Part, args: argparse.Namespace, stop, music, timeline, first: b
     return show
 
 
-def _result(song, part: _Part, report, failure, args: argparse.Namespace, link_figures: dict | None) -> dict:
+def part_result(song, part: Part, report, failure, args: argparse.Namespace, link_figures: dict | None,
+                from_start: bool = True) -> dict:
     """One rig's report: how it ended, its figures, the simulator's truth (with --sim), printed in short."""
     rig, plan, trajectory = part.rig, part.plan, part.trajectory
     result = {"source": song.source, "rig": rig.name, **outcome(report, failure),
@@ -189,7 +191,7 @@ def _result(song, part: _Part, report, failure, args: argparse.Namespace, link_f
     server = part.session.get("server")
     if server is not None and server.recording is not None:  # the simulator has stopped: its record is complete
         save_record(record_path(args.record, rig, len(rig_paths(args))), server)
-        if report is not None and link_figures is None:  # (on a Link session the plan's clock is the session's)
+        if report is not None and link_figures is None and from_start:  # (on Link: the session's clock)
             result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
                                                     server.started_at)
         result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}

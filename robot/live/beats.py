@@ -104,14 +104,31 @@ class OnsetTempo:
         return BeatMap(self._origin, self.period_s, "bpm" if self.bpm else "onsets")
 
 
+class LinkBeats:
+    """The beat of an Ableton Link session (robot/stage/link.py `LinkSession`), in session seconds:
+    `origin_monotonic_s` is the monotonic time of session second 0 (set when the session starts)."""
+
+    def __init__(self, session) -> None:
+        self.session = session
+        self.origin_monotonic_s = 0.0
+
+    def beat_map(self) -> BeatMap:
+        state = self.session.state()
+        return BeatMap(state.time_of_beat(0.0) - self.origin_monotonic_s, 60.0 / state.tempo_bpm, "link")
+
+
 @dataclass
 class LiveBeats:
-    """MIDI clock when it runs, else the tempo from `--bpm` or the onsets."""
+    """An Ableton Link session when joined (`link`, `live --link`), else MIDI clock when it runs, else the
+    tempo from `--bpm` or the onsets."""
 
     clock: ClockTracker = field(default_factory=ClockTracker)
     onsets: OnsetTempo = field(default_factory=OnsetTempo)
+    link: LinkBeats | None = None
 
     def beat_map(self) -> BeatMap | None:
+        if self.link is not None:
+            return self.link.beat_map()
         if self.clock.running:
             fit = self.clock.fit()
             if fit is not None:

@@ -155,6 +155,8 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     start = now()
     engine.start(engine.rest, 0.0)
     inbox.begin(start)
+    if engine.planner.beats.link is not None:  # the Link session's beats in this session's seconds
+        engine.planner.beats.link.origin_monotonic_s = start
     clock = DeadlineClock(start, now)
     budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
     react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)

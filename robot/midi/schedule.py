@@ -20,6 +20,15 @@ def midi_schedule(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
     return out
 
 
+def schedule_from(schedule: list[tuple[float, mido.Message]], from_s: float) -> list[tuple[float, mido.Message]]:
+    """The schedule from song time `from_s` on (a start at a bar): the notes from there; the messages that
+    set the channels up before it (programs, controllers, pitch bend) at `from_s`, so they sound right."""
+    if from_s <= 0:
+        return schedule
+    setup = [(from_s, m) for t, m in schedule if t < from_s and m.type not in ("note_on", "note_off")]
+    return setup + [(t, m) for t, m in schedule if t >= from_s]
+
+
 def schedule_with_clock(midi: mido.MidiFile) -> list[tuple[float, mido.Message]]:
     """The song's messages with their times (s) and MIDI clock as a DAW sends it: Start, 24 clocks per
     quarter note on the song's tempo map, Stop after the last message."""

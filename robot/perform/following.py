@@ -51,7 +51,7 @@ def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timelin
     k = 0
     while True:
         if stop.is_set():
-            report.ended = STOPPED
+            report.ended = getattr(stop, "reason", None) or STOPPED
             return
         why = timeline.ended_by()
         if why is not None:

@@ -38,9 +38,11 @@ class StopRequest(threading.Event):
     def __init__(self) -> None:
         super().__init__()
         self.count = 0
+        self.reason: str | None = None  # how the show's report says it ended (default: STOPPED)
 
-    def request(self) -> None:
+    def request(self, reason: str | None = None) -> None:
         self.count += 1
+        self.reason = self.reason or reason
         self.set()
 
 
