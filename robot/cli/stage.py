@@ -194,7 +194,7 @@ class StageShow:
     def stop(self) -> str:
         if not self.performing:
             return "nothing is performing"
-        self.stop_request.request(DESK_STOPPED)
+        self.stop_request.ask(DESK_STOPPED)
         return "stopping: ramping to rest"
 
     def interrupt(self) -> None:

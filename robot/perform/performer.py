@@ -90,7 +90,8 @@ def perform(
                                     progress, clock, latency, from_s,
                                     frame_leads_s(rig, report.compensation, profiled))
             else:
-                report.ended = STOPPED_IN_START_RAMP
+                reason = getattr(stop, "reason", None)
+                report.ended = f"{reason} during the start ramp" if reason else STOPPED_IN_START_RAMP
     finally:
         record_timing(report, clock)
     return report

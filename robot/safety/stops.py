@@ -45,6 +45,12 @@ class StopRequest(threading.Event):
         self.reason = self.reason or reason
         self.set()
 
+    def ask(self, reason: str) -> None:
+        """A gentle stop (a desk's cue, another rig's stop): the show ramps to rest; it does not count as a
+        further stop, so a ramp to rest already under way goes on (never torque off where it is)."""
+        self.reason = self.reason or reason
+        self.set()
+
 
 def stop_count(stop: threading.Event | None) -> int:
     """How many stops were asked for (0 or 1 for a plain Event)."""

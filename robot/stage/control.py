@@ -66,6 +66,8 @@ class StageControl:
             messages = list(OscPacket(datagram).messages)
         except (ParseError, ValueError, IndexError, TypeError, OverflowError) as exc:
             return [self._error("?", f"not an OSC packet ({type(exc).__name__})")]
+        if not messages:  # a bundle whose contents do not parse
+            return [self._error("?", "no OSC message in the packet")]
         replies = []
         for timed in messages:
             message = timed.message
