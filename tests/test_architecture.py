@@ -28,10 +28,12 @@ ROOMS: dict[str, set[str]] = {
     "robot.sim": {"planner", "robot.dynamixel", "robot.core"},  # beside the bus: neither imports the other
     "robot.midi": {"planner", "robot.core"},  # ports, schedules, player, inboxes, MIDI clock
     "robot.safety": {"planner", "robot.dynamixel", "robot.core", "robot.bus"},  # how every show starts and stops
-    "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
+    "robot.stage": {"planner", "robot.core", "robot.safety"},  # Link, timelines, several rigs, OSC control
+    "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi",
+                      "robot.stage"},
     "robot.live": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
     "robot.cli": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
-                  "robot.perform", "robot.live"},
+                  "robot.perform", "robot.live", "robot.stage"},
 }
 PLANNER_BASE = {"planner", "planner.errors", "planner.inputs"}
 

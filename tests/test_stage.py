@@ -16,7 +16,7 @@ import pytest
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.stage.control import REPLY, STATUS, StageControl, encode
+from midi_dancer.robot.stage.control import REPLY_ADDRESS, STATUS_ADDRESS, StageControl, encode
 from midi_dancer.robot.stage.link import LinkState
 from midi_dancer.robot.stage.timeline import (
     LINK_STOPPED,
@@ -154,6 +154,11 @@ def test_two_rigs_in_one_process_start_together_each_on_its_own_bus(tmp_path):
     assert first["performance_start"] == second["performance_start"]  # one start for both
     assert first["frames"] > 100 and abs(first["frames"] - second["frames"]) <= 1
     assert first["simulated"]["arrival"]["error_median_ms"] < 30
+    pytest.importorskip("matplotlib")
+    picture = tmp_path / "second.png"
+    assert main(["report", str(tmp_path / "two.json"), "-o", str(picture), "--rig", RIG_B_NAME]) == 0
+    assert picture.stat().st_size > 0
+    assert main(["report", str(tmp_path / "two.json"), "-o", str(picture), "--rig", "nobody"]) == 2
 
 
 @pytest.mark.realtime
@@ -163,7 +168,8 @@ def test_one_rig_stopping_safely_stops_the_show(tmp_path):
     assert report["exit_code"] == 3
     ended = {r["rig"]: r["ended"] for r in report["rigs"]}
     assert any(text.startswith("safety stop") for text in ended.values())
-    assert "stopped" in " ".join(ended.values())  # the other ramped to rest
+    assert f"stopped because {RIG_B_NAME} stopped" in ended.values() or "stopped because arm-torso-4 stopped" in \
+        ended.values()  # the other ramped to rest, and says why
     assert all(r["duration_s"] < 6.0 for r in report["rigs"])
 
 
@@ -217,19 +223,19 @@ def reply(control: StageControl, address: str, *args) -> tuple[str, list]:
 def test_every_osc_command_with_the_token_and_none_without_it():
     stage, log = FakeStage(), []
     control = StageControl(stage, token="s3cret", log=log.append)
-    assert reply(control, "/midi-dancer/load", "s3cret", "song.mid") == (REPLY, ["load", "ok", "loaded"])
+    assert reply(control, "/midi-dancer/load", "s3cret", "song.mid") == (REPLY_ADDRESS, ["load", "ok", "loaded"])
     assert reply(control, "/midi-dancer/style", "s3cret", "paper-a")[1][1] == "ok"
     assert reply(control, "/midi-dancer/start", "s3cret", 5)[1][1] == "ok"
     assert reply(control, "/midi-dancer/start", "s3cret")[1][1] == "ok"  # the bar may be left out: bar 1
     assert reply(control, "/midi-dancer/stop", "s3cret")[1][1] == "ok"
     address, args = reply(control, "/midi-dancer/status", "s3cret")
-    assert address == STATUS and json.loads(args[0]) == {"state": "idle"}
+    assert address == STATUS_ADDRESS and json.loads(args[0]) == {"state": "idle"}
     assert stage.calls == [("load", "song.mid"), ("style", "paper-a"), ("start", 5), ("start", 1), ("stop",)]
     refused = [reply(control, "/midi-dancer/start", "wrong", 1), reply(control, "/midi-dancer/stop"),
                reply(control, "/midi-dancer/start", "s3cret", "5"), reply(control, "/midi-dancer/start", "s3cret", 1, 2),
                reply(control, "/midi-dancer/start", "s3cret", 1.5), reply(control, "/midi-dancer/dance", "s3cret"),
                reply(control, "/other/start", "s3cret"), reply(control, "/midi-dancer/load", "s3cret", "missing.mid")]
-    assert all(address == REPLY and args[1] == "error" for address, args in refused)
+    assert all(address == REPLY_ADDRESS and args[1] == "error" for address, args in refused)
     assert refused[0][1][2] == "wrong or missing token" and "no such file" in refused[-1][1][2]
     assert len(stage.calls) == 5  # nothing more happened
     assert sum("error" in line for line in log) == len(refused)  # each refusal is logged
@@ -253,7 +259,7 @@ def test_a_thousand_malformed_packets_change_nothing_and_each_gets_an_error_repl
         else:  # a bundle with garbage inside
             packet = b"#bundle\x00" + bytes(rng.randrange(256) for _ in range(rng.randrange(8, 48)))
         replies = control.handle(packet)
-        assert replies and all(address == REPLY and args[1] == "error" for address, args in replies)
+        assert replies and all(address == REPLY_ADDRESS and args[1] == "error" for address, args in replies)
     assert stage.calls == []
 
 

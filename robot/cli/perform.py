@@ -97,7 +97,7 @@ def run_perform(args: argparse.Namespace) -> int:
                         else SharedStart(len(rigs)) if shared else None)
             shows = [part_show(part, args, stop, music if i == 0 else None, timeline, first=i == 0)
                      for i, part in enumerate(parts)]
-            outcomes = run_together(shows, stop) if len(shows) > 1 else [attempt(shows[0])]
+            outcomes = run_together(shows, stop, [rig.name for rig in rigs]) if len(shows) > 1 else [attempt(shows[0])]
             link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
     finally:
         if port is not None:
@@ -161,7 +161,8 @@ def part_show(part: Part, args: argparse.Namespace, stop, music, timeline, first
     rig, plan, song = part.rig, part.plan, part.song
 
     def show():
-        with bus_session(rig, args.port, args.sim, args.faults, record=args.sim, physics=args.physics) as (bus, server):
+        faults = args.faults if first else None  # (several rigs: the first rig's simulator gets the faults)
+        with bus_session(rig, args.port, args.sim, faults, record=args.sim, physics=args.physics) as (bus, server):
             part.session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             print(f"{song.source} → {rig.name} on {where}, {part.options.streaming} streaming at "

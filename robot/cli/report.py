@@ -17,6 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                            "true motion of each joint, beats, comm errors")
     parser.add_argument("report_file", metavar="R.json", help="the report perform wrote")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture to write (.png, .svg, .pdf)")
+    parser.add_argument("--rig", metavar="NAME", help="a report of several rigs: the one to draw (default: the first)")
     parser.set_defaults(handler=run_report)
 
 
@@ -24,21 +25,29 @@ def run_report(args: argparse.Namespace) -> int:
     from ..plots import plot_report
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
-    result = read_report(Path(args.report_file))
+    result = read_report(Path(args.report_file), args.rig)
     out = plot_report(result, args.output)
     print(f"wrote {out}: {len(result['motion']['joints'])} joints over {len(result['motion']['t_s'])} "
           f"telemetry reads, {len(result['motion']['beats_s'])} beats, {result.get('comm_errors', 0)} comm errors")
     return 0
 
 
-def read_report(path: Path) -> dict:
-    """A perform report with its motion record; one line naming the file for anything else."""
+def read_report(path: Path, rig: str | None = None) -> dict:
+    """A perform report with its motion record (of several rigs': the one named `rig`, else the first);
+    one line naming the file for anything else."""
     try:
         result = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise MidiDancerError(f"{path}: no such report") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MidiDancerError(f"{path}: not a JSON report ({exc})") from None
+    if isinstance(result, dict) and isinstance(result.get("rigs"), list) and result["rigs"]:
+        names = [str(r.get("rig")) for r in result["rigs"] if isinstance(r, dict)]
+        if rig is not None and rig not in names:
+            raise MidiDancerError(f"{path}: no rig named {rig!r} (rigs: {', '.join(names)})")
+        result = next(r for r in result["rigs"] if isinstance(r, dict) and (rig is None or r.get("rig") == rig))
+    elif rig is not None:
+        raise MidiDancerError(f"{path}: a report of one rig: --rig is for a report of several")
     motion = result.get("motion") if isinstance(result, dict) else None
     if not isinstance(motion, dict) or not motion.get("t_s"):
         raise MidiDancerError(f"{path}: no motion to draw (a report of `perform --report`, from a show that "

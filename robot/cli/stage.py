@@ -174,14 +174,14 @@ class StageShow:
         if self.music_port is not None:
             music = MidiPlayer(self.music_port, schedule_from(midi_schedule(self.midi), from_s), DeadlineClock(0.0))
         shows = [part_show(part, self._options, self.stop_request, music if i == 0 else None, timeline,
-                           first=False, from_s=from_s) for i, part in enumerate(self.parts)]
+                           first=i == 0, from_s=from_s) for i, part in enumerate(self.parts)]
         self.bar = bar
         self.thread = threading.Thread(target=self._perform, args=(shows, timeline), name="stage-show", daemon=True)
         self.thread.start()
         return f"starting {self.song.source} at bar {bar}"
 
     def _perform(self, shows, timeline) -> None:
-        outcomes = run_together(shows, self.stop_request)
+        outcomes = run_together(shows, self.stop_request, [rig.name for rig in self.rigs])
         link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
         self.last = [part_result(self.song, part, report, failure, self._options, link_figures, self.bar == 1)
                      for part, (report, failure) in zip(self.parts, outcomes, strict=True)]

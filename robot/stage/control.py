@@ -24,8 +24,8 @@ from pythonosc.osc_message_builder import OscMessageBuilder
 from pythonosc.osc_packet import OscPacket, ParseError
 
 PREFIX = "/midi-dancer/"
-REPLY = PREFIX + "reply"
-STATUS = PREFIX + "status"
+REPLY_ADDRESS = PREFIX + "reply"
+STATUS_ADDRESS = PREFIX + "status"
 MAX_DATAGRAM = 65_536
 MAX_TEXT = 4096  # a path or a style name longer than this is not one
 
@@ -93,7 +93,7 @@ class StageControl:
                 return self._error(command, f"argument {value!r:.40} is not a {kind.__name__}")
         try:
             if command == "status":
-                return STATUS, [json.dumps(self.stage.status())]
+                return STATUS_ADDRESS, [json.dumps(self.stage.status())]
             if command == "start":
                 text = self.stage.start(params[0] if params else 1)
             elif command == "stop":
@@ -103,11 +103,11 @@ class StageControl:
         except MidiDancerError as exc:
             return self._error(command, str(exc))
         self.log(f"osc: {command}: {text}")
-        return REPLY, [command, "ok", text]
+        return REPLY_ADDRESS, [command, "ok", text]
 
     def _error(self, command: str, text: str) -> tuple[str, list]:
         self.log(f"osc: error: {command}: {text}")
-        return REPLY, [command, "error", text]
+        return REPLY_ADDRESS, [command, "error", text]
 
 
 def encode(address: str, args: list) -> bytes:

@@ -10,30 +10,40 @@ from typing import Any
 
 from midi_dancer.planner.errors import MidiDancerError
 
-from ..safety import PerformanceStopped
+from ..safety import PerformanceStopped, StopRequest
 
 Outcome = tuple[Any, MidiDancerError | None]  # (the show's report or None, how it failed or None)
 
 
-def run_together(shows: Sequence[Callable[[], Any]], stop: threading.Event) -> list[Outcome]:
+def run_together(shows: Sequence[Callable[[], Any]], stop: threading.Event,
+                 names: Sequence[str] | None = None) -> list[Outcome]:
     """Run every show on a thread of its own; each returns its report or raises (PerformanceStopped with
     the report of the part performed, or another MidiDancerError before anything moved). The first to
     fail sets `stop` — without counting as a second Ctrl-C: the others ramp to rest, they are not cut
-    off — and every outcome is returned in the shows' order once all have ended."""
+    off; their reports say which rig (`names`) stopped them — and every outcome is returned in the
+    shows' order once all have ended."""
     outcomes: list[Outcome] = [(None, None)] * len(shows)
+    names = list(names) if names is not None else [f"rig {i + 1}" for i in range(len(shows))]
+
+    def stop_the_others(i: int) -> None:
+        reason = f"stopped because {names[i]} stopped"
+        if isinstance(stop, StopRequest):
+            stop.ask(reason)
+        else:
+            stop.set()
 
     def run(i: int, show: Callable[[], Any]) -> None:
         try:
             outcomes[i] = (show(), None)
         except PerformanceStopped as stopped:
             outcomes[i] = (stopped.report, stopped)
-            stop.set()
+            stop_the_others(i)
         except MidiDancerError as error:
             outcomes[i] = (None, error)
-            stop.set()
+            stop_the_others(i)
         except BaseException as exc:  # noqa: BLE001 - a bug in one rig's thread still stops the show
             outcomes[i] = (None, MidiDancerError(f"{type(exc).__name__}: {exc}"))
-            stop.set()
+            stop_the_others(i)
 
     threads = [threading.Thread(target=run, args=(i, show), name=f"rig-{i + 1}", daemon=True)
                for i, show in enumerate(shows)]
