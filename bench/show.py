@@ -7,9 +7,10 @@ peers by multicast: never on the machine's real network); and OSC stage control 
 - Tempo change: the session goes 120 → 90 BPM after 8 bars; how late the first robot arrives against
   the plan placed on the DAW's timeline, before, in the first bar after, and after — followed within
   one bar when the first bar after is as close as before.
-- OSC: `midi-dancer stage --sim` on 127.0.0.1, 1000 malformed packets (noise, valid ones cut short,
-  broken type tags, broken bundles), then `status`: every packet answered with an error, the stage
-  alive and idle, no show started.
+- OSC: `midi-dancer stage --sim --osc-token …` on 127.0.0.1, 1000 malformed packets (noise, valid ones
+  cut short, broken type tags, broken bundles), then `status`: every packet answered (an error, or —
+  a packet cut short that is still a whole message with the token — its command's reply, listed), the
+  stage alive and idle, no show started.
 
 Prints JSON. Run: `.venv/bin/python bench/show.py [--runs N] [--song FILE.mid]` (a run ~1 minute).
 """
@@ -39,6 +40,7 @@ from tests.link_show import in_private_network, private_network_unavailable  # n
 
 DEFAULT_SONG = ROOT.parent / "shared" / "midi" / "leadSheet__fosterBrownHair_arranged.mid"  # 120 BPM, 4/4, 70 s
 MALFORMED = 1000
+TOKEN = "bench-secret"
 
 
 def second_rig(folder: Path) -> Path:
@@ -64,7 +66,8 @@ def link_run(song: Path, folder: Path) -> dict:
 
 
 def malformed_packets(rng: random.Random) -> list[bytes]:
-    valid = [encode("/midi-dancer/start", [3]), encode("/midi-dancer/load", ["a.mid"]), encode("/midi-dancer/stop", [])]
+    valid = [encode("/midi-dancer/start", [TOKEN, 3]), encode("/midi-dancer/load", [TOKEN, "a.mid"]),
+             encode("/midi-dancer/stop", [TOKEN])]
     out = []
     for n in range(MALFORMED):
         kind = n % 4
@@ -85,10 +88,11 @@ def osc_flood() -> dict:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
     stage = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "stage", "--sim", "--no-music",
-                              "--osc-port", str(port), "--for", "300"], stderr=subprocess.PIPE, text=True)
+                              "--osc-port", str(port), "--osc-token", TOKEN, "--for", "300"],
+                             stderr=subprocess.PIPE, text=True)
     try:
         stage.stderr.readline()  # listening
-        errors, took = 0, []
+        errors, took, accepted = 0, [], []
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as desk:
             desk.settimeout(10)
             for packet in malformed_packets(random.Random(19)):
@@ -96,14 +100,18 @@ def osc_flood() -> dict:
                 desk.sendto(packet, ("127.0.0.1", port))
                 message = next(iter(OscPacket(desk.recvfrom(65536)[0]).messages)).message
                 took.append((time.perf_counter() - began) * 1000.0)
-                errors += message.params[1:2] == ["error"]
-            desk.sendto(encode("/midi-dancer/status", []), ("127.0.0.1", port))
+                if message.params[1:2] == ["error"]:
+                    errors += 1
+                else:  # a packet cut short that is still a whole message, token and all
+                    accepted.append(f"{message.address} {message.params[:2]}")
+            desk.sendto(encode("/midi-dancer/status", [TOKEN]), ("127.0.0.1", port))
             status = json.loads(next(iter(OscPacket(desk.recvfrom(65536)[0]).messages)).message.params[0])
         alive = stage.poll() is None
     finally:
         stage.send_signal(2)
         stage.wait(timeout=30)
-    return {"packets": MALFORMED, "error_replies": errors, "stage_alive_after": alive, "state_after": status["state"],
+    return {"packets": MALFORMED, "error_replies": errors, "accepted": accepted, "stage_alive_after": alive,
+            "state_after": status["state"],
             "shows_started": len(status["last"]) + (status["state"] != "idle"),
             "reply_p50_ms": round(statistics.median(took), 3), "reply_max_ms": round(max(took), 3)}
 

@@ -242,9 +242,15 @@ def analyse(args: argparse.Namespace, out: Path, names: list[str]) -> dict:
               "after_first_bar": (changed + bar_after_s, stopped)}
     change = {"from_bpm": args.tempo, "to_bpm": args.change_to}
     for phase, (begin, end) in phases.items():
-        mine = late[(beats >= begin) & (beats < end) & np.isfinite(late)]
+        inside = (beats >= begin) & (beats < end) & np.isfinite(late)
+        mine = late[inside]
+        worst = int(np.argmax(np.abs(mine))) if len(mine) else None
         change[phase] = {"beats": len(mine), "late_median_ms": percentile(mine, 50, signed=True),
-                         "error_max_ms": percentile(mine, 100)}
+                         "error_max_ms": percentile(mine, 100),
+                         "worst": None if worst is None else {"late_ms": round(float(mine[worst]), 2),
+                                                              "at_s_after_play": round(float(beats[inside][worst]
+                                                                                             - played), 3)},
+                         "not_arrived": int(np.sum((beats >= begin) & (beats < end) & ~np.isfinite(late)))}
     result["tempo_change"] = change
     result["robots"] = [{"ended": r["ended"], "exit_code": r["exit_code"], "frames": r["frames"],
                          "speed_limited_frames": r["speed_limited_frames"], "overruns": r["overruns"],
