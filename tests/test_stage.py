@@ -327,3 +327,33 @@ def test_two_robots_and_a_daw_on_a_link_session_land_on_the_same_beat_and_follow
     for phase in ("first_bar_after", "after_first_bar"):
         if change[phase]["beats"]:
             assert abs(change[phase]["late_median_ms"]) <= 30.0, change
+
+
+def test_live_takes_the_link_sessions_beat_in_its_own_seconds():
+    from midi_dancer.robot.live.beats import LinkBeats, LiveBeats
+
+    session = FakeSession(100.0)  # beat 0 at monotonic 99.0
+    beats = LiveBeats(link=LinkBeats(session))
+    beats.link.origin_monotonic_s = 98.0  # the live session began a second before
+    beat_map = beats.beat_map()
+    assert beat_map.source == "link" and beat_map.bpm == pytest.approx(100.0)
+    assert beat_map.origin_s == pytest.approx(1.0) and beat_map.beat_at(1.6) == pytest.approx(1.0)
+
+
+@pytest.mark.realtime
+def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
+    why = private_network_unavailable()
+    if why:
+        pytest.skip(f"Link tests run only inside a private network namespace: {why}")
+    pytest.importorskip("aalink")
+    cli = f"{sys.executable} -m midi_dancer.robot.cli"
+    report = tmp_path / "live.json"
+    script = (f"{cli} link --tempo 100 --for 20 > {tmp_path / 'link.out'} & sleep 1.5; "
+              f"{cli} live --sim --from-file --link --duration 4 --quiet --report {report}; "
+              f"rc=$?; {cli} link --for 1.5 > {tmp_path / 'peer.out'}; wait; exit $rc")
+    run = subprocess.run(in_private_network(["sh", "-c", script]), capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-1500:]
+    result = json.loads(report.read_text())
+    assert result["beat_source"] == "link" and result["bpm"] == pytest.approx(100.0, abs=0.01)
+    assert "link: joined, 1 other peer(s), 100.0 BPM" in run.stderr
+    assert "1 peer(s), 100.00 BPM" in (tmp_path / "peer.out").read_text()  # `link` shows the session

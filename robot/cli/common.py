@@ -104,15 +104,22 @@ def warn_skipped(source: str, warnings: Sequence[str]) -> None:
         print(f"midi-dancer: warning: {printable(f'{source}: {text}')}", file=sys.stderr)
 
 
+def add_option(parser: argparse.ArgumentParser, flag: str, default: str, metavar: str, help: str,
+               several: str | None = None) -> None:
+    """An option with a default (said in its help); with `several` (what repeating it means, for the
+    help) it may be repeated: a list, None when not given."""
+    help = f"{help} (default: {default})"
+    if several:
+        parser.add_argument(flag, action="append", metavar=metavar, help=f"{help}; {several}")
+    else:
+        parser.add_argument(flag, default=default, metavar=metavar, help=help)
+
+
 def add_style_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
     """--style; `several`: it may be repeated, one per --rig (a list, None when not given)."""
-    if several:
-        parser.add_argument("--style", action="append", metavar="NAME|FILE.toml",
-                            help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default); "
-                                 "once for every rig, or once per --rig in their order")
-    else:
-        parser.add_argument("--style", default="default", metavar="NAME|FILE.toml",
-                            help=f"style preset ({', '.join(PRESETS)}) or a TOML style file (default: default)")
+    add_option(parser, "--style", "default", "NAME|FILE.toml",
+               f"style preset ({', '.join(PRESETS)}) or a TOML style file",
+               "once for every rig, or once per --rig in their order" if several else None)
 
 
 def style_from_args(args: argparse.Namespace) -> Style:

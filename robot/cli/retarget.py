@@ -8,7 +8,7 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
-from .common import add_song_command, number
+from .common import add_option, add_song_command, number
 from .motion import midi_and_plan_from_args
 from .output import format_table, print_json
 from .paths import checked_output
@@ -20,13 +20,8 @@ DEFAULT_RIG = "upper-body-8"
 
 def add_rig_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
     """--rig; `several`: it may be repeated (a list, None when not given: use `rig_paths`)."""
-    if several:
-        parser.add_argument("--rig", action="append", metavar="RIG",
-                            help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG}); repeat it to "
-                                 "drive several robots, each on its own bus, from one song")
-    else:
-        parser.add_argument("--rig", default=DEFAULT_RIG, metavar="RIG",
-                            help=f"rig file, or the name of a default rig (default: {DEFAULT_RIG})")
+    add_option(parser, "--rig", DEFAULT_RIG, "RIG", "rig file, or the name of a default rig",
+               "repeat it to drive several robots, each on its own bus, from one song" if several else None)
 
 
 def rig_paths(args: argparse.Namespace) -> list[str]:
