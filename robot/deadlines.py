@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
+_SHOWS = [0]  # shows running under collector_kept_short, in this process
+_SHOWS_LOCK = threading.Lock()
 SPIN_S = 0.0015  # the last stretch before a deadline is spun, not slept (sleep overshoots ~0.1–1 ms)
 
 
@@ -49,9 +52,15 @@ def collector_kept_short() -> Iterator[None]:
     has planned a song, loaded MuJoCo or run a test suite that is 100–300 ms (measured: 110–140 ms with
     150 000 objects in the test run, 370 ms with two million) — longer than a Bus Watchdog's 200 ms, so
     the servos stopped mid-song with the controller "silent". The show's own objects are still
-    collected as usual; the frozen ones go back to the collector after."""
-    gc.freeze()
+    collected as usual; the frozen ones go back to the collector after the last show ends (several
+    rigs' shows run side by side on their own threads: the first to end must not unfreeze the others')."""
+    with _SHOWS_LOCK:
+        _SHOWS[0] += 1
+        gc.freeze()
     try:
         yield
     finally:
-        gc.unfreeze()
+        with _SHOWS_LOCK:
+            _SHOWS[0] -= 1
+            if _SHOWS[0] == 0:
+                gc.unfreeze()

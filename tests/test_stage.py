@@ -357,3 +357,41 @@ def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
     assert result["beat_source"] == "link" and result["bpm"] == pytest.approx(100.0, abs=0.01)
     assert "link: joined, 1 other peer(s), 100.0 BPM" in run.stderr
     assert "1 peer(s), 100.00 BPM" in (tmp_path / "peer.out").read_text()  # `link` shows the session
+
+
+def test_the_music_plays_on_the_timeline_early_by_its_latency():
+    import mido
+    from midi_dancer.robot.midi.player import MidiPlayer
+
+    class Port:
+        latency_s = 0.03
+        sent: list = []
+
+        def send(self, message) -> None:
+            self.sent.append((time.monotonic(), message.note))
+
+    shared = SharedStart(1)
+    shared.ready(time.monotonic() - 0.1)  # song time 0 comes in 50 ms
+    schedule = [(0.0, mido.Message("note_on", note=60)), (0.2, mido.Message("note_on", note=62))]
+    player = MidiPlayer(Port(), schedule, None)
+    player.clock = TimelineClock(shared, lead_s=player.latency_s)
+    player.start()
+    player._thread.join(timeout=5)
+    (t0, first), (t1, second) = Port.sent
+    assert (first, second) == (60, 62)
+    assert t0 == pytest.approx(shared.wall_time(0.0) - 0.03, abs=0.008)
+    assert t1 == pytest.approx(shared.wall_time(0.2) - 0.03, abs=0.008)
+
+
+def test_the_collector_stays_frozen_until_the_last_of_several_shows_ends():
+    import gc
+
+    from midi_dancer.robot.deadlines import collector_kept_short
+
+    first, second = collector_kept_short(), collector_kept_short()
+    first.__enter__()
+    second.__enter__()
+    first.__exit__(None, None, None)  # one rig's show ended: the other's is still on
+    assert gc.get_freeze_count() > 0
+    second.__exit__(None, None, None)
+    assert gc.get_freeze_count() == 0

@@ -13,7 +13,7 @@ from pathlib import Path
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..rig import Rig
-from ..stage.link import LinkSession
+from ..stage.link import LinkSession, link_available
 
 DISCOVERY_S = 1.0  # a peer joining waits this long for the session's other peers (a DAW answers in ~0.2 s)
 
@@ -32,6 +32,8 @@ def add_link_options(parser: argparse.ArgumentParser, song: bool = True) -> None
 def check_show_options(args: argparse.Namespace) -> None:
     """--link-start needs --link; several rigs take their ports from their rig files and stream dense."""
     several = len(args.rig or []) > 1
+    if args.link and not link_available():  # before the planning: one line, nothing done
+        raise MidiDancerError("--link needs the aalink package: pip install 'midi-dancer[link]'")
     if args.link_start != "play" and not args.link:
         raise MidiDancerError("--link-start needs --link")
     if several and args.port:
