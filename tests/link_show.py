@@ -214,6 +214,8 @@ def rehearse(args: argparse.Namespace, out: Path, names: list[str]) -> None:
             for robot in robots:
                 robot.wait(timeout=60)
             np.save(out / "daw.npy", log.close())
+            for name, lines in zip(names, logs, strict=True):
+                (out / f"{name}.log").write_text("".join(lines))
         finally:
             for robot in robots:
                 if robot.poll() is None:
