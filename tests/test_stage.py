@@ -304,12 +304,18 @@ def test_the_stage_command_takes_cues_over_osc_on_loopback(tmp_path):
 
 
 # ---- Ableton Link, inside a private network namespace ---------------------------------------------------------
-@pytest.mark.realtime
-def test_two_robots_and_a_daw_on_a_link_session_land_on_the_same_beat_and_follow_its_tempo(tmp_path):
+def require_private_network() -> None:
+    """Skip (with the reason) where a private network namespace or aalink is not to be had: Link is never
+    tested on the machine's real network."""
     why = private_network_unavailable()
     if why:
         pytest.skip(f"Link tests run only inside a private network namespace: {why}")
     pytest.importorskip("aalink")
+
+
+@pytest.mark.realtime
+def test_two_robots_and_a_daw_on_a_link_session_land_on_the_same_beat_and_follow_its_tempo(tmp_path):
+    require_private_network()
     rig_b = second_rig(tmp_path)
     run = subprocess.run(in_private_network([sys.executable, "-m", "tests.link_show", str(tmp_path / "show"),
                                              "--rig", "arm-torso-4", "--rig", str(rig_b), "--tempo", "60",
@@ -342,10 +348,7 @@ def test_live_takes_the_link_sessions_beat_in_its_own_seconds():
 
 @pytest.mark.realtime
 def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
-    why = private_network_unavailable()
-    if why:
-        pytest.skip(f"Link tests run only inside a private network namespace: {why}")
-    pytest.importorskip("aalink")
+    require_private_network()
     cli = f"{sys.executable} -m midi_dancer.robot.cli"
     report = tmp_path / "live.json"
     script = (f"{cli} link --tempo 100 --for 20 > {tmp_path / 'link.out'} & sleep 1.5; "
