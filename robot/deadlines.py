@@ -1,14 +1,10 @@
 """Absolute deadlines on one monotonic clock: late frames are counted, never accumulated as drift; and
-no pause long enough to miss them — of the garbage collector (`collector_kept_short`), or of a page
-of code or data faulted back in from disk (`memory_locked`)."""
+no pause of the garbage collector long enough to miss them (`collector_kept_short`)."""
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import gc
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -16,8 +12,6 @@ from dataclasses import dataclass, field
 
 _SHOWS = [0]  # shows running under collector_kept_short, in this process
 _SHOWS_LOCK = threading.Lock()
-_LOCKED = [0]  # shows running under memory_locked, in this process
-MCL_CURRENT = 1  # mlockall(2) on Linux: every page mapped now
 SPIN_S = 0.0015  # the last stretch before a deadline is spun, not slept (sleep overshoots ~0.1–1 ms)
 
 
@@ -70,37 +64,3 @@ def collector_kept_short() -> Iterator[None]:
             _SHOWS[0] -= 1
             if _SHOWS[0] == 0:
                 gc.unfreeze()
-
-
-def _libc():
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-    except OSError:
-        return None
-
-
-@contextlib.contextmanager
-def memory_locked() -> Iterator[bool]:
-    """Meanwhile, every page the process has mapped stays in RAM (`mlockall(MCL_CURRENT)`): Python's,
-    numpy's and the project's code and data are never paged out — under memory pressure, or by a
-    page-out daemon such as DAMON's reclaim, which drops pages not touched for a while — and faulted
-    back in from disk mid-show. Such a fault stops the process for as long as the disk takes; two
-    robot processes share those library pages and stall together (measured on a 2-core VM with DAMON
-    page-out on: 0.6–4 s, both robots' Bus Watchdogs tripped, while a small process that kept its few
-    pages hot saw 15 ms). Yields whether the lock took: without the privilege (CAP_IPC_LOCK or a large
-    enough RLIMIT_MEMLOCK: `ulimit -l`) or off Linux it goes on unlocked. Pages mapped later (new
-    arrays) are not locked — MCL_FUTURE would make an allocation past the limit fail mid-show."""
-    libc = _libc()
-    with _SHOWS_LOCK:
-        first = _LOCKED[0] == 0
-        _LOCKED[0] += 1
-        locked = libc is not None and (not first or libc.mlockall(MCL_CURRENT) == 0)
-    try:
-        yield locked
-    finally:
-        with _SHOWS_LOCK:
-            _LOCKED[0] -= 1
-            if _LOCKED[0] == 0 and libc is not None:
-                libc.munlockall()

@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import mido
 import numpy as np
@@ -403,19 +402,3 @@ def test_music_reaches_a_jack_midi_port_in_order(jack_server, tmp_path):
     assert run.returncode == 0, run.stderr
     heard = note_events([m for _, m in listener.received])
     assert heard == note_events([m for _, m in midi_schedule(midi)])  # every note, in order
-
-
-def test_memory_is_locked_for_the_show_where_allowed_and_unlocked_after():
-    from midi_dancer.robot.deadlines import memory_locked
-
-    def locked_kb() -> int:
-        status = Path("/proc/self/status")
-        return int(status.read_text().split("VmLck:")[1].split()[0]) if status.exists() else 0
-
-    with memory_locked() as first:
-        with memory_locked() as second:  # several rigs' shows: one lock for the process
-            assert first == second
-        if not first:
-            pytest.skip("mlockall is not allowed here (no CAP_IPC_LOCK, small `ulimit -l`): the show runs unlocked")
-        assert locked_kb() > 10_000  # the interpreter and its libraries
-    assert locked_kb() == 0

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..bus.driver import BusError, DynamixelBus
 from ..bus.errors import LinkLost
-from ..deadlines import DeadlineClock, collector_kept_short, memory_locked
+from ..deadlines import DeadlineClock, collector_kept_short
 from ..dynamixel.control_table import (
     BUS_WATCHDOG,
     PRESENT_POSITION,
@@ -84,7 +84,6 @@ class PerformanceReport:
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
     speed_limited_frames: int = 0  # on a shared timeline: frames held to the speed limits (a faster tempo)
-    memory_locked: bool = False  # the process's pages were locked in RAM for the show (robot/deadlines.py)
 
     def as_dict(self) -> dict:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
@@ -161,27 +160,24 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
     """The one way a show runs on the bus. Before: verify, configure (`profiled`: the servos' own
     profiles), refuse a servo outside its limits, hold the present pose, torque on, arm the watchdog
     (`watchdog_20ms`, or the options'). After the body: from `Show.position` ramp to rest, verify the
-    robot is there, torque off (or hold), music off. On an exception in the body: `stopping_safely`.
-    Meanwhile the process's pages are locked in RAM where allowed (`memory_locked`: no page fault from
-    disk mid-show) and the garbage collector leaves older objects alone (`collector_kept_short`)."""
+    robot is there, torque off (or hold), music off. On an exception in the body: `stopping_safely`."""
     stop = stop if stop is not None else StopRequest()
-    with memory_locked() as report.memory_locked:  # (before the watchdog: locking faults every page in)
-        present = start_safely(bus, profiled=profiled)
-        watchdog = watchdog_20ms or options.watchdog_20ms
-        bus.arm_watchdog(watchdog)
-        with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
-            show = Show(bus, options, report, stop, present, present.copy())
-            yield show
-            position = show.position
-            if profiled:  # the ramp to rest streams dense frames: the servos' own profiles off first
-                position = bus.present_ticks()
-                bus.configure(profiled=False)
-                bus.write_goals(position)
-                bus.torque(True)
-            stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
-            if music is not None:  # after the ramp: the song's last messages are out by then
-                music.stop()
-            _bus_figures(report, bus, bus.longest_silence_s)
+    present = start_safely(bus, profiled=profiled)
+    watchdog = watchdog_20ms or options.watchdog_20ms
+    bus.arm_watchdog(watchdog)
+    with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
+        show = Show(bus, options, report, stop, present, present.copy())
+        yield show
+        position = show.position
+        if profiled:  # the ramp to rest streams dense frames: the servos' own profiles off first
+            position = bus.present_ticks()
+            bus.configure(profiled=False)
+            bus.write_goals(position)
+            bus.torque(True)
+        stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
+        if music is not None:  # after the ramp: the song's last messages are out by then
+            music.stop()
+        _bus_figures(report, bus, bus.longest_silence_s)
 
 
 def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:

@@ -90,20 +90,18 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Conne
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
-    from ..deadlines import memory_locked
     from .record import Recorder
     from .server import PtyServer, simulated_rig
 
-    with memory_locked():  # the servos' side is real-time too: none of its pages faulted in from disk
-        try:
-            recorder = Recorder() if record else None
-            server = PtyServer(simulated_rig(rig, physics, faults=faults, recorder=recorder)).start()
-        except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
-            conn.send(("error", str(exc)))
-            return
-        conn.send(("ready", server.path, server.started_at))
-        with contextlib.suppress(EOFError):
-            conn.recv()
-        server.stop()
+    try:
+        recorder = Recorder() if record else None
+        server = PtyServer(simulated_rig(rig, physics, faults=faults, recorder=recorder)).start()
+    except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("ready", server.path, server.started_at))
+    with contextlib.suppress(EOFError):
+        conn.recv()
+    server.stop()
     with contextlib.suppress(BrokenPipeError, OSError):
         conn.send(("done", server.stalls, recorder.arrays() if recorder is not None else None))
