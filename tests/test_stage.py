@@ -186,6 +186,7 @@ def test_two_rigs_on_one_port_are_refused_before_anything_moves(tmp_path, capsys
                  "--style", "c", "--sim"]) == 2
     assert main(["perform", "--link-start", "bar", "--sim"]) == 2
     assert main(["perform", "--link", "--stream", "profiled", "--sim"]) == 2
+    assert main(["stage", "--sim", "--record", str(tmp_path / "x.npz")]) == 2  # nothing a stage would keep
 
 
 # ---- OSC --------------------------------------------------------------------------------------------------
@@ -351,9 +352,9 @@ def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
     require_private_network()
     cli = f"{sys.executable} -m midi_dancer.robot.cli"
     report = tmp_path / "live.json"
-    script = (f"{cli} link --tempo 100 --for 20 > {tmp_path / 'link.out'} & sleep 1.5; "
+    script = (f"{cli} link --tempo 100 --for 120 > {tmp_path / 'link.out'} & conductor=$!; sleep 1.5; "
               f"{cli} live --sim --from-file --link --duration 4 --quiet --report {report}; "
-              f"rc=$?; {cli} link --for 1.5 > {tmp_path / 'peer.out'}; wait; exit $rc")
+              f"rc=$?; {cli} link --for 1.5 > {tmp_path / 'peer.out'}; kill $conductor; wait; exit $rc")
     run = subprocess.run(in_private_network(["sh", "-c", script]), capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-1500:]
     result = json.loads(report.read_text())

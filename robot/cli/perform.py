@@ -86,8 +86,8 @@ def run_perform(args: argparse.Namespace) -> int:
     styles = _styles(args, len(rigs))
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
-    parts = [prepare_part(song, rig, style, args) for rig, style in zip(rigs, styles, strict=True)]
-    shared = len(rigs) > 1 or args.link
+    shared = len(rigs) > 1 or args.link  # on a timeline: several rigs started together, or Link's
+    parts = [prepare_part(song, rig, style, args, shared) for rig, style in zip(rigs, styles, strict=True)]
     port = open_music(args)
     music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
     try:
@@ -141,11 +141,11 @@ def _styles(args: argparse.Namespace, rigs: int) -> list:
     return [named_style(name) for name in (names * rigs if len(names) == 1 else names)]
 
 
-def prepare_part(song, rig: Rig, style, args: argparse.Namespace) -> Part:
+def prepare_part(song, rig: Rig, style, args: argparse.Namespace, shared: bool) -> Part:
+    """One rig's plan, trajectory and options; `shared`: it will perform on a timeline (dense frames)."""
     plan = plan_song(song, style_for_rig(style, rig), args.melody_track, args.rhythm_track)
     with ProgressLine(f"retargeting for {rig.name}") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
-    shared = args.link or len(rig_paths(args)) > 1
     streaming = "dense" if shared else (args.stream or rig.streaming)
     if shared and rig.streaming == "profiled" and not args.stream:
         print(f"{rig.name}: dense streaming (its rig file's profiled streaming is timed at the song's own tempo, "

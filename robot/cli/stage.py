@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("stage", help="wait for a show-control desk's cues over OSC: load, style, start at a "
                                           "bar, stop, status (docs/show.md)")
     parser.add_argument("song", nargs="?", metavar="SONG", help="a song to load now (default: none until /load)")
-    add_bus_options(parser, sim_help="dry run: every song on the simulated bus", quiet_help="(kept for symmetry)",
+    add_bus_options(parser, sim_help="dry run: every song on the simulated bus", quiet_help="no progress line",
                     several_rigs=True)
     add_style_option(parser)
     add_music_options(parser)
@@ -63,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_stage(args: argparse.Namespace) -> int:
     check_sim_options(args)
+    if args.record or args.report:
+        raise MidiDancerError("stage keeps no --record or --report: each song's summary goes to the log, and how "
+                              "it ended to /midi-dancer/status")
     if not 1 <= args.osc_port <= 65535:
         raise MidiDancerError(f"--osc-port {args.osc_port}: give 1–65535")
     token = args.osc_token or os.environ.get(TOKEN_ENVIRONMENT) or None
@@ -121,8 +124,8 @@ class StageShow:
         self.bar = 0
         self.last: list[dict] = []
         self.failure: MidiDancerError | None = None
-        self._options = SimpleNamespace(**{**vars(args), "rig": rig_paths(args), "stream": None, "record": None,
-                                           "melody_track": None, "rhythm_track": None, "link_start": args.link_start})
+        self._options = SimpleNamespace(**{**vars(args), "rig": rig_paths(args), "stream": None,
+                                           "melody_track": None, "rhythm_track": None})
 
     @property
     def performing(self) -> bool:
@@ -153,7 +156,7 @@ class StageShow:
 
     def _prepare(self, song, style_name: str) -> list[Part]:
         style = named_style(style_name)
-        return [prepare_part(song, rig, style, self._options) for rig in self.rigs]
+        return [prepare_part(song, rig, style, self._options, shared=True) for rig in self.rigs]  # (a timeline)
 
     @property
     def bars(self) -> int:

@@ -18,7 +18,7 @@ import numpy as np
 from ..deadlines import DeadlineClock
 from ..dynamixel.models import TICKS_PER_REV
 from ..midi.player import MidiPlayer
-from ..safety import END_OF_SONG, STOPPED, PerformanceReport, Show
+from ..safety import END_OF_SONG, PerformanceReport, Show, stop_reason
 from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
 
 RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
@@ -51,7 +51,7 @@ def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timelin
     k = 0
     while True:
         if stop.is_set():
-            report.ended = getattr(stop, "reason", None) or STOPPED
+            report.ended = stop_reason(stop)
             return
         why = timeline.ended_by()
         if why is not None:

@@ -19,14 +19,13 @@ from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
 from ..feedforward import compensated_frames, frame_leads_s
 from ..midi.player import MidiPlayer
 from ..safety import (
-    STOPPED,
-    STOPPED_IN_START_RAMP,
     PerformanceReport,
     SafetyOptions,
     Show,
     StopRequest,
     record_timing,
     safe_show,
+    stop_reason,
 )
 from ..stage.timeline import Timeline, interpolate_frame
 from ..trajectory import JointTrajectory
@@ -90,8 +89,7 @@ def perform(
                                     progress, clock, latency, from_s,
                                     frame_leads_s(rig, report.compensation, profiled))
             else:
-                reason = getattr(stop, "reason", None)
-                report.ended = f"{reason} during the start ramp" if reason else STOPPED_IN_START_RAMP
+                report.ended = f"{stop_reason(stop)} during the start ramp"
     finally:
         record_timing(report, clock)
     return report
@@ -122,7 +120,7 @@ def _stream(show: Show, trajectory: JointTrajectory, schedule: Iterable[tuple[fl
     profiled = options.streaming == "profiled"
     for n, (t, item) in enumerate(schedule):
         if stop.is_set():
-            report.ended = STOPPED
+            report.ended = stop_reason(stop)
             return
         clock.wait_until(t + offset - latency_s)
         if profiled:

@@ -18,8 +18,10 @@ from .stops import (
     StopRequest,
     WatchdogTripped,
     stop_count,
+    stop_reason,
 )
 
 __all__ = ["END_OF_INPUT", "END_OF_SONG", "INPUT_GONE", "SAFETY_STOP", "STOPPED", "STOPPED_IN_START_RAMP", "TIME_UP",
            "PerformanceReport", "PerformanceStopped", "SafetyOptions", "Show", "StopRequest", "WatchdogTripped",
-           "ramp_frames", "record_timing", "safe_show", "stop_count"]
+           "ramp_frames", "record_timing", "safe_show", "stop_count",
+           "stop_reason"]

@@ -11,7 +11,7 @@ from midi_dancer.planner.errors import MidiDancerError
 # How a show ended (the report's `ended`); a safety stop is "safety stop: <why>".
 END_OF_SONG: Final = "end of song"
 STOPPED: Final = "stopped (Ctrl-C / SIGTERM)"
-STOPPED_IN_START_RAMP: Final = "stopped (Ctrl-C / SIGTERM) during the start ramp"
+STOPPED_IN_START_RAMP: Final = f"{STOPPED} during the start ramp"  # (or another stop_reason, with this tail)
 INPUT_GONE: Final = "the MIDI input disappeared"
 TIME_UP: Final = "time is up (--duration)"
 END_OF_INPUT: Final = "end of input"
@@ -50,6 +50,12 @@ class StopRequest(threading.Event):
         further stop, so a ramp to rest already under way goes on (never torque off where it is)."""
         self.reason = self.reason or reason
         self.set()
+
+
+def stop_reason(stop: threading.Event | None) -> str:
+    """How a show stopped by `stop` ended, for its report: the reason it was asked for with (a desk's cue,
+    another rig's stop), else STOPPED (Ctrl-C / SIGTERM)."""
+    return getattr(stop, "reason", None) or STOPPED
 
 
 def stop_count(stop: threading.Event | None) -> int:

@@ -195,19 +195,16 @@ class TimelineClock:
 
     def __init__(self, timeline: Timeline, lead_s: float = 0.0, now: Callable[[], float] = time.monotonic) -> None:
         self.timeline, self.lead_s, self.now = timeline, lead_s, now
-        self.lateness: list[float] = []
-        self.start = 0.0
 
     def wait_until(self, song_s: float) -> float:
+        """Sleep until `lead_s` before song time `song_s`; returns how late we woke (s, ≥ 0)."""
         while True:
             wall = self.timeline.wall_time(song_s)
             remaining = self.RECHECK_S if wall is None else wall - self.lead_s - self.now()
             if remaining <= 0:
                 break
             time.sleep(min(remaining, self.RECHECK_S))
-        late = -remaining
-        self.lateness.append(late)
-        return late
+        return -remaining
 
     def elapsed(self) -> float:
         t = self.timeline.song_time(self.now() + self.lead_s)
