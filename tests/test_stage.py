@@ -352,9 +352,11 @@ def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
     require_private_network()
     cli = f"{sys.executable} -m midi_dancer.robot.cli"
     report = tmp_path / "live.json"
+    # (a newcomer's own tempo once took sessions over: robot/stage/link.py ENABLE_DELAY_S, docs/show.md)
     script = (f"{cli} link --tempo 100 --for 120 > {tmp_path / 'link.out'} & conductor=$!; sleep 1.5; "
+              f"{cli} link --for 1.5 > {tmp_path / 'peer.out'}; "
               f"{cli} live --sim --from-file --link --duration 4 --quiet --report {report}; "
-              f"rc=$?; {cli} link --for 1.5 > {tmp_path / 'peer.out'}; kill $conductor; wait; exit $rc")
+              f"rc=$?; kill $conductor; wait; exit $rc")
     run = subprocess.run(in_private_network(["sh", "-c", script]), capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-1500:]
     result = json.loads(report.read_text())

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from midi_dancer.planner.errors import MidiDancerError
 
 JOIN_TIMEOUT_S = 5.0  # the Link thread must be up this soon
+ENABLE_DELAY_S = 0.5  # between making the peer and joining: without it a joining peer's own tempo could take
+# a running session over (aalink issue #7: 500 ms cures it, 200 ms does not)
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,7 @@ class LinkSession:
                 link = Link(self.bpm)
                 link.quantum = self.quantum
                 link.start_stop_sync_enabled = True
+                await asyncio.sleep(ENABLE_DELAY_S)
                 link.enabled = True
                 self._link = link
 
