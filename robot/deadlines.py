@@ -36,6 +36,11 @@ class DeadlineClock:
         self.lateness.append(late)
         return late
 
+    def restart(self, lead_s: float = 0.0) -> None:
+        """Schedule time 0 is `lead_s` from now (what happened before on this clock no longer counts)."""
+        self.start = self.now() + lead_s
+        self.lateness.clear()
+
     def elapsed(self) -> float:
         return self.now() - self.start
 

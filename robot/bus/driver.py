@@ -19,12 +19,10 @@ from ..dynamixel.control_table import (
     BUS_WATCHDOG,
     DRIVE_MODE,
     GOAL_POSITION,
-    HARDWARE_ERROR,
     MAX_POSITION,
     MIN_POSITION,
     OPERATING_MODE,
     POSITION_MODE,
-    PRESENT_POSITION,
     PROFILE_ACCELERATION,
     PROFILE_VELOCITY,
     RETURN_DELAY,
@@ -32,13 +30,15 @@ from ..dynamixel.control_table import (
     TORQUE_ENABLE,
     VELOCITY_LIMIT,
     VELOCITY_UNIT_RPM,
-    to_signed,
 )
 from ..dynamixel.models import BY_NUMBER
-from ..rig import Joint, Rig
+from ..rig import TICKS_PER_REV, Joint, Rig
 from .errors import BusError, SafetyError
 from .packets import CheckedPacketHandler, read_bytes
 from .port import BlockingPort
+from .reads import HEALTH, POSITION, STATE, Block, ServoState, health_of
+
+SPEED_GUARD_MARGIN = 1.25  # the last write's guard allows this much over a joint's speed limit
 
 
 @dataclass
@@ -50,6 +50,9 @@ class DynamixelBus:
     rig: Rig
     tries: int = 3  # attempts per transaction (read, ping, register write) before a servo counts as silent
     bytes_written: int = 0  # instruction bytes sent by sync writes (for the bus load)
+    last_goal: np.ndarray | None = None  # the Goal Position last written to every joint (ticks, rig order)
+    speed_guarded_writes: int = 0  # goals held to a joint's speed limit by the guard in write_goals
+    frame_s: float | None = None  # the per-frame profile's time (dense streaming), once configured
 
     # ---- opening --------------------------------------------------------------------------------
     @classmethod
@@ -81,6 +84,7 @@ class DynamixelBus:
         waiting for the next (which made the shaft speed up and slow down within every frame)."""
         self.torque(False)
         frame_ms = 0 if profiled else max(1, round(1000.0 / self.rig.control_hz))
+        self.frame_s = frame_ms / 1000.0 or None
         for joint in self.rig.joints:
             low, high = joint.tick_limits()
             velocity_limit = int(np.ceil(joint.max_velocity_dps / 6.0 / VELOCITY_UNIT_RPM))
@@ -132,22 +136,26 @@ class DynamixelBus:
         """Torque off, then read it back from every servo (retrying): a stop is not done until it is."""
         for _ in range(attempts):
             self.torque(False)
-            if not any(self.read_items(TORQUE_ENABLE, 1).values()):
+            if not any(state.torque for state in self.servo_states().values()):
                 return
         raise BusError("torque did not turn off on every servo: switch the power off")
 
     # ---- streaming ------------------------------------------------------------------------------------
     def write_goals(self, ticks: Sequence[int], joints: Sequence[Joint] | None = None,
-                    profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:
+                    profile: tuple[Sequence[int], Sequence[int]] | None = None, hold: bool = False) -> None:
         """Sync-write Goal Position (and, with `profile`, Profile Acceleration and Velocity first), every
         value checked against its joint's calibrated limits: a value outside them raises SafetyError and
-        nothing is sent."""
+        nothing is sent. The last guard: no goal asks a joint to move faster than its speed limit from the
+        goal last written (`speed_guarded`); `hold`: these are where the servos stand (torque on holds
+        them there), the guard's new reference."""
         joints = list(joints or self.rig.joints)
         for joint, tick in zip(joints, ticks, strict=True):
             low, high = joint.tick_limits()
             if not low <= int(tick) <= high:
                 raise SafetyError(f"servo {joint.servo_id} ({joint.name}): goal {int(tick)} is outside its limits "
                                   f"{low}–{high}; nothing was written")
+        ticks = [int(t) for t in ticks] if hold else self.speed_guarded(ticks, joints, profile)
+        self._remember(ticks, joints)
         if profile is None:
             self.sync_write_bytes(GOAL_POSITION, 4, ticks, joints)
         else:
@@ -155,6 +163,34 @@ class DynamixelBus:
             rows = [list(int(a).to_bytes(4, "little")) + list(int(v).to_bytes(4, "little"))
                     + list(int(t).to_bytes(4, "little")) for a, v, t in zip(accel, velocity, ticks, strict=True)]
             self._sync_write_rows(PROFILE_ACCELERATION, 12, rows, joints)
+
+    def speed_guarded(self, ticks: Sequence[int], joints: Sequence[Joint],
+                      profile: tuple[Sequence[int], Sequence[int]] | None) -> list[int]:
+        """`ticks`, each held to what its joint's speed limit allows from the goal last written in the
+        time the servo is given to get there: its profile's move time, the per-frame profile's, or a
+        control period (SPEED_GUARD_MARGIN over, for rounding and compensation)."""
+        if self.last_goal is None:
+            return [int(t) for t in ticks]
+        index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
+        out = []
+        for n, (joint, tick) in enumerate(zip(joints, ticks, strict=True)):
+            move_s = profile[1][n] / 1000.0 if profile is not None else (self.frame_s or 1.0 / self.rig.control_hz)
+            most = joint.max_velocity_dps * max(move_s, 1.0 / self.rig.control_hz) * SPEED_GUARD_MARGIN
+            most_ticks = most * TICKS_PER_REV / 360.0 + 1
+            last = int(self.last_goal[index[joint.servo_id]])
+            out.append(int(np.clip(int(tick), last - most_ticks, last + most_ticks)))
+        if out != [int(t) for t in ticks]:
+            self.speed_guarded_writes += 1
+        return out
+
+    def _remember(self, ticks: Sequence[int], joints: Sequence[Joint]) -> None:
+        if self.last_goal is None:
+            if len(joints) < len(self.rig.joints):
+                return
+            self.last_goal = np.zeros(len(self.rig.joints), dtype=np.int64)
+        index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
+        for joint, tick in zip(joints, ticks, strict=True):
+            self.last_goal[index[joint.servo_id]] = int(tick)
 
     def sync_write_bytes(
         self, address: int, size: int, values: Sequence[int], joints: Sequence[Joint] | None = None
@@ -183,17 +219,24 @@ class DynamixelBus:
     def read_items(self, address: int, size: int, joints: Sequence[Joint] | None = None,
                    signed: bool = False) -> dict[int, int]:
         """Sync-read one item from every joint's servo, retrying; raises BusError naming a silent servo.
-        `signed` for items that can be negative (positions, velocities)."""
+        `signed` for items that can be negative (positions, velocities). (A show reads only the blocks
+        of reads.py: an item here must not share its size with one of them, or a late reply could pass.)"""
+        block = Block(f"address {address}", address, size)
+        blocks = self.read_block_all(block, joints)
+        return {sid: block.value(data, address, size, signed) for sid, data in blocks.items()}
+
+    def read_block_all(self, block: Block, joints: Sequence[Joint] | None = None) -> dict[int, bytes]:
+        """Sync-read one block from every joint's servo (ID → its bytes), retrying; raises BusError
+        naming a silent servo."""
         joints = list(joints or self.rig.joints)
-        group = GroupSyncRead(self.port, self.packets, address, size)
+        group = GroupSyncRead(self.port, self.packets, block.address, block.length)
         for joint in joints:
             group.addParam(joint.servo_id)
         last = COMM_SUCCESS
         for _ in range(self.tries):
             last = group.txRxPacket()
-            if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, address, size) for j in joints):
-                values = {j.servo_id: group.getData(j.servo_id, address, size) for j in joints}
-                return {k: to_signed(v, size) for k, v in values.items()} if signed else values
+            if last == COMM_SUCCESS and all(group.isAvailable(j.servo_id, block.address, block.length) for j in joints):
+                return {j.servo_id: bytes(group.data_dict[j.servo_id]) for j in joints}
         # The SDK's group read takes the replies in order and stops at the first that fails: that servo is
         # the one to name. (Pinging each servo to find it took ~35 ms a silent servo, long enough for the
         # others' Bus Watchdog to trip while nothing was written.)
@@ -202,12 +245,20 @@ class DynamixelBus:
                        f"({self.packets.getTxRxResult(last)}, {self.tries} tries)")
 
     def present_ticks(self) -> np.ndarray:
-        values = self.read_items(PRESENT_POSITION, 4, signed=True)
+        values = self.read_items(POSITION.address, POSITION.length, signed=True)
         return np.array([values[j.servo_id] for j in self.rig.joints])
+
+    def servo_states(self) -> dict[int, ServoState]:
+        """Every servo's torque state and Hardware Error Status (ID → ServoState), in one read."""
+        return {sid: ServoState.of(data) for sid, data in self.read_block_all(STATE).items()}
 
     def hardware_errors(self) -> dict[int, int]:
         """Hardware Error Status of every servo that has one (ID → bits)."""
-        return {sid: bits for sid, bits in self.read_items(HARDWARE_ERROR, 1).items() if bits}
+        return {sid: state.hardware_error for sid, state in self.servo_states().items() if state.hardware_error}
+
+    def temperatures(self) -> dict[int, int]:
+        """Present Temperature of every servo (ID → °C)."""
+        return {sid: health_of(data)[1] for sid, data in self.read_block_all(HEALTH).items()}
 
 
 def open_port(name: str, baud: int | None = None) -> PortHandler:

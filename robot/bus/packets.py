@@ -10,20 +10,31 @@ its own reply within the same timeout.
 
 Single reads (`readTxRx`, and so `read1ByteTxRx` …: check, scan, setup, calibrate, latency) go the same
 way: the SDK's version takes any status packet from that ID, and sliced a short one as a longer item
-(an IndexError in `read4ByteTxRx`, or a false "at tick 0"). `read_bytes` adds retries.
+(an IndexError in `read4ByteTxRx`, or a false "at tick 0"). `read_bytes` adds retries. So do pings and
+register writes (`txRxPacket`): a ping's reply has 3 data bytes, a write's none; the SDK took any
+reply from the ID — a late read's reply as a write's (its error byte as the write's result).
+
+Length is the only thing a reply says of its request, so the reads a show makes have lengths of their
+own (reads.py): a late reply of one item is never read as another.
 """
 
 from __future__ import annotations
 
 from dynamixel_sdk import COMM_SUCCESS, DXL_MAKEWORD
 from dynamixel_sdk.protocol2_packet_handler import (
+    BROADCAST_ID,
+    INST_PING,
+    INST_WRITE,
     PKT_ERROR,
     PKT_ID,
+    PKT_INSTRUCTION,
     PKT_LENGTH_H,
     PKT_LENGTH_L,
     PKT_PARAMETER0,
     Protocol2PacketHandler,
 )
+
+from .reads import PING_REPLY_BYTES, WRITE_REPLY_BYTES
 
 STATUS_OVERHEAD = 4  # instruction, error and CRC bytes counted in a status packet's LENGTH
 
@@ -39,6 +50,24 @@ class CheckedPacketHandler(Protocol2PacketHandler):
             size = DXL_MAKEWORD(rxpacket[PKT_LENGTH_L], rxpacket[PKT_LENGTH_H]) - STATUS_OVERHEAD
             if rxpacket[PKT_ID] == dxl_id and size == length:
                 return list(rxpacket[PKT_PARAMETER0 + 1 : PKT_PARAMETER0 + 1 + length]), result, rxpacket[PKT_ERROR]
+
+    def txRxPacket(self, port, txpacket: list[int]):  # noqa: N802 - the SDK's name
+        """The SDK's, but a ping or a write takes only a reply of its own length from its ID (a read's
+        reply — late from an earlier request — is skipped); other instructions as the SDK does."""
+        expected = {INST_PING: PING_REPLY_BYTES, INST_WRITE: WRITE_REPLY_BYTES}.get(txpacket[PKT_INSTRUCTION])
+        if expected is None or txpacket[PKT_ID] == BROADCAST_ID:
+            return super().txRxPacket(port, txpacket)
+        result = self.txPacket(port, txpacket)
+        if result != COMM_SUCCESS:
+            return None, result, 0
+        port.setPacketTimeout(STATUS_OVERHEAD + 7 + expected)  # as the SDK: header, ID, LENGTH and the rest
+        while True:
+            rxpacket, result = self.rxPacket(port, False)
+            if result != COMM_SUCCESS:
+                return rxpacket, result, 0
+            size = DXL_MAKEWORD(rxpacket[PKT_LENGTH_L], rxpacket[PKT_LENGTH_H]) - STATUS_OVERHEAD
+            if rxpacket[PKT_ID] == txpacket[PKT_ID] and size == expected:
+                return rxpacket, result, rxpacket[PKT_ERROR]
 
     def readTxRx(self, port, dxl_id: int, address: int, length: int) -> tuple[list[int], int, int]:  # noqa: N802
         result = self.readTx(port, dxl_id, address, length)

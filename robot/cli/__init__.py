@@ -1,5 +1,6 @@
 """The `midi-dancer` command: subcommands, one line per failure, and the exit codes of docs/index.md
-(0 done, 1 a bug, 2 bad input, 3 a safety stop, 4 not ready — nothing moved, 130 interrupted).
+(0 done, 1 a bug, 2 bad input, 3 a safety stop, 4 not ready — nothing moved, 128 + N ended by signal N:
+130 Ctrl-C, 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT).
 
 Each command group lives in its own module with a `register(subparsers)` function; a command's handler
 takes the parsed arguments and returns the exit code.
@@ -16,6 +17,7 @@ from collections.abc import Sequence
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 
+from ..stop_signals import exit_code
 from . import (
     bringup,
     character,
@@ -56,9 +58,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MidiDancerError as error:
         print(f"midi-dancer: error: {printable(str(error))}", file=sys.stderr)
         return getattr(error, "exit_code", EXIT_USER_ERROR)
-    except KeyboardInterrupt:
-        print("midi-dancer: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as interrupted:  # Ctrl-C, or another ending signal (robot/stop_signals.py)
+        with contextlib.suppress(OSError, ValueError):
+            print(f"midi-dancer: {interrupted or 'interrupted'}", file=sys.stderr)
+        return exit_code(interrupted)
     except BrokenPipeError:  # e.g. `midi-dancer melody song.mid | head`
         _detach_stdout()
         return EXIT_OK

@@ -1,8 +1,8 @@
-"""`python -m robot.cli` runs the `midi-dancer` command."""
+"""`python -m midi_dancer.robot.cli` runs the `midi-dancer` command (as the console script does)."""
 
 import sys
 
-from . import main
+from ..console import main
 
 if __name__ == "__main__":  # not when a child process (the simulator) imports it
     sys.exit(main())

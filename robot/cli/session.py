@@ -1,5 +1,5 @@
 """What `perform` and `live` share: their bus options, the bus (real, or the simulator started in a
-process of its own for --sim), Ctrl-C, and the JSON report."""
+process of its own for --sim), the signals that stop a show, and the JSON report."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from ..rig import Rig
 from ..rig_model import require_physics
 from ..safety import PerformanceStopped, StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
+from ..stop_signals import ENDING_SIGNALS, describe, detach_terminal, die_with_parent
 from .paths import checked_output
 from .retarget import add_rig_option
 
@@ -118,10 +119,20 @@ def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None
 
 @contextlib.contextmanager
 def stop_on_signals() -> Iterator[StopRequest]:
-    """A stop request made by Ctrl-C or SIGTERM (the loop then stops safely; a second one during the ramp
-    to rest turns torque off where the robot is); the old handlers come back after."""
+    """A stop request made by any signal that ends a process — Ctrl-C, SIGTERM, SIGHUP (the terminal
+    closed, the parent died), SIGQUIT (robot/stop_signals.py) — from the moment a show is asked for:
+    the show then stops safely wherever it is (before the robot moved: it does not move; during the song:
+    a ramp to rest); a second one during the ramp to rest turns torque off where the robot is. The old
+    handlers come back after."""
     stop = StopRequest()
-    previous = {sig: signal.signal(sig, lambda *_: stop.request()) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def on_signal(signum: int, frame: object) -> None:
+        if hasattr(signal, "SIGHUP") and signum == signal.SIGHUP:
+            detach_terminal()  # its lines would fail with EIO half way through the safe stop
+        stop.request(None if signum in (signal.SIGINT, signal.SIGTERM) else describe(signum))
+
+    die_with_parent()
+    previous = {sig: signal.signal(sig, on_signal) for sig in ENDING_SIGNALS}
     try:
         yield stop
     finally:

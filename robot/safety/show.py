@@ -27,21 +27,26 @@ import numpy as np
 
 from ..bus.driver import BusError, DynamixelBus
 from ..bus.errors import LinkLost
+from ..bus.reads import ServoState
 from ..deadlines import DeadlineClock, collector_kept_short
-from ..dynamixel.control_table import (
-    BUS_WATCHDOG,
-    PRESENT_POSITION,
-    PRESENT_TEMPERATURE,
-    WATCHDOG_TRIPPED,
-    describe_hardware_error,
-)
+from ..dynamixel.control_table import BUS_WATCHDOG, WATCHDOG_TRIPPED, describe_hardware_error
 from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
-from .stops import END_OF_SONG, SAFETY_STOP, PerformanceStopped, StopRequest, WatchdogTripped, stop_count
+from .stops import (
+    END_OF_SONG,
+    SAFETY_STOP,
+    PerformanceStopped,
+    StopRequest,
+    WatchdogTripped,
+    stop_count,
+    stop_reason,
+)
+from .supervision import FollowingWatch
 
 MIN_RAMP_S = 1.0
 REST_TOLERANCE_DEG = 5.0  # the end is "at rest" when every joint is this close to its rest angle
 SETTLE_S = 0.5  # ... within this long after the last ramp frame
 STATE_CHECK_HZ = 5.0  # servo state (errors, watchdog) reads per second during ramps
+CLOCK_LEAD_S = 0.05  # a ramp's first frame is this long after its clock starts: it is never late
 STATE_READ_ATTEMPTS = 3  # a state read that fails is made again this often before it is a stop (a busy machine)
 
 
@@ -60,6 +65,8 @@ class SafetyOptions:
     health_hz: float = 6.0  # errors, watchdog and temperature each get a third of these reads
     max_failures: int = 3  # telemetry reads failing in a row before it is a safety stop
     watchdog_20ms: int = 10  # the Bus Watchdog: 200 ms (profiled streaming arms it for its longest gap)
+    following_bound_deg: float = 20.0  # a joint this far outside its recent goals ... (supervision.py)
+    following_time_s: float = 0.5  # ... for this long in a row is a safety stop
 
 
 @dataclass
@@ -84,6 +91,8 @@ class PerformanceReport:
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
     speed_limited_frames: int = 0  # on a shared timeline: frames held to the speed limits (a faster tempo)
+    speed_guarded_writes: int = 0  # goals the last write's guard held to a joint's speed limit (driver.py)
+    worst_following_deg: float = 0.0  # the largest following error seen (supervision.py)
 
     def as_dict(self) -> dict:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
@@ -127,30 +136,42 @@ class Show:
     start_ticks: np.ndarray
     position: np.ndarray
     failures: int = 0  # telemetry reads failed in a row
+    now: Callable[[], float] = time.monotonic
+    moved: bool = False  # a frame other than the start pose was written
+    watch: FollowingWatch | None = None
+
+    def __post_init__(self) -> None:
+        self.watch = FollowingWatch(self.bus.rig, self.options.following_bound_deg, self.options.following_time_s)
 
     def ramp_to(self, goal: np.ndarray, clock: DeadlineClock) -> bool:
-        """Ramp from the start pose to `goal` (ticks), one frame a control period from the clock's start;
-        False when a stop request ended it early (`position` is then where it got to)."""
+        """Ramp from the start pose to `goal` (ticks), one frame a control period; the clock starts now
+        (the servos are ready: however long start-up took, no frame is overdue). False when a stop
+        request — any since the show was asked for — ended it early (`position` is where it got to)."""
         frames = ramp_frames(self.bus.rig, self.start_ticks, goal)
         self.report.start_ramp_s = len(frames) / self.bus.rig.control_hz
-        reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop)
+        clock.restart(CLOCK_LEAD_S)
+        reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop, since=-1)
+        self.moved = self.moved or reached > 0
         self.position = frames[max(reached - 1, 0)]
+        self.watch.commanded(self.now(), self.position)
         return reached == len(frames)
 
     def write(self, goal: Sequence[int], profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:
         """Write one goal (ticks, rig joint order), limit-checked; with `profile`, its profile first."""
         self.bus.write_goals(goal, profile=profile)
-        self.position = np.asarray(goal)
+        self.position = self.bus.last_goal.copy() if self.bus.last_goal is not None else np.asarray(goal)
+        self.moved = True
+        self.watch.commanded(self.now(), self.position)
         self.report.commands += 1
 
     def telemetry(self, frame: int, clock: DeadlineClock, offset_s: float, every_command: bool = False) -> None:
         """At frame `frame` of the control rate: positions at the telemetry rate, the servos' health at
         the health rate (`every_command`: both now). `offset_s`: the show's time 0 on `clock`."""
         rate = self.bus.rig.control_hz
-        if every_command or frame % max(1, round(rate / self.options.telemetry_hz)) == 0:
-            health = every_command or frame % max(1, round(rate / self.options.health_hz)) == 0
+        health = every_command or frame % max(1, round(rate / self.options.health_hz)) == 0
+        if health or frame % max(1, round(rate / self.options.telemetry_hz)) == 0:
             self.failures = read_telemetry(self.bus, self.report, clock, offset_s, self.failures, self.options,
-                                           check_health=health)
+                                           check_health=health, watch=self.watch)
 
 
 @contextlib.contextmanager
@@ -162,17 +183,26 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
     (`watchdog_20ms`, or the options'). After the body: from `Show.position` ramp to rest, verify the
     robot is there, torque off (or hold), music off. On an exception in the body: `stopping_safely`."""
     stop = stop if stop is not None else StopRequest()
-    present = start_safely(bus, profiled=profiled)
+    present = start_safely(bus, profiled=profiled, stop=stop)
     watchdog = watchdog_20ms or options.watchdog_20ms
     bus.arm_watchdog(watchdog)
     with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
-        show = Show(bus, options, report, stop, present, present.copy())
+        show = Show(bus, options, report, stop, present, present.copy(), now=now)
         yield show
+        report.speed_guarded_writes = bus.speed_guarded_writes
+        report.worst_following_deg = round(show.watch.worst_deg, 1)
+        if not show.moved:  # stopped before the robot moved: it stays where it stands, limp
+            report.ended = f"{stop_reason(stop)} before the robot moved"
+            bus.torque_off_confirmed()
+            if music is not None:
+                music.stop()
+            _bus_figures(report, bus, bus.longest_silence_s)
+            return
         position = show.position
         if profiled:  # the ramp to rest streams dense frames: the servos' own profiles off first
             position = bus.present_ticks()
             bus.configure(profiled=False)
-            bus.write_goals(position)
+            bus.write_goals(position, hold=True)
             bus.torque(True)
         stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
         if music is not None:  # after the ramp: the song's last messages are out by then
@@ -180,9 +210,10 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
         _bus_figures(report, bus, bus.longest_silence_s)
 
 
-def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:
+def start_safely(bus: DynamixelBus, profiled: bool = False, stop: threading.Event | None = None) -> np.ndarray:
     """Verify and configure the rig, refuse a servo outside its limits, hold the present pose and turn
-    torque on; returns the present position (ticks per rig joint)."""
+    torque on (not when a stop was asked for meanwhile: the robot is left as it stands); returns the
+    present position (ticks per rig joint)."""
     bus.verify()
     bus.configure(profiled=profiled)
     present = bus.present_ticks()
@@ -191,22 +222,27 @@ def start_safely(bus: DynamixelBus, profiled: bool = False) -> np.ndarray:
         if not low <= tick <= high:
             raise BusError(f"servo {joint.servo_id} ({joint.name}) is at {joint.from_ticks(tick) * 57.2958:.1f}°, "
                            f"outside its limits {joint.min_deg:g}…{joint.max_deg:g}°: move it inside by hand and retry")
-    bus.write_goals(present)
-    bus.torque(True)
+    bus.write_goals(present, hold=True)
+    if not stop_count(stop):
+        bus.torque(True)
     return present
 
 
 def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineClock,
              stop: threading.Event | None = None, since: int | None = None) -> int:
     """Write ramp frames one period apart from the clock's start, reading the servos' state (errors,
-    watchdog) STATE_CHECK_HZ times a second; stops early when more than `since` stops (default: the
-    count now) have been asked for. Returns how many frames were written."""
+    watchdog, torque) STATE_CHECK_HZ times a second; stops early when more than `since` stops (default:
+    the count now; -1: any stop, a gentle one too) have been asked for. Returns how many frames were
+    written. A frame the machine made late (a stall) moves the rest of the ramp on by that much: frames
+    are never written back to back to catch up, so the ramp is never faster than planned."""
     since = stop_count(stop) if since is None else since
     check_every = max(1, round(1.0 / (STATE_CHECK_HZ * dt)))
     for k, goal in enumerate(frames):
-        if stop_count(stop) > since:
+        if stop is not None and stop.is_set() and stop_count(stop) > since:
             return k
-        clock.wait_until(k * dt)
+        late = clock.wait_until(k * dt)
+        if late > dt:
+            clock.start += late
         bus.write_goals(goal)
         if k % check_every == check_every - 1:
             check_servo_state(bus)
@@ -267,21 +303,28 @@ def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS) ->
     reply lost or late on a busy machine is not a stop, a servo silent through all of them is (BusError)."""
     for attempt in range(attempts):
         try:
-            errors, watchdog = bus.hardware_errors(), bus.read_items(BUS_WATCHDOG, 1)
+            states, watchdog = bus.servo_states(), bus.read_items(BUS_WATCHDOG, 1)
             break
         except LinkLost:
             raise
         except BusError:
             if attempt == attempts - 1:
                 raise
-    _raise_for_errors(bus, errors)
+    _raise_for_states(bus, states)
     _raise_for_watchdog(bus, watchdog)
 
 
-def _raise_for_errors(bus: DynamixelBus, errors: dict[int, int]) -> None:
-    if errors:
-        sid, bits = next(iter(errors.items()))
-        raise PerformanceStopped(f"servo {sid} ({_name(bus, sid)}): hardware error: {describe_hardware_error(bits)}")
+def _raise_for_states(bus: DynamixelBus, states: dict[int, ServoState]) -> None:
+    """A hardware error, or torque found off (another program switched it off, or the servo rebooted —
+    a brown-out): a safety stop."""
+    for sid, state in states.items():
+        if state.hardware_error:
+            raise PerformanceStopped(f"servo {sid} ({_name(bus, sid)}): hardware error: "
+                                     f"{describe_hardware_error(state.hardware_error)}")
+    for sid, state in states.items():
+        if not state.torque:
+            raise PerformanceStopped(f"servo {sid} ({_name(bus, sid)}): torque is off mid-show (another program "
+                                     "switched it off, or the servo rebooted: a brown-out?)")
 
 
 def _raise_for_watchdog(bus: DynamixelBus, watchdog: dict[int, int]) -> None:
@@ -337,7 +380,7 @@ def _recover_to_rest(bus: DynamixelBus, music: Music | None, watchdog_20ms: int)
     try:
         bus.arm_watchdog(0)  # clears the trip: goals are accepted again
         present = bus.present_ticks()
-        bus.write_goals(present)
+        bus.write_goals(present, hold=True)
         bus.arm_watchdog(watchdog_20ms)
         stop_at_rest(bus, present, hold=False)
     except Exception:  # noqa: BLE001 - the gentle way failed: the hard way
@@ -345,21 +388,28 @@ def _recover_to_rest(bus: DynamixelBus, music: Music | None, watchdog_20ms: int)
 
 
 def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
-               options: SafetyOptions, check_health: bool) -> int:
-    """Read positions (and at the health rate errors, watchdog, temperature); returns consecutive failures."""
+                   options: SafetyOptions, check_health: bool, watch: FollowingWatch | None = None) -> int:
+    """Read positions (checked against the goals by `watch`) and at the health rate, in turn, the servos'
+    state (errors, torque), watchdog and temperature; returns consecutive failures."""
     try:
-        positions = bus.read_items(PRESENT_POSITION, 4, signed=True)
+        present = bus.present_ticks()
         report.telemetry_t_s.append(clock.elapsed() - offset)
-        report.telemetry_ticks.append([positions[j.servo_id] for j in bus.rig.joints])
-        if check_health:  # one small read per health tick, in turn: errors, watchdog, temperature
+        report.telemetry_ticks.append([int(t) for t in present])
+        if watch is not None:
+            try:
+                watch.check(clock.now(), present)
+            except PerformanceStopped:  # a servo that says why (a hardware error, torque off) is named so
+                _raise_for_states(bus, bus.servo_states())
+                raise
+        if check_health:  # one small read per health tick, in turn: state, watchdog, temperature
             report.health_checks += 1
             item = report.health_checks % 3
             if item == 0:
-                _raise_for_errors(bus, bus.hardware_errors())
+                _raise_for_states(bus, bus.servo_states())
             elif item == 1:
                 _raise_for_watchdog(bus, bus.read_items(BUS_WATCHDOG, 1))
             else:
-                for sid, temp in bus.read_items(PRESENT_TEMPERATURE, 1).items():
+                for sid, temp in bus.temperatures().items():
                     report.max_temperature_c[sid] = max(temp, report.max_temperature_c.get(sid, 0))
         return 0
     except BusError as exc:

@@ -6,8 +6,9 @@ answered late — while a real bus runs beside the controller, not inside it. Th
 `PtyServer` exactly as `midi-dancer sim` does; the controller opens the pty by its path. When it stops,
 the child sends back its stalls and (when asked) its 1 kHz record as arrays (`Recorder.arrays`).
 
-The child ignores Ctrl-C and SIGTERM (a terminal, or `kill -- -PGID`, sends them to the whole process
-group): the controller must still ramp the simulated robot to rest after one. It stops when told, or
+The child ignores Ctrl-C, SIGTERM, SIGHUP and SIGQUIT (a terminal, or `kill -- -PGID`, sends them to the
+whole process group; they are blocked from before it starts): the controller must still ramp the
+simulated robot to rest after one. It stops when told, or
 when the controller is gone (its pipe closes).
 """
 
@@ -15,13 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
-import signal
 from multiprocessing.connection import Connection
 
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..rig import Rig
+from ..stop_signals import ignore_ending_signals, signals_held
 from .faults import FaultPlan
 
 START_TIMEOUT_S = 30.0  # a fresh interpreter importing numpy on a busy machine
@@ -50,7 +51,8 @@ class SimProcess:
         self._conn, child = context.Pipe()
         self._process = context.Process(target=_serve, args=(self.rig, self.faults, self.record, self.physics, child),
                                         name="dynamixel-sim", daemon=True)
-        self._process.start()
+        with signals_held():  # the child starts with them blocked, and ignores them before they reach it
+            self._process.start()
         child.close()
         if not self._conn.poll(START_TIMEOUT_S):
             self._process.kill()
@@ -88,8 +90,7 @@ class SimProcess:
 
 def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # `kill -- -PGID` too: the controller ramps to rest first
+    ignore_ending_signals()  # `kill -- -PGID`, a closed terminal's SIGHUP too: the controller ramps to rest first
     from .record import Recorder
     from .server import PtyServer, simulated_rig
 
