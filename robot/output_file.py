@@ -19,16 +19,17 @@ def replacing(path: str | os.PathLike[str], error: Callable[[str], Exception] = 
     file would get (or the old file's); when the block raises — an error, KeyboardInterrupt — it is
     removed and `path` is left as it was. An OSError becomes `error` with one line naming `path`."""
     out = Path(path)
+    target = Path(os.path.realpath(out))  # a symlink's target is replaced (the link kept): never across devices
     temporary: str | None = None
     try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=out.resolve().parent)
+        handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=out.suffix, dir=target.parent)
         os.close(handle)
         yield Path(temporary)
-        if out.exists():
-            shutil.copymode(out, temporary)
+        if target.exists():
+            shutil.copymode(target, temporary)
         else:
             os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, out)
+        os.replace(temporary, target)
     except OSError as exc:
         raise error(f"{out}: cannot write ({exc.strerror or exc}); nothing was written") from None
     finally:

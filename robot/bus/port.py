@@ -8,8 +8,10 @@ in its own process, or the USB stack — and reads time out that would have succ
 keeps the SDK's timeouts exactly (same deadline per packet) but sleeps in `select()` until a byte
 arrives or the deadline passes, so a cycle costs almost no CPU.
 
-It also opens the device with an exclusive lock (pyserial's `exclusive=True`: `flock`): a second
-midi-dancer on the same bus is refused ("port busy") instead of interleaving its goals with the first's.
+It also opens the device exclusively, two ways: pyserial's `exclusive=True` (an advisory `flock`: a
+second midi-dancer on the same bus is refused, "port busy") and the terminal's own TIOCEXCL, which the
+kernel enforces on every later open(2) — a plain SDK PortHandler, Dynamixel Wizard, `screen` — except
+by root (CAP_SYS_ADMIN). Neither program's goals can then interleave with the show's.
 A port that vanishes mid-song (adapter unplugged, simulator gone) raises `LinkLost`, a `BusError`, which
 the performance loop turns into a safety stop.
 
@@ -21,7 +23,9 @@ A real adapter has no heartbeat: its timeouts are the SDK's, exactly.
 
 from __future__ import annotations
 
+import array
 import contextlib
+import fcntl
 import select
 import termios
 import time
@@ -32,6 +36,7 @@ from dynamixel_sdk import PortHandler
 from ..dynamixel.heartbeat import HeartbeatReader
 from .errors import LinkLost
 
+TIOCGEXCL = 0x80045440  # Linux ≥ 3.8: is TIOCEXCL set (the termios module does not name it)
 MAX_EXCUSED_STARVATION_S = 2.0  # a simulator starved longer than this a packet: the read fails as usual
 
 
@@ -52,6 +57,8 @@ class BlockingPort(PortHandler):
             self.closePort()
         self.ser = serial.Serial(port=self.port_name, baudrate=self.baudrate, bytesize=serial.EIGHTBITS,
                                  timeout=0, exclusive=True)
+        with contextlib.suppress(OSError, AttributeError):  # (not a terminal: an in-process test port)
+            fcntl.ioctl(self.ser.fileno(), termios.TIOCEXCL)
         self.is_open = True
         self.ser.reset_input_buffer()
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
@@ -96,6 +103,16 @@ class BlockingPort(PortHandler):
             return data
         except (serial.SerialException, OSError, ValueError) as exc:
             raise self._lost("read", exc) from None
+
+    def held_exclusively(self) -> bool:
+        """The terminal refuses other opens (TIOCEXCL, read back with TIOCGEXCL on Linux; elsewhere: it was
+        asked for)."""
+        try:
+            flag = array.array("i", [0])
+            fcntl.ioctl(self.ser.fileno(), TIOCGEXCL, flag)
+            return bool(flag[0])
+        except OSError:
+            return hasattr(termios, "TIOCEXCL")
 
     def start_silence_watch(self) -> None:
         """From now on, `longest_silence_s` is the longest gap between two packets (what a Bus Watchdog

@@ -28,11 +28,11 @@ from .session import (
     attempt,
     bus_session,
     check_sim_options,
+    finish_show,
     outcome,
     save_record,
     stall_summary,
     stop_on_signals,
-    write_report,
 )
 from .show_options import add_link_options, link_session
 
@@ -134,9 +134,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     session: dict = {}
 
     def show() -> LiveReport:
-        with bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record),
-                         physics=args.physics) as (bus, server), \
-                stop_on_signals() as stop:
+        with stop_on_signals() as stop, bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record),
+                                                    physics=args.physics) as (bus, server):
             session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             source = args.midi_in or (args.from_file or "the demo song") + " (played in)"
@@ -163,16 +162,13 @@ def run_live_command(args: argparse.Namespace) -> int:
     if report is not None and failure is None and report.ended == INPUT_GONE:
         failure = MidiDancerError("the MIDI input disappeared; the robot went back to rest and stopped")
     server = session.get("server")
-    save_record(args.record, server)
+    record_problem = save_record(args.record, server)
     result = {"rig": rig.name, "mode": mode, **outcome(report, failure)}
     if server is not None:
         result["sim_stalls"] = stall_summary(server)
     if report is not None:
         print(_summary(report, result))
-    write_report(args.report, result)
-    if failure is not None:
-        raise failure
-    return 0
+    return finish_show(args.report, result, failure, [record_problem])
 
 
 def _summary(report: LiveReport, result: dict) -> str:

@@ -30,11 +30,11 @@ from .session import (
     attempt,
     bus_session,
     check_sim_options,
+    finish_show,
     outcome,
     save_record,
     stall_summary,
     stop_on_signals,
-    write_report,
 )
 from .show_options import add_link_options, check_rig_ports, check_show_options, link_session, record_path
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
@@ -110,10 +110,7 @@ def run_perform(args: argparse.Namespace) -> int:
     else:
         result = {"source": song.source, "exit_code": getattr(failure, "exit_code", 0),
                   "ended": results[0]["ended"] if failure is None else str(failure), "rigs": results}
-    write_report(args.report, result)
-    if failure is not None:
-        raise failure
-    return 0
+    return finish_show(args.report, result, failure, [part.session.get("record_problem") for part in parts])
 
 
 @dataclasses.dataclass
@@ -191,7 +188,7 @@ def part_result(song, part: Part, report, failure, args: argparse.Namespace, lin
         result["link"] = link_figures
     server = part.session.get("server")
     if server is not None and server.recording is not None:  # the simulator has stopped: its record is complete
-        save_record(record_path(args.record, rig, len(rig_paths(args))), server)
+        part.session["record_problem"] = save_record(record_path(args.record, rig, len(rig_paths(args))), server)
         if report is not None and link_figures is None and from_start:  # (on Link: the session's clock)
             result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
                                                     server.started_at)

@@ -7,10 +7,12 @@ import argparse
 import contextlib
 import json
 import signal
+import sys
 from collections.abc import Callable, Iterator
 from typing import Any
 
 from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import printable
 
 from ..bus.driver import DynamixelBus
 from ..output_file import replacing
@@ -85,13 +87,40 @@ def stall_summary(server: SimProcess) -> dict:
     return {"count": len(server.stalls), "max_ms": round(1000 * max(server.stalls, default=0.0), 1)}
 
 
-def save_record(path: str | None, server: SimProcess | None) -> None:
-    """The simulator's record as NPZ at `path` (with --record), once the simulator has stopped."""
+def save_record(path: str | None, server: SimProcess | None) -> str | None:
+    """The simulator's record as NPZ at `path` (with --record), once the simulator has stopped; returns
+    why it could not be written (None when it was, or none was asked for) — the show's own outcome and
+    report must not be lost to it."""
     if path and server is not None and server.recording is not None:
         try:
             save_recording(path, server.recording, server.started_at)
-        except OSError as exc:
-            raise MidiDancerError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        except (OSError, MidiDancerError) as exc:
+            return f"{path}: cannot write ({getattr(exc, 'strerror', None) or exc})"
+    return None
+
+
+def finish_show(report_path: str | None, result: dict, failure: MidiDancerError | None,
+                problems: list[str] | None = None) -> int:
+    """End a show's command; returns its exit code — the show's own. A safety stop's line comes first;
+    an output that could not be written (`problems`, the report) is a warning after it, and the report
+    then goes to stderr as JSON. After a show that ended well, an output not written is exit code 2."""
+    problems = [p for p in (problems or []) if p]
+    if failure is not None:
+        print(f"midi-dancer: error: {printable(str(failure))}", file=sys.stderr)
+    try:
+        write_report(report_path, result)
+    except MidiDancerError as exc:
+        problems.append(f"{exc} — the report follows on stderr as JSON")
+        report_lost = True
+    else:
+        report_lost = False
+    for problem in problems:
+        print(f"midi-dancer: warning: {printable(problem)}", file=sys.stderr)
+    if report_lost:
+        print(json.dumps(result, default=float), file=sys.stderr)
+    if failure is not None:
+        return getattr(failure, "exit_code", 2)
+    return 2 if problems else 0
 
 
 @contextlib.contextmanager

@@ -1,0 +1,81 @@
+"""The `midi-dancer` command: subcommands, one line per failure, and the exit codes of docs/index.md
+(0 done, 1 a bug, 2 bad input, 3 a safety stop, 4 not ready — nothing moved, 128 + N ended by signal N:
+130 Ctrl-C, 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT).
+
+Each command group lives in its own module with a `register(subparsers)` function; a command's handler
+takes the parsed arguments and returns the exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from collections.abc import Sequence
+
+from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import printable
+
+from ..stop_signals import exit_code
+from . import (
+    bringup,
+    character,
+    demo,
+    link,
+    live,
+    motion,
+    music,
+    perform,
+    report,
+    retarget,
+    rig,
+    segment,
+    sim,
+    stage,
+    style,
+)
+from .common import command_parser
+
+EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
+COMMAND_GROUPS = (demo, perform, report, live, link, stage, music, segment, motion, style, character, retarget, rig,
+                  sim, bringup)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    return command_parser(COMMAND_GROUPS,
+                          description="Make a Dynamixel robot (or a character) perform music from MIDI.")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; a user error prints one line on stderr and returns 2."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:  # --help, or a wrong argument (its one line is printed)
+        return done.code if isinstance(done.code, int) else EXIT_USER_ERROR
+    try:
+        return int(args.handler(args) or EXIT_OK)
+    except MidiDancerError as error:
+        print(f"midi-dancer: error: {printable(str(error))}", file=sys.stderr)
+        return getattr(error, "exit_code", EXIT_USER_ERROR)
+    except KeyboardInterrupt as interrupted:  # Ctrl-C, or another ending signal (robot/stop_signals.py)
+        with contextlib.suppress(OSError, ValueError):
+            print(f"midi-dancer: {str(interrupted) or 'interrupted'}", file=sys.stderr)
+        return exit_code(interrupted)
+    except BrokenPipeError:  # e.g. `midi-dancer melody song.mid | head`
+        _detach_stdout()
+        return EXIT_OK
+    except OSError as error:  # a full disk, a vanished folder, `> /dev/full`: the machine's, not a bug
+        where = f"{error.filename}: " if error.filename else "input/output failed: "
+        print(f"midi-dancer: error: {printable(where + str(error.strerror or error))}", file=sys.stderr)
+        _detach_stdout()
+        return EXIT_USER_ERROR
+
+
+def _detach_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's flush at exit does not fail a second time
+    (the Python docs' advice for SIGPIPE)."""
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+
