@@ -130,7 +130,12 @@ def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None
     (and the simulator stopped) after. With `record`, the stopped simulator's `recording` holds its 1 kHz truth."""
     if physics:
         require_physics()
-    server = SimProcess(rig, parse_faults(faults), record, physics).start() if sim else None
+    plan = parse_faults(faults)
+    missing = sorted(plan.servo_ids() - {j.servo_id for j in rig.joints})
+    if missing:
+        ids = ", ".join(str(j.servo_id) for j in rig.joints)
+        raise MidiDancerError(f"--faults: servo {missing[0]} is not on the rig {rig.name} (its servos: {ids})")
+    server = SimProcess(rig, plan, record, physics).start() if sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else port)
     except BaseException:

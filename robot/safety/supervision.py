@@ -8,7 +8,8 @@ takes up to a second) span where a following servo can be; the following error i
 position lies outside that span. Dense streaming's goals lead the shaft by its tracking lag (tens of ms,
 a few degrees at speed) and a profiled move runs between its two goals, so a healthy joint's error is
 0–5°; `SafetyOptions.following_bound_deg` (20°) for `following_time_s` (0.5 s) in a row is a stop.
-With telemetry at 10 Hz a limp or blocked joint stops the show within about 0.6 s of passing the bound.
+With telemetry at 10 Hz a limp or blocked joint stops the show within about 0.6 s of passing the bound
+(which a joint stuck while its goals move on at 90°/s passes 0.3 + 20/90 ≈ 0.5 s after it stuck).
 """
 
 from __future__ import annotations

@@ -4,8 +4,11 @@ A plan comes from a TOML file or a one-line spec (`midi-dancer sim --faults ...`
     drop=0.01,corrupt=0.005,late=0.01,seed=3,silent=2@5.0,overheat=3@10,overload=1@4.5,sag=4@2.0:6.0
 (probabilities per reply — `late`: the reply is held back and goes out only when the next instruction
 arrives, as from a starved machine or a slow adapter; `silent=ID@T`: servo ID stops answering at T s;
-`overheat` / `overload`: that hardware error at T s; `sag=ID@T:VOLTS`: the supply at servo ID drops by
-VOLTS at T s; `unplug=T`: the link is cut at T s, as when the adapter is pulled out — the pty closes.)
+`overheat` / `overload`: that hardware error at T s; `limp=ID@T`: another program switches servo ID's
+torque off at T s (as a brown-out reboot does too); `block=ID@T`: servo ID's shaft is held where it is
+from T s (a person, a cable: the servo pushes, the joint does not move); `sag=ID@T:VOLTS`: the supply
+at servo ID drops by VOLTS at T s; `unplug=T`: the link is cut at T s, as when the adapter is pulled
+out — the pty closes.)
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ class FaultPlan:
     overheat: dict[int, float] = field(default_factory=dict)
     overload: dict[int, float] = field(default_factory=dict)
     sag: dict[int, tuple[float, float]] = field(default_factory=dict)
+    limp: dict[int, float] = field(default_factory=dict)
+    block: dict[int, float] = field(default_factory=dict)
     unplug: float | None = None  # s: the link is cut (the served pty closes)
     _done: set = field(default_factory=set, repr=False)
 
@@ -52,6 +57,14 @@ class FaultPlan:
                     if kind == "overheat":
                         bus.servos[servo_id].temperature = bus.servos[servo_id].get("temperature_limit") + 1.0
                     bus.servos[servo_id].raise_hardware_error(bit)
+        for kind, table in (("limp", self.limp), ("block", self.block)):
+            for servo_id, at in table.items():
+                if now_s >= at and (kind, servo_id) not in self._done and servo_id in bus.servos:
+                    self._done.add((kind, servo_id))
+                    if kind == "limp":
+                        bus.servos[servo_id].set("torque_enable", 0)
+                    else:
+                        bus.servos[servo_id].blocked = True
         for servo_id, (at, volts) in self.sag.items():
             if now_s >= at and ("sag", servo_id) not in self._done and servo_id in bus.servos:
                 self._done.add(("sag", servo_id))
@@ -65,6 +78,11 @@ class FaultPlan:
             at = rng.randrange(len(data))
             return data[:at] + bytes([data[at] ^ 0xFF]) + data[at + 1 :]
         return data
+
+    def servo_ids(self) -> set[int]:
+        """Every servo ID a fault names."""
+        return set(self.silent) | set(self.overheat) | set(self.overload) | set(self.sag) | set(self.limp) | set(
+            self.block)
 
     def is_late(self, rng: random.Random) -> bool:
         """This reply is held back until the next instruction (drawn only when `late` is set)."""
@@ -102,7 +120,7 @@ def _add_fault(plan: FaultPlan, key: str, value: str) -> None:
         plan.seed = int(value)
     elif key == "unplug":
         plan.unplug = _time(value)
-    elif key in ("silent", "overheat", "overload"):
+    elif key in ("silent", "overheat", "overload", "limp", "block"):
         servo_id, _, at = value.partition("@")
         getattr(plan, key)[_servo(servo_id)] = _time(at)
     elif key == "sag":
@@ -111,7 +129,7 @@ def _add_fault(plan: FaultPlan, key: str, value: str) -> None:
         plan.sag[_servo(servo_id)] = (_time(at), _number(volts, "a voltage drop (V)", 0.0, MAX_SAG_VOLTS))
     else:
         raise ValueError(f"unknown fault {printable(key)!r} (drop, corrupt, late, seed, silent, overheat, overload, "
-                         "sag, unplug)")
+                         "limp, block, sag, unplug)")
 
 
 def _number(text: str, what: str, low: float, high: float) -> float:

@@ -72,6 +72,7 @@ class SimServo:
         self.set("baud_rate", baud_index)
         self.motor = float(position_ticks)  # true shaft position, ticks
         self.motor_velocity = 0.0  # ticks/s
+        self.blocked = False  # the shaft is held where it is (a person, a cable: fault `block`)
         self.traj = float(position_ticks)
         self.traj_velocity = 0.0
         self.goal = float(position_ticks)
@@ -315,13 +316,16 @@ class SimServo:
             self._start_profile(self._pending_goal[1])
             self._pending_goal = None
         if self.physical:
+            held = self.motor
             self._drive(dt)  # the twin moves the shaft, then calls moved_by_physics
+            if self.blocked:
+                self.motor, self.motor_velocity = held, 0.0
             return
         if self.torque:
             self._profile_step(dt)
             error = self.traj - self.motor
             limit = self.spec.no_load_ticks_per_s * self._voltage_factor()
-            velocity = max(-limit, min(limit, error / MOTOR_LAG_S))
+            velocity = 0.0 if self.blocked else max(-limit, min(limit, error / MOTOR_LAG_S))
         else:
             self.traj, self.traj_velocity, self.goal = self.motor, 0.0, self.motor
             velocity = 0.0 if self.hand_position is None else (self.hand_position - self.motor) / dt
