@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import stat
 import sys
+import zipfile
 from collections.abc import Callable
 from os import PathLike
 from pathlib import Path
@@ -56,9 +57,11 @@ def regular_file_problem(path: str | PathLike[str]) -> str | None:
     return None
 
 
-def read_text_file(path: str | PathLike[str], error: ErrorType, max_bytes: int = MAX_TEXT_FILE_BYTES) -> str:
-    """The UTF-8 text of a regular file of at most `max_bytes`; anything else raises `error` naming it."""
-    problem = regular_file_problem(path)
+def read_bounded(path: str | PathLike[str], error: ErrorType, max_bytes: int, what: str) -> bytes:
+    """The bytes of a regular file of at most `max_bytes` (`what` it should be, for the message: "a
+    settings file"); a FIFO, a device, a folder or a larger file raises `error` naming it — never read
+    into memory first (`/dev/zero` is refused by its kind, a sparse 10 GB file by its size)."""
+    problem = input_file_problem(path, max_bytes, what)
     if problem is None:
         try:
             with open(path, "rb") as handle:
@@ -66,14 +69,47 @@ def read_text_file(path: str | PathLike[str], error: ErrorType, max_bytes: int =
         except OSError as exc:
             problem = f"cannot read ({exc.strerror or exc})"
         else:
-            if len(data) > max_bytes:
-                problem = f"is larger than {max_bytes // 1024} KiB; this is not a settings file"
-            else:
-                try:
-                    return data.decode("utf-8")
-                except UnicodeDecodeError as exc:
-                    problem = f"is not UTF-8 text (byte {exc.start})"
+            if len(data) <= max_bytes:
+                return data
+            problem = _too_large(max_bytes, what)
     raise error(f"{path}: {problem}")
+
+
+def input_file_problem(path: str | PathLike[str], max_bytes: int, what: str) -> str | None:
+    """Why `path` cannot be read as an input of at most `max_bytes` (not a regular file, or larger), or
+    None. Never opens it."""
+    problem = regular_file_problem(path)
+    if problem is None and Path(path).stat().st_size > max_bytes:
+        problem = _too_large(max_bytes, what)
+    return problem
+
+
+def archive_problem(path: str | PathLike[str], max_bytes: int, what: str) -> str | None:
+    """Why `path` cannot be read as a zip archive (an .npz) of at most `max_bytes` unpacked — a regular
+    file, readable as a zip, its members' sizes within the bound — or None. Reads only its directory."""
+    problem = input_file_problem(path, max_bytes, what)
+    if problem is not None:
+        return problem
+    try:
+        with zipfile.ZipFile(path) as archive:
+            unpacked = sum(member.file_size for member in archive.infolist())
+    except (OSError, zipfile.BadZipFile, ValueError) as exc:
+        return f"is not {what} ({exc})"
+    return _too_large(max_bytes, what) + " (unpacked)" if unpacked > max_bytes else None
+
+
+def _too_large(max_bytes: int, what: str) -> str:
+    size = f"{max_bytes >> 20} MiB" if max_bytes >= 1 << 20 else f"{max_bytes >> 10} KiB"
+    return f"is larger than {size}; this is not {what}"
+
+
+def read_text_file(path: str | PathLike[str], error: ErrorType, max_bytes: int = MAX_TEXT_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most `max_bytes`; anything else raises `error` naming it."""
+    data = read_bounded(path, error, max_bytes, "a settings file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: is not UTF-8 text (byte {exc.start})") from None
 
 
 def parse_toml(text: str, source: str, error: ErrorType) -> dict[str, Any]:

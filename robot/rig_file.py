@@ -23,8 +23,24 @@ from .rig import CALIBRATION_DIR, Rig, RigError, rig_from_toml
 
 
 def is_default_rig(path: Path) -> bool:
-    """Whether `path` is one of the rig files that ship with midi-dancer."""
-    return path.resolve().parent == CALIBRATION_DIR.resolve()
+    """Whether `path` is one of the rig files that ship with midi-dancer: in this installation's folder,
+    or in the calibration/ folder of any midi-dancer checkout (another clone, another install's
+    sources) under the name of a shipped rig."""
+    folder = path.resolve().parent
+    if folder == CALIBRATION_DIR.resolve():
+        return True
+    shipped = {p.name for p in CALIBRATION_DIR.glob("*.toml")}
+    return path.name in shipped and folder.name == "calibration" and _is_checkout(folder.parent)
+
+
+def _is_checkout(folder: Path) -> bool:
+    """A midi-dancer source tree: its pyproject.toml names the project."""
+    try:
+        with open(folder / "pyproject.toml", encoding="utf-8", errors="replace") as handle:
+            head = handle.read(4096)
+    except OSError:
+        return False
+    return 'name = "midi-dancer"' in head
 
 
 def refuse_default_rig(path: Path) -> None:

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import csv
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
-from midi_dancer.planner.inputs import csv_cell
+from midi_dancer.planner.inputs import MAX_SAMPLES, archive_problem, csv_cell, input_file_problem
 
 from .output_file import replacing
 from .rig import Rig
+
+MAX_TRAJECTORY_BYTES = 1 << 30  # a 6-hour trajectory of 8 joints at 100 Hz is ~230 MB as CSV, ~140 MB as NPZ
 
 
 class TrajectoryError(MidiDancerError):
@@ -61,14 +64,18 @@ class JointTrajectory:
 def load_trajectory(path: str | Path) -> JointTrajectory:
     """Read a trajectory written by `JointTrajectory.save` (CSV or NPZ)."""
     src = Path(path)
+    problem = (archive_problem if src.suffix == ".npz" else input_file_problem)(src, MAX_TRAJECTORY_BYTES,
+                                                                                "a trajectory")
+    if problem is not None:
+        raise TrajectoryError(f"{src}: {problem}")
     try:
         if src.suffix == ".npz":
             with np.load(src) as data:
                 return JointTrajectory(data["times_s"], tuple(str(n) for n in data["names"]), data["angles_rad"],
                                        float(data["rate_hz"]))
         with src.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except (OSError, KeyError, ValueError) as exc:
+            rows = list(itertools.islice(csv.reader(f), MAX_SAMPLES + 2))
+    except (OSError, KeyError, ValueError, csv.Error) as exc:
         raise TrajectoryError(f"{src}: cannot read a trajectory ({exc})") from None
     header = rows[0] if rows else []
     if len(header) < 2 or header[0] != "t_s" or not all(h.endswith("_rad") for h in header[1:]):
@@ -77,6 +84,8 @@ def load_trajectory(path: str | Path) -> JointTrajectory:
         values = np.array([[float(v) for v in row] for row in rows[1:]], dtype=np.float64)
     except ValueError as exc:
         raise TrajectoryError(f"{src}: bad number ({exc})") from None
+    if len(values) > MAX_SAMPLES:
+        raise TrajectoryError(f"{src}: more than {MAX_SAMPLES} rows (6 hours at 100 Hz)")
     if values.ndim != 2 or values.shape[1] != len(header) or len(values) < 2:
         raise TrajectoryError(f"{src}: rows must have {len(header)} numbers and there must be at least two")
     times = values[:, 0]

@@ -33,13 +33,19 @@ def _same_file(a: Path, b: Path) -> bool:
     return a.resolve() == b.resolve()
 
 
-# the arguments that name files a command reads
-INPUT_OPTIONS = ("song", "rig", "style", "from_file", "faults", "report_file")
+# the arguments that name files a command reads (`--rig` and `--style` may be given several times)
+INPUT_OPTIONS = ("song", "rig", "style", "from_file", "faults", "report_file", "trajectory", "soundfont", "melody")
 
 
 def command_inputs(args: argparse.Namespace) -> tuple[str | None, ...]:
-    """The files a command reads, by its arguments (those it has)."""
-    return tuple(value for name in INPUT_OPTIONS if isinstance(value := getattr(args, name, None), str))
+    """The files a command reads, by its arguments (those it has; every value of a repeatable one)."""
+    values: list[str] = []
+    for name in INPUT_OPTIONS:
+        value = getattr(args, name, None)
+        values += [v for v in (value if isinstance(value, list) else [value]) if isinstance(v, str)]
+    if getattr(args, "reads_record", False) and isinstance(args.record, str):
+        values.append(args.record)  # (`rig render --record` reads a record; perform's --record writes one)
+    return tuple(values)
 
 
 def checked_output(args: argparse.Namespace, path: str | None, suffixes: tuple[str, ...]) -> str | None:

@@ -6,10 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.inputs import read_bounded
 
 from .motion import PICTURE_SUFFIXES
 from .paths import checked_output
+
+MAX_REPORT_BYTES = 64 << 20  # a 6-hour show of 8 joints writes ~30 MB; json then holds ~10× that in memory
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,12 +39,13 @@ def run_report(args: argparse.Namespace) -> int:
 def read_report(path: Path, rig: str | None = None) -> dict:
     """A perform report with its motion record (of several rigs': the one named `rig`, else the first);
     one line naming the file for anything else."""
+    data = read_bounded(path, MidiDancerError, MAX_REPORT_BYTES, "a performance report")
     try:
-        result = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MidiDancerError(f"{path}: no such report") from None
+        result = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MidiDancerError(f"{path}: not a JSON report ({exc})") from None
+    except RecursionError:
+        raise MidiDancerError(f"{path}: not a JSON report (nested too deep)") from None
     if isinstance(result, dict) and isinstance(result.get("rigs"), list) and result["rigs"]:
         names = [str(r.get("rig")) for r in result["rigs"] if isinstance(r, dict)]
         if rig is not None and rig not in names:
@@ -53,9 +58,18 @@ def read_report(path: Path, rig: str | None = None) -> dict:
         raise MidiDancerError(f"{path}: no motion to draw (a report of `perform --report`, from a show that "
                               "started, has it)")
     try:
+        if not isinstance(motion.get("joints"), list) or not motion["joints"]:
+            raise ValueError("no joints")
+        length = len(motion["t_s"])
         for joint in motion["joints"]:
-            if not (len(joint["true_deg"]) == len(joint["planned_deg"]) == len(motion["t_s"])):
-                raise ValueError(f"joint {joint.get('name')!r} has series of other lengths than t_s")
+            if not isinstance(joint, dict):
+                raise ValueError("a joint is not a table")
+            for series in ("planned_deg", "true_deg"):  # numbers (null where a read failed), as long as t_s
+                values = np.asarray(joint[series], dtype=float)
+                if values.shape != (length,):
+                    raise ValueError(f"joint {str(joint.get('name'))[:40]!r} has series of other lengths than t_s")
+            np.asarray(joint.get("limits_deg", []), dtype=float)
+        np.asarray(motion["t_s"], dtype=float)
         motion["beats_s"] = list(motion.get("beats_s", []))
     except (KeyError, TypeError, ValueError) as exc:
         raise MidiDancerError(f"{path}: a broken motion record ({exc})") from None

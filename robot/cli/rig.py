@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument("--trajectory", metavar="FILE", help="a joint trajectory (`retarget -o FILE.csv|npz`)")
     source.add_argument("--record", metavar="FILE.npz", help="a simulator's 1 kHz truth (`perform --sim --record`)")
     render.add_argument("-o", "--output", required=True, metavar="FILE", help="the picture: .gif or .mp4")
-    render.set_defaults(handler=run_render)
+    render.set_defaults(handler=run_render, reads_record=True)
 
 
 def run_export(args: argparse.Namespace) -> int:
@@ -72,9 +72,10 @@ def run_render(args: argparse.Namespace) -> int:
             recording = load_recording(args.record)
             ids = [int(i) for i in recording["ids"]]
             recording["t_s"], recording["position_ticks"]  # noqa: B018 - both must be there
-        except (OSError, ValueError, KeyError, EOFError):
-            raise MidiDancerError(f"{args.record}: not a simulator record (an .npz that "
-                                  "`perform --sim --record` or `sim --record` writes)") from None
+        except (OSError, ValueError, KeyError, EOFError) as exc:
+            why = f"{exc}: " if isinstance(exc, ValueError) and str(exc).startswith("is ") else ""
+            raise MidiDancerError(f"{args.record}: {why or 'not '}a simulator record is an .npz that "
+                                  "`perform --sim --record` or `sim --record` writes") from None
         missing = [j.name for j in rig.joints if j.servo_id not in ids]
         if missing:
             raise MidiDancerError(f"{args.record}: no servo of {', '.join(missing)} in the record ({rig.name}'s IDs)")

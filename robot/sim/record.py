@@ -12,11 +12,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from midi_dancer.planner.inputs import archive_problem
 
 from ..dynamixel import protocol as p
 from ..output_file import replacing
 from .bus import SimBus
 
+MAX_RECORD_BYTES = 4 << 30  # a 1 kHz record of 8 servos is ~100 MB for 5 minutes (a 2-hour show: ~2.4 GB)
 BLOCK_ROWS = 4096  # samples kept per block (4 s at 1 kHz)
 
 
@@ -90,7 +92,12 @@ def save_recording(path: str | Path, arrays: dict[str, np.ndarray], started_at_s
 
 
 def load_recording(path: str | Path) -> dict[str, np.ndarray]:
-    with np.load(path) as data:
+    """A record `save_recording` wrote; ValueError (naming what is wrong) for a FIFO, a device, a file
+    that is not an .npz or one that unpacks to more than MAX_RECORD_BYTES."""
+    problem = archive_problem(path, MAX_RECORD_BYTES, "a simulator record")
+    if problem is not None:
+        raise ValueError(problem)
+    with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
 
 
