@@ -21,6 +21,7 @@ from ..stop_signals import exit_code
 from . import (
     bringup,
     character,
+    cue,
     demo,
     link,
     live,
@@ -38,8 +39,8 @@ from . import (
 from .common import command_parser
 
 EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
-COMMAND_GROUPS = (demo, perform, report, live, link, stage, music, segment, motion, style, character, retarget, rig,
-                  sim, bringup)
+COMMAND_GROUPS = (demo, perform, report, live, link, stage, cue, music, segment, motion, style, character, retarget,
+                  rig, sim, bringup)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,15 +2,19 @@
 a song, choose a style, start at a bar, stop (ramp to rest), report status — and perform each song as
 `perform` does (one or several rigs, the built-in synth or a MIDI output, `--link` for a DAW's beat).
 
-Between songs no show runs: the robots are at rest with torque off. Ctrl-C (or SIGTERM) stops a song
-the safe way and ends the command; a second one during the ramp to rest turns torque off where the
-robots are.
+Between songs no show runs: the robots are at rest with torque off. A song is loaded (read, planned,
+retargeted: seconds to minutes) on a thread of its own, so the desk's cues and Ctrl-C are answered
+meanwhile; a `stop` or another `load` cancels it. Ctrl-C (or SIGTERM, SIGHUP, SIGQUIT) stops a song the
+safe way and ends the command; a second one during the ramp to rest turns torque off where the robots
+are.
 """
 
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import os
+import socket
 import sys
 import threading
 import time
@@ -38,6 +42,7 @@ DEFAULT_OSC_PORT = 9000
 TOKEN_ENVIRONMENT = "MIDI_DANCER_OSC_TOKEN"
 DESK_STOPPED = "stopped by the desk (/midi-dancer/stop)"
 POLL_S = 0.2  # the control port is looked at this often for a stop request meanwhile
+MAX_PATH_CHARS = 4096
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--osc-port", type=int, default=DEFAULT_OSC_PORT, metavar="PORT",
                         help=f"UDP port (default {DEFAULT_OSC_PORT})")
     parser.add_argument("--osc-token", metavar="SECRET",
-                        help=f"every message must start with this string (default: ${TOKEN_ENVIRONMENT}, if set)")
+                        help="the desk's shared secret: cues signed with it (`midi-dancer cue`), or on loopback "
+                             f"starting with it (default: ${TOKEN_ENVIRONMENT}, if set)")
     parser.add_argument("--for", dest="duration", type=number(0.1, 86_400 * 7, "s"), metavar="S",
                         help="end after S seconds (default: until Ctrl-C)")
     parser.set_defaults(handler=run_stage)
@@ -69,9 +75,10 @@ def run_stage(args: argparse.Namespace) -> int:
     if not 1 <= args.osc_port <= 65535:
         raise MidiDancerError(f"--osc-port {args.osc_port}: give 1–65535")
     token = args.osc_token or os.environ.get(TOKEN_ENVIRONMENT) or None
-    if args.osc_host not in ("127.0.0.1", "localhost", "::1") and token is None:
-        print(f"stage: warning: {args.osc_host}:{args.osc_port} is open to the network without a token: anyone "
-              "on it can start the robots (--osc-token)", file=sys.stderr)
+    loopback = is_loopback(args.osc_host)
+    if not loopback and token is None:
+        raise MidiDancerError(f"--osc-host {args.osc_host} is open to the network: give a token (--osc-token or "
+                              f"${TOKEN_ENVIRONMENT}), or anyone on it can start the robots")
     from ..rig import load_rig
 
     rigs = [load_rig(path) for path in rig_paths(args)]
@@ -83,9 +90,10 @@ def run_stage(args: argparse.Namespace) -> int:
             stage = StageShow(args, rigs, port, link)
             if args.song:
                 print(f"stage: {stage.load(args.song)}", file=sys.stderr)
-            control = StageControl(stage, token, log=lambda line: print(line, file=sys.stderr))
+            control = StageControl(stage, token, log=lambda line: print(line, file=sys.stderr), plain_token=loopback)
             print(f"stage: listening for OSC on {args.osc_host}:{args.osc_port}"
-                  + (" (token required)" if token else "") + "; Ctrl-C ends", file=sys.stderr)
+                  + ((" (token required)" if loopback else " (signed cues only)") if token else "")
+                  + "; Ctrl-C ends", file=sys.stderr)
             until = None if args.duration is None else time.monotonic() + args.duration
             seen = 0
             while until is None or time.monotonic() < until:
@@ -97,6 +105,7 @@ def run_stage(args: argparse.Namespace) -> int:
                 if (ended.is_set() or stage.failure is not None) and not stage.performing:
                     break
                 serve_once(sock, control, POLL_S)
+                stage.report_loading()
             stage.interrupt()
             stage.wait()
     finally:
@@ -107,6 +116,38 @@ def run_stage(args: argparse.Namespace) -> int:
     if failure is not None:
         raise failure
     return 0
+
+
+def is_loopback(host: str) -> bool:
+    """Whether `host` is this machine only (a name that resolves to loopback addresses only, too)."""
+    try:
+        addresses = {info[4][0] for info in socket.getaddrinfo(host, None)}
+    except (OSError, UnicodeError):
+        return False
+    return bool(addresses) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addresses)
+
+
+class Loading:
+    """A song being loaded on a thread of its own: its outcome (a line), or why it failed."""
+
+    def __init__(self, song: str, style: str) -> None:
+        self.song, self.style = song, style
+        self.cancelled = self.reported = False
+        self.outcome: str | None = None
+        self.failure: str | None = None
+        self.thread = threading.Thread(name="stage-load", daemon=True, target=lambda: None)
+
+    def start(self, load) -> None:
+        def run() -> None:
+            try:
+                load(self)
+            except MidiDancerError as exc:
+                self.failure = f"cannot load {self.song}: {exc}"
+            except Exception as exc:  # noqa: BLE001 - a failed load is a line, never the end of the stage
+                self.failure = f"cannot load {self.song}: {type(exc).__name__}: {exc}"
+
+        self.thread = threading.Thread(name="stage-load", daemon=True, target=run)
+        self.thread.start()
 
 
 class StageShow:
@@ -121,6 +162,8 @@ class StageShow:
         self.parts: list[Part] = []
         self.stop_request = StopRequest()
         self.thread: threading.Thread | None = None
+        self._loading: Loading | None = None
+        self._lock = threading.Lock()
         self.bar = 0
         self.last: list[dict] = []
         self.failure: MidiDancerError | None = None
@@ -136,17 +179,45 @@ class StageShow:
             raise MidiDancerError(f"cannot {what} while a song is performing: stop first")
 
     def load(self, song: str) -> str:
+        """Read, plan and retarget `song` on a thread of its own (a song loading before is cancelled); its
+        outcome goes to the log (`report_loading`) and to `status`."""
         self._idle("load a song")
+        if not isinstance(song, str) or len(song) > MAX_PATH_CHARS:
+            raise MidiDancerError("not a path: too long")
+        with self._lock:
+            if self._loading is not None:
+                self._loading.cancelled = True  # superseded: its result is dropped when it comes
+            self._loading = Loading(song, self.style_name)
+        self._loading.start(self._load_now)
+        return f"loading {song} (planning: `status` says when it is ready)"
+
+    def _load_now(self, job: Loading) -> None:
         warnings: list[str] = []
-        midi = read_midi(song, warnings)
-        loaded = song_from_midi(midi, song, warnings)
+        midi = read_midi(job.song, warnings)
+        loaded = song_from_midi(midi, job.song, warnings)
         warn_skipped(loaded.source, loaded.warnings)
-        parts = self._prepare(loaded, self.style_name)
-        self.midi, self.song, self.parts = midi, loaded, parts
-        return f"loaded {song}: {loaded.duration_s:.1f} s, {self.bars} bars"
+        parts = self._prepare(loaded, job.style)
+        with self._lock:
+            if job is self._loading and not job.cancelled:
+                self.midi, self.song, self.parts = midi, loaded, parts
+                job.outcome = f"loaded {job.song}: {loaded.duration_s:.1f} s, {self.bars} bars"
+
+    def report_loading(self) -> None:
+        """A load that has ended: its line in the log (once)."""
+        job = self._loading
+        if job is not None and not job.thread.is_alive() and not job.reported:
+            job.reported = True
+            if not job.cancelled:
+                print(f"stage: {job.outcome or job.failure}", file=sys.stderr)
+
+    @property
+    def loading(self) -> bool:
+        return self._loading is not None and self._loading.thread.is_alive() and not self._loading.cancelled
 
     def style(self, name: str) -> str:
         self._idle("change the style")
+        if self.loading:
+            raise MidiDancerError("a song is loading: change the style after it has loaded")
         if self.song is not None:
             self.parts = self._prepare(self.song, name)
         else:
@@ -164,6 +235,8 @@ class StageShow:
 
     def start(self, bar: int) -> str:
         self._idle("start")
+        if self.loading:
+            raise MidiDancerError(f"{self._loading.song} is still loading: start when `status` says ready")
         if self.song is None:
             raise MidiDancerError("no song loaded: /midi-dancer/load PATH first")
         if not 1 <= bar <= self.bars:
@@ -195,6 +268,9 @@ class StageShow:
                 self.failure = failure
 
     def stop(self) -> str:
+        if self.loading:
+            self._loading.cancelled = True
+            return f"loading {self._loading.song} cancelled"
         if not self.performing:
             return "nothing is performing"
         self.stop_request.ask(DESK_STOPPED)
@@ -210,7 +286,10 @@ class StageShow:
             self.thread.join(timeout=0.1)
 
     def status(self) -> dict:
-        return {"state": "performing" if self.performing else "idle",
+        job = self._loading
+        return {"state": "performing" if self.performing else "loading" if self.loading else "idle",
+                "loading": None if job is None or job.cancelled else {
+                    "song": job.song, "done": not job.thread.is_alive(), "outcome": job.outcome or job.failure},
                 "song": self.song.source if self.song is not None else None, "bars": self.bars,
                 "style": self.style_name, "rigs": [rig.name for rig in self.rigs],
                 "started_at_bar": self.bar if self.bar else None, "link": self.link is not None,
