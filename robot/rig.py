@@ -267,8 +267,12 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
     _check_joint_set(joints, arms)
     control_hz = bus.number("control_hz", "Hz", 50.0, low=MIN_CONTROL_HZ, high=1000)
     _check_bus_capacity(len(joints), baud, control_hz)
+    name = top.text("name", Path(source).stem)
+    if not 0 < len(name) <= MAX_NAME_CHARS or not name.isprintable() or any(c in name for c in "/\\"):
+        raise RigError(f"name: {printable(name)[:80]!r} must be 1–{MAX_NAME_CHARS} printable characters, no '/' or "
+                       "'\\' (it names the rig's report and record files)")
     return Rig(
-        name=top.text("name", Path(source).stem),
+        name=name,
         source=source,
         port=bus.text("port", "/dev/ttyUSB0"),
         baud=baud,

@@ -96,10 +96,10 @@ def set_values(table: Table, values: Mapping[str, Any]) -> None:
 
 
 def _replace_atomically(path: Path, data: bytes, previous: bytes) -> None:
-    """Write `data` beside `path`, keep `previous` as PATH.bak, then replace `path` in one step."""
-    with replacing(path, RigError) as temporary:
-        with temporary.open("wb") as out:
-            out.write(data)
+    """Keep `previous` as PATH.bak, then replace `path` with `data` — each in one step (written beside,
+    flushed, renamed): a full disk leaves neither a half-written rig nor an empty .bak."""
+    for target, content in ((path.with_name(path.name + ".bak"), previous), (path, data)):
+        with replacing(target, RigError) as temporary, temporary.open("wb") as out:
+            out.write(content)
             out.flush()
             os.fsync(out.fileno())
-        path.with_name(path.name + ".bak").write_bytes(previous)

@@ -173,3 +173,35 @@ def test_a_signal_while_writing_an_animation_leaves_no_temporary_file(tmp_path):
     proc.terminate()
     proc.communicate(timeout=30)
     assert proc.returncode == 143 and list(tmp_path.iterdir()) == []
+
+
+# 10. Smaller paths -------------------------------------------------------------------------------------
+def test_a_rig_name_that_cannot_name_a_file_is_refused_at_load(tmp_path):
+    # Before: a rig named "arm/torso" performed, then a traceback instead of its record and report.
+    from midi_dancer.robot.rig import RigError, load_rig
+
+    text = (CALIBRATION_DIR / "arm-torso-4.toml").read_text()
+    first = text.index("\nname = ")
+    end = text.index("\n", first + 1)
+    path = tmp_path / "slash.toml"
+    path.write_text(text[:first] + '\nname = "arm/torso"' + text[end:])
+    with pytest.raises(RigError, match=r"name: 'arm/torso' must be 1–64 printable characters, no '/'"):
+        load_rig(path)
+
+
+def test_a_failed_rig_write_leaves_no_empty_backup(tmp_path, monkeypatch):
+    # Before: a full disk left an empty .bak while the line said "nothing was written".
+    from midi_dancer.robot.bus.latency import write_latency
+    from midi_dancer.robot.rig import RigError
+
+    path = tmp_path / "mine.toml"
+    path.write_bytes((CALIBRATION_DIR / "arm-torso-4.toml").read_bytes())
+    before = path.read_bytes()
+
+    def full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("midi_dancer.robot.rig_file.os.fsync", full)
+    with pytest.raises(RigError, match="No space left on device"):
+        write_latency(path, 7.0)
+    assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["mine.toml"]

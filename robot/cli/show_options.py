@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import re
 import sys
 import time
 from collections.abc import Iterator
@@ -68,7 +69,8 @@ def record_path(path: str | None, rig: Rig, rigs: int) -> str | None:
     if not path or rigs == 1:
         return path
     p = Path(path)
-    return str(p.with_name(f"{p.stem}-{rig.name}{p.suffix}"))
+    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", rig.name)  # (a name is printable, but may hold spaces)
+    return str(p.with_name(f"{p.stem}-{safe}{p.suffix}"))
 
 
 @contextlib.contextmanager
