@@ -264,3 +264,27 @@ def test_the_left_hand_stretches_on_notes_longer_than_a_beat_only():
     longer = plan.left.sample(onset[1] + 0.7 * (onset[2] - onset[1]))[0]
     assert one_beat == pytest.approx(rest)
     assert longer == pytest.approx(rest + [style.stretch, 0, 0])
+
+
+def test_curves_keep_only_their_lengths_while_they_are_made():
+    # Before: each block's arc-length table stayed alive through a view of its last column until all were
+    # concatenated — 0.4 GB for a 400,000-note song's right hand, the peak of its plan.
+    import tracemalloc
+
+    from midi_dancer.planner.motion.curves import ARC_SAMPLES, Curves
+    from midi_dancer.planner.motion.easing import LINEAR, EasingSet, easing
+
+    k = 200_000
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(k, 4, 3))
+    t0 = np.arange(k, dtype=float)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        curves = Curves(points, t0, t0 + 0.5, np.zeros(k, dtype=np.int64), EasingSet([easing(LINEAR)]))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        tracemalloc.stop()
+    all_tables = k * ARC_SAMPLES * 8
+    assert len(curves.lengths) == k and peak < all_tables / 2, (peak, all_tables)

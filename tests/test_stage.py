@@ -286,7 +286,11 @@ def test_the_stage_command_takes_cues_over_osc_on_loopback(tmp_path):
                 return message.params
 
             assert cue("/midi-dancer/start")[1] == "error"  # no song yet
-            assert cue("/midi-dancer/load", str(song_path))[1] == "ok"
+            assert cue("/midi-dancer/load", str(song_path))[1] == "ok"  # (it loads on a thread of its own)
+            deadline = time.monotonic() + 60
+            while json.loads(cue("/midi-dancer/status")[0])["state"] == "loading":
+                assert time.monotonic() < deadline
+                time.sleep(0.1)
             assert cue("/midi-dancer/start", 2)[1] == "ok"
             assert json.loads(cue("/midi-dancer/status")[0])["state"] == "performing"
             time.sleep(5.0)  # the simulator's start and the start ramp: then the song

@@ -72,8 +72,9 @@ class Curves:
     def __post_init__(self) -> None:
         # Only the lengths are kept: the arc-length tables are built for the curves a sampling touches,
         # when it touches them (a six-hour song's 10⁵ curves would hold 10⁸ bytes of tables).
-        lengths = np.concatenate([_arc_tables(self.points[start : start + ARC_CHUNK])[:, -1]
-                                  for start in range(0, len(self.points), ARC_CHUNK)] or [np.zeros(0)])
+        lengths = np.empty(len(self.points))  # (filled block by block: a view of each block's last column
+        for start in range(0, len(self.points), ARC_CHUNK):  # kept every whole table alive: 0.4 GB)
+            lengths[start : start + ARC_CHUNK] = _arc_tables(self.points[start : start + ARC_CHUNK])[:, -1]
         object.__setattr__(self, "_lengths", lengths)
 
     @property

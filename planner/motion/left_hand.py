@@ -86,7 +86,8 @@ def with_pulse(keys: tuple[np.ndarray, np.ndarray, np.ndarray], texture: Texture
     bar_of_key = bar[texture.beat_at(times)]
     busy = np.zeros(int(bar.max()) + 1, dtype=bool)
     busy[bar_of_key[moving]] = True
-    strong = accented & (texture.weight >= STRONG_WEIGHT) & texture.sounding & ~busy[bar]
+    weight = texture.weight  # (a property: computed once, not once a beat)
+    strong = accented & (weight >= STRONG_WEIGHT) & texture.sounding & ~busy[bar]
     beats = np.flatnonzero(strong)
     if len(beats) == 0:
         return keys
@@ -99,7 +100,7 @@ def with_pulse(keys: tuple[np.ndarray, np.ndarray, np.ndarray], texture: Texture
         bar_end = float(texture.start_s[i] + texture.period_s[i] * (texture.bar_beats[i] - texture.in_bar[i]))
         following = float(texture.start_s[beats[n + 1]]) if n + 1 < len(beats) else bar_end
         new_t += [t, (t + min(following, bar_end)) / 2]
-        new_p += [rest, rest + np.array([0.0, style.left_pulse * texture.weight[i] * size[i], 0.0])]
+        new_p += [rest, rest + np.array([0.0, style.left_pulse * weight[i] * size[i], 0.0])]
         new_k += [HIT, SMOOTH]
     all_t = np.concatenate([times[keep], new_t])
     all_p = np.vstack([positions[keep], np.array(new_p)])

@@ -133,13 +133,12 @@ def _repeat_motifs(positions: np.ndarray, onset_s: np.ndarray, passages: list[tu
             wanted = shape + (out[repeat[~new]] - shape[~new]).mean(axis=0)
         if np.abs(wanted[new] - positions[repeat[new]]).max(initial=0.0) > MOTIF_MAX_MOVE * style.x_available:
             continue  # the figure would land far from where the sweep is: the arm would leap
-        trial = out.copy()
-        trial[repeat[new]] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
         around = slice(max(int(repeat[0]) - 1, 0), min(int(repeat[-1]) + 2, len(out)))
-        if _peak_speed(onset_s[around], trial[around]) > MOTIF_MAX_SPEEDUP * _peak_speed(
-                onset_s[around], positions[around]):
+        trial = out[around].copy()  # (only the keys around the passage: a copy of all was quadratic)
+        trial[repeat[new] - around.start] = (1 - style.motif) * out[repeat[new]] + style.motif * wanted[new]
+        if _peak_speed(onset_s[around], trial) > MOTIF_MAX_SPEEDUP * _peak_speed(onset_s[around], positions[around]):
             continue  # the figure would make the hand faster than the sweep there: leave it
-        out = trial
+        out[around] = trial
         redrawn[repeat] = True
     return out
 

@@ -12,7 +12,7 @@ from midi_dancer.planner.motion import MotionPlan, plan_song
 
 from ..retarget import style_for_rig
 from ..rig import Rig
-from .common import add_song_command, midi_from_args, number, style_from_args
+from .common import add_song_command, midi_from_args, number, song_from_args, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
@@ -37,17 +37,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 def plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[str, MotionPlan]:
     """The song the command names and its plan with the style it names (fitted to `rig` when given:
     `style_for_rig`)."""
-    _, source, plan = midi_and_plan_from_args(args, rig)
-    return source, plan
+    song = song_from_args(args)  # (the MIDI file is let go first: on a long song mido holds ~0.2 kB an event)
+    return song.source, _plan(song, args, rig)
 
 
 def midi_and_plan_from_args(args: argparse.Namespace, rig: Rig | None = None) -> tuple[mido.MidiFile, str, MotionPlan]:
     """`plan_from_args`, with the MIDI file it was read from (for its sound)."""
     midi, song = midi_from_args(args)
+    return midi, song.source, _plan(song, args, rig)
+
+
+def _plan(song, args: argparse.Namespace, rig: Rig | None) -> MotionPlan:
     style = style_from_args(args)
     if rig is not None:
         style = style_for_rig(style, rig)
-    return midi, song.source, plan_song(song, style, args.melody_track, args.rhythm_track)
+    return plan_song(song, style, args.melody_track, args.rhythm_track)
 
 
 def plan_summary(plan: MotionPlan) -> dict[str, Any]:
@@ -97,7 +101,7 @@ def run_plot(args: argparse.Namespace) -> int:
     checked_output(args, args.output, PICTURE_SUFFIXES)
     if args.segments is not None and (args.start is not None or args.end is not None):
         raise MidiDancerError("plot: give --segments or a window (--from/--to), not both")
-    _, song = midi_from_args(args)
+    song = song_from_args(args)
     plan = plan_song(song, style_from_args(args), args.melody_track, args.rhythm_track)
     start, end = plot_window(args, song.grid.bar_seconds, plan)
     out = plot_plan(plan, args.output, (start, end), title=f"{song.source} — style {args.style}",

@@ -9,7 +9,7 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
 from .common import add_option, add_song_command, number
-from .motion import midi_and_plan_from_args
+from .motion import midi_and_plan_from_args, plan_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 from .progress import ProgressLine
@@ -68,7 +68,10 @@ def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.plot, (".png",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     rig = load_rig(args.rig)
-    midi, source, plan = midi_and_plan_from_args(args, rig)
+    if args.preview:  # its sound needs the MIDI file; else it is let go before the planning (a long song's is large)
+        midi, source, plan = midi_and_plan_from_args(args, rig)
+    else:
+        midi, (source, plan) = None, plan_from_args(args, rig)
     with ProgressLine("retargeting") as progress:
         trajectory, report = retarget(plan, rig, progress)
     written = trajectory.save(args.output) if args.output else None
