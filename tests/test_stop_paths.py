@@ -151,14 +151,22 @@ def test_a_signal_in_start_up_leaves_the_robot_where_it_stands(tmp_path, name):
     check_record(run, moved=False)
 
 
-@pytest.mark.parametrize("name", SIGNALS)
-def test_a_signal_in_the_start_ramp_ramps_back_to_rest(tmp_path, name):
+def signalled(tmp_path: Path, sig: int, after_s: float, again_s: float | None = None) -> tuple[int, dict, Run]:
+    """A show sent `sig` `after_s` after its bus opened (and again `again_s` later): its exit code and report."""
     run = Run(tmp_path)
     run.wait_for(lambda: run.started_at is not None)
-    time.sleep(0.4)
-    run.send(SIGNALS[name])
+    time.sleep(after_s)
+    run.send(sig)
+    if again_s is not None:
+        time.sleep(again_s)
+        run.send(sig)
     code = run.end()
-    report = json.loads(run.report.read_text())
+    return code, json.loads(run.report.read_text()), run
+
+
+@pytest.mark.parametrize("name", SIGNALS)
+def test_a_signal_in_the_start_ramp_ramps_back_to_rest(tmp_path, name):
+    code, report, run = signalled(tmp_path, SIGNALS[name], 0.4)
     assert code == 0, run.lines
     assert "during the start ramp" in report["ended"] or "before the robot moved" in report["ended"], report["ended"]
     record = check_record(run, moved=True)
@@ -167,12 +175,7 @@ def test_a_signal_in_the_start_ramp_ramps_back_to_rest(tmp_path, name):
 
 @pytest.mark.parametrize("name", SIGNALS)
 def test_a_signal_mid_song_ramps_to_rest_with_its_line_and_report(tmp_path, name):
-    run = Run(tmp_path)
-    run.wait_for(lambda: run.started_at is not None)
-    time.sleep(3.5)
-    run.send(SIGNALS[name])
-    code = run.end()
-    report = json.loads(run.report.read_text())
+    code, report, run = signalled(tmp_path, SIGNALS[name], 3.5)
     assert code == 0, run.lines
     assert report["ended"].startswith("stopped (") and report["frames"] > 50, report["ended"]
     if name in ("SIGHUP", "SIGQUIT"):
@@ -184,14 +187,7 @@ def test_a_signal_mid_song_ramps_to_rest_with_its_line_and_report(tmp_path, name
 
 @pytest.mark.parametrize("name", SIGNALS)
 def test_a_second_signal_in_the_ramp_to_rest_turns_torque_off_where_the_robot_is(tmp_path, name):
-    run = Run(tmp_path)
-    run.wait_for(lambda: run.started_at is not None)
-    time.sleep(3.5)
-    run.send(SIGNALS[name])
-    time.sleep(0.3)
-    run.send(SIGNALS[name])
-    code = run.end()
-    report = json.loads(run.report.read_text())
+    code, report, run = signalled(tmp_path, SIGNALS[name], 3.5, again_s=0.3)
     assert code == 3, run.lines
     assert "stopped again during the ramp to rest" in report["ended"]
     check_record(run, moved=True)

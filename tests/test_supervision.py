@@ -141,3 +141,18 @@ def test_a_fault_plan_naming_a_servo_the_rig_lacks_is_refused(capsys):
     assert main(["perform", "--sim", "--rig", "arm-torso-4", "--no-music", "--faults", "silent=99@1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("midi-dancer: error: --faults: servo 99 is not on the rig arm-torso-4")
+
+
+@pytest.mark.realtime
+def test_a_joint_blocked_near_the_end_is_caught_in_the_ramp_to_rest():
+    # A joint stuck where the song asks little of it is not 20° off its goals; the ramp to rest then
+    # asks it to move, and a blocked arm there is a stop too (before: "ended 104° from its rest pose").
+    plan, trajectory, recorder, server, bus, keys = setup(faults="block=3@3.8")
+    try:
+        with pytest.raises(PerformanceStopped, match=r"servo 3 \(r_elbow\) trails its goals") as stopped:
+            perform(bus, trajectory, keys)
+    finally:
+        bus.close()
+        server.stop()
+    assert stopped.value.report.ended.startswith("safety stop: servo 3 (r_elbow) trails its goals")
+    assert not any(s.torque for s in server.sim.bus.servos.values())

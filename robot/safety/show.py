@@ -150,7 +150,8 @@ class Show:
         frames = ramp_frames(self.bus.rig, self.start_ticks, goal)
         self.report.start_ramp_s = len(frames) / self.bus.rig.control_hz
         clock.restart(CLOCK_LEAD_S)
-        reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop, since=-1)
+        reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop, since=-1,
+                           watch=self.watch)
         self.moved = self.moved or reached > 0
         self.position = frames[max(reached - 1, 0)]
         self.watch.commanded(self.now(), self.position)
@@ -204,7 +205,7 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
             bus.configure(profiled=False)
             bus.write_goals(position, hold=True)
             bus.torque(True)
-        stop_at_rest(bus, np.asarray(position), options.hold, stop, now)
+        stop_at_rest(bus, np.asarray(position), options.hold, stop, now, show.watch)
         if music is not None:  # after the ramp: the song's last messages are out by then
             music.stop()
         _bus_figures(report, bus, bus.longest_silence_s)
@@ -229,12 +230,14 @@ def start_safely(bus: DynamixelBus, profiled: bool = False, stop: threading.Even
 
 
 def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineClock,
-             stop: threading.Event | None = None, since: int | None = None) -> int:
+             stop: threading.Event | None = None, since: int | None = None, watch: FollowingWatch | None = None) -> int:
     """Write ramp frames one period apart from the clock's start, reading the servos' state (errors,
     watchdog, torque) STATE_CHECK_HZ times a second; stops early when more than `since` stops (default:
     the count now; -1: any stop, a gentle one too) have been asked for. Returns how many frames were
     written. A frame the machine made late (a stall) moves the rest of the ramp on by that much: frames
-    are never written back to back to catch up, so the ramp is never faster than planned."""
+    are never written back to back to catch up, so the ramp is never faster than planned. With `watch`,
+    the positions are read at each state check too and must follow the ramp (a joint blocked or limp
+    in a ramp is a safety stop there as in the song)."""
     since = stop_count(stop) if since is None else since
     check_every = max(1, round(1.0 / (STATE_CHECK_HZ * dt)))
     for k, goal in enumerate(frames):
@@ -244,13 +247,17 @@ def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineCl
         if late > dt:
             clock.start += late
         bus.write_goals(goal)
+        if watch is not None:
+            watch.commanded(clock.now(), bus.last_goal.copy() if bus.last_goal is not None else goal)
         if k % check_every == check_every - 1:
             check_servo_state(bus)
+            if watch is not None:
+                watch.check(clock.now(), bus.present_ticks())
     return len(frames)
 
 
 def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool, stop: threading.Event | None = None,
-                 now: Callable[[], float] = time.monotonic) -> None:
+                 now: Callable[[], float] = time.monotonic, watch: FollowingWatch | None = None) -> None:
     """The safe stop: check the servos can move, ramp from `position` (ticks) to the rest pose, check
     again, verify every joint arrived, then torque off (read back) or hold. A further stop request
     during the ramp turns torque off where the robot is. Raises PerformanceStopped when the robot did
@@ -259,7 +266,10 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool, stop: thre
     since = stop_count(stop)
     check_servo_state(bus)  # a stopped servo would ignore the ramp
     frames = ramp_frames(rig, position, rig.rest_ticks())
-    if run_ramp(bus, frames, 1.0 / rig.control_hz, DeadlineClock(now(), now), stop, since) < len(frames):
+    if watch is None:
+        options = SafetyOptions()
+        watch = FollowingWatch(rig, options.following_bound_deg, options.following_time_s)
+    if run_ramp(bus, frames, 1.0 / rig.control_hz, DeadlineClock(now(), now), stop, since, watch) < len(frames):
         bus.torque_off_confirmed()
         raise PerformanceStopped("stopped again during the ramp to rest: torque turned off where the robot was")
     check_servo_state(bus)
