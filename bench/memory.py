@@ -5,7 +5,9 @@ Goal ("Every bad input gets one line, and memory stays bounded by the work"): a 
 A real song (the first of ../shared/midi, else the bundled demo) is laid end to end to 1 hour and to
 5.5 hours; each command runs in its own process (peak RSS from wait4, wall time); the 1-hour run is the
 in-run baseline: `time_ratio` = (time at 5.5 h / time at 1 h) / 5.5 is 1.0 for linear time.
-Run: `.venv/bin/python bench/memory.py` (about 5 minutes). Prints JSON.
+The densest song the bounds allow is measured too (`dense`): 400,000 sixteenth notes at 480 BPM
+(3.5 hours; the note cap is 500,000), `plan` and `retarget`.
+Run: `.venv/bin/python bench/memory.py` (about 10 minutes). Prints JSON.
 """
 
 from __future__ import annotations
@@ -53,6 +55,23 @@ def long_song(source: mido.MidiFile, hours: float, path: Path) -> Path:
     return path
 
 
+DENSE_NOTES = 400_000
+
+
+def dense_song(path: Path) -> Path:
+    """One melody track of DENSE_NOTES sixteenths at 480 BPM (3.5 hours), within every input bound."""
+    tpq = 480
+    track = mido.MidiTrack([mido.MetaMessage("track_name", name="Lead", time=0)])
+    for k in range(DENSE_NOTES):
+        track.append(mido.Message("note_on", note=48 + (k * 7) % 36, velocity=100, time=0))
+        track.append(mido.Message("note_off", note=48 + (k * 7) % 36, time=tpq // 4))
+    tempo = mido.MidiTrack([mido.MetaMessage("set_tempo", tempo=mido.bpm2tempo(480), time=0)])
+    midi = mido.MidiFile(type=1, ticks_per_beat=tpq)
+    midi.tracks.extend([tempo, track])
+    midi.save(path)
+    return path
+
+
 def measure(argv: list[str]) -> dict:
     """Peak memory (MB) and wall time (s) of one CLI run in a child process."""
     start = time.monotonic()
@@ -77,6 +96,10 @@ def main() -> None:
             for name, argv in COMMANDS.items():
                 command = [argv[0], str(path), *(a.format(tmp=tmp) for a in argv[1:])]
                 results.setdefault(name, {})[f"{hours:g}h"] = measure(command)
+        dense = dense_song(Path(tmp) / "dense.mid")
+        for name in ("plan", "retarget"):
+            argv = COMMANDS[name]
+            results[name]["dense"] = measure([argv[0], str(dense), *(a.format(tmp=tmp) for a in argv[1:])])
     long_key, short_key = f"{HOURS[1]:g}h", f"{HOURS[0]:g}h"
     for name in results:
         r = results[name]

@@ -193,8 +193,8 @@ def rig_as_report(env, tmp) -> dict:
     rig = tmp / "myrig.json"
     rig.write_bytes((ROOT / "calibration" / f"{RIG}.toml").read_bytes())
     before = rig.read_bytes()
-    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "perform", "--sim", "--rig", RIG, "--rig",
-                          str(rig), "--no-music", "--quiet", "--report", str(rig)], capture_output=True, text=True,
+    run = subprocess.run([sys.executable, "-m", "midi_dancer.robot.cli", "perform", "--sim", "--rig", str(rig),
+                          "--no-music", "--quiet", "--report", str(rig)], capture_output=True, text=True,
                          env=env, timeout=300)
     return {"exit": run.returncode, "rig_file_kept": rig.read_bytes() == before}
 

@@ -250,9 +250,9 @@ def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineCl
         if watch is not None:
             watch.commanded(clock.now(), bus.last_goal.copy() if bus.last_goal is not None else goal)
         if k % check_every == check_every - 1:
-            check_servo_state(bus)
-            if watch is not None:
-                watch.check(clock.now(), bus.present_ticks())
+            present = check_servo_state(bus, positions=watch is not None)
+            if watch is not None and present is not None:
+                watch.check(clock.now(), present)
     return len(frames)
 
 
@@ -306,11 +306,14 @@ def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic)
                                  "the robot did not reach rest")
 
 
-def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS) -> None:
-    """Read every servo's Hardware Error Status and Bus Watchdog; raise PerformanceStopped for an error
-    and WatchdogTripped for a tripped watchdog. A read that fails after the driver's own tries is made
-    again, up to `attempts` times (each read is an instruction, so the servos' watchdog stays fed): a
-    reply lost or late on a busy machine is not a stop, a servo silent through all of them is (BusError)."""
+def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS,
+                      positions: bool = False) -> np.ndarray | None:
+    """Read every servo's state (torque, Hardware Error Status) and Bus Watchdog; raise PerformanceStopped
+    for an error or torque off and WatchdogTripped for a tripped watchdog. A read that fails after the
+    driver's own tries is made again, up to `attempts` times (each read is an instruction, so the servos'
+    watchdog stays fed): a reply lost or late on a busy machine is not a stop, a servo silent through all
+    of them is (BusError). With `positions`, the present positions too (ticks; None when only they could
+    not be read: the state checks are what call a servo silent)."""
     for attempt in range(attempts):
         try:
             states, watchdog = bus.servo_states(), bus.read_items(BUS_WATCHDOG, 1)
@@ -322,6 +325,14 @@ def check_servo_state(bus: DynamixelBus, attempts: int = STATE_READ_ATTEMPTS) ->
                 raise
     _raise_for_states(bus, states)
     _raise_for_watchdog(bus, watchdog)
+    if not positions:
+        return None
+    try:
+        return bus.present_ticks()
+    except LinkLost:
+        raise
+    except BusError:
+        return None
 
 
 def _raise_for_states(bus: DynamixelBus, states: dict[int, ServoState]) -> None:
@@ -409,7 +420,9 @@ def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: Deadline
             try:
                 watch.check(clock.now(), present)
             except PerformanceStopped:  # a servo that says why (a hardware error, torque off) is named so
-                _raise_for_states(bus, bus.servo_states())
+                with contextlib.suppress(BusError):
+                    states = bus.servo_states()
+                    _raise_for_states(bus, states)
                 raise
         if check_health:  # one small read per health tick, in turn: state, watchdog, temperature
             report.health_checks += 1
