@@ -170,9 +170,10 @@ class Show:
         the health rate (`every_command`: both now). `offset_s`: the show's time 0 on `clock`."""
         rate = self.bus.rig.control_hz
         health = every_command or frame % max(1, round(rate / self.options.health_hz)) == 0
-        if health or frame % max(1, round(rate / self.options.telemetry_hz)) == 0:
+        positions = every_command or frame % max(1, round(rate / self.options.telemetry_hz)) == 0
+        if health or positions:
             self.failures = read_telemetry(self.bus, self.report, clock, offset_s, self.failures, self.options,
-                                           check_health=health, watch=self.watch)
+                                           check_health=health, watch=self.watch, positions=positions)
 
 
 @contextlib.contextmanager
@@ -409,14 +410,16 @@ def _recover_to_rest(bus: DynamixelBus, music: Music | None, watchdog_20ms: int)
 
 
 def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: DeadlineClock, offset: float, failures: int,
-                   options: SafetyOptions, check_health: bool, watch: FollowingWatch | None = None) -> int:
-    """Read positions (checked against the goals by `watch`) and at the health rate, in turn, the servos'
+                   options: SafetyOptions, check_health: bool, watch: FollowingWatch | None = None,
+                   positions: bool = True) -> int:
+    """Read positions (checked against the goals by `watch`) and/or (`check_health`), in turn, the servos'
     state (errors, torque), watchdog and temperature; returns consecutive failures."""
     try:
-        present = bus.present_ticks()
-        report.telemetry_t_s.append(clock.elapsed() - offset)
-        report.telemetry_ticks.append([int(t) for t in present])
-        if watch is not None:
+        present = bus.present_ticks() if positions else None
+        if present is not None:
+            report.telemetry_t_s.append(clock.elapsed() - offset)
+            report.telemetry_ticks.append([int(t) for t in present])
+        if watch is not None and present is not None:
             try:
                 watch.check(clock.now(), present)
             except PerformanceStopped:  # a servo that says why (a hardware error, torque off) is named so
