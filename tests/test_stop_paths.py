@@ -215,3 +215,36 @@ def test_the_simulator_outlives_a_signal_to_the_whole_process_group(tmp_path):
     assert run.end() == 0, run.lines
     record = check_record(run, moved=True)
     assert degrees_from_rest(record["position_ticks"][-1]).max() < 5.0
+
+
+def test_live_stops_safely_on_sighup(tmp_path):
+    # live and stage share the stop: before, SIGHUP killed both with torque on.
+    report, record = tmp_path / "live.json", tmp_path / "live.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "live", "--sim", "--rig", "arm-torso-4",
+                             "--from-file", "--quiet", "--duration", "60", "--report", str(report), "--record",
+                             str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = ""
+    while "Ctrl-C stops" not in line:
+        line = proc.stderr.readline()
+        assert line, "live ended before it started"
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGHUP)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 0
+    assert json.loads(report.read_text())["ended"].startswith("stopped (SIGHUP")
+    rec = load_recording(record)
+    assert not rec["torque"][-1].any() and degrees_from_rest(rec["position_ticks"][-1]).max() < 5.0
+
+
+def test_stage_ends_safely_on_sighup():
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "stage", "--sim", "--no-music", "--rig",
+                             "arm-torso-4", "--osc-port", str(port), "--for", "60"], stderr=subprocess.PIPE, text=True)
+    assert "listening for OSC" in proc.stderr.readline()
+    proc.send_signal(signal.SIGHUP)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 0  # before: killed by the signal (-1)

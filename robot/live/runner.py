@@ -41,6 +41,7 @@ from ..safety import (
     StopRequest,
     record_timing,
     safe_show,
+    stop_reason,
 )
 from .engine import LiveEngine
 
@@ -164,7 +165,7 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     while True:
         t = k * dt
         if stop.is_set():
-            report.ended = STOPPED
+            report.ended = stop_reason(stop)
             break
         if not inbox.alive():
             engine.all_notes_off(t)
