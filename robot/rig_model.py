@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
@@ -27,6 +27,7 @@ from .rig import SIDES, Joint, Rig
 BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
 UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
 UP = (0.70710678, 0.70710678, 0.0, 0.0)  # quaternion (w, x, y, z): the body frame's y onto z
+DYNAMICS_BLOCK = 16_384  # samples of a trajectory whose dynamics are worked out at a time (a few MB)
 Vec = tuple[float, float, float]
 
 
@@ -241,15 +242,35 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
     stall = np.array([DRIVES[j.model.name].stall_torque_nm for j in rig.joints])
     allowed = budget * stall - gear_friction_nm(rig)
 
-    def overloaded(angles_rad: np.ndarray) -> np.ndarray:
-        q = np.asarray(angles_rad, dtype=np.float64).T
-        velocity = np.gradient(q, times_s, axis=0)
-        moving = links.torques(q, velocity, np.gradient(velocity, times_s, axis=0))
+    def overloaded_block(q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
+        moving = links.torques(q, velocity, acceleration)
         rest = np.zeros_like(q)
         holding = links.torques(q, rest, rest)
-        return ((np.abs(moving) > allowed) & (np.abs(holding) <= allowed)).T
+        return (np.abs(moving) > allowed) & (np.abs(holding) <= allowed)
+
+    def overloaded(angles_rad: np.ndarray) -> np.ndarray:
+        q = np.asarray(angles_rad, dtype=np.float64).T
+        out = np.empty(q.shape, dtype=bool)
+        for first, stop, motion in _in_blocks(times_s, q):
+            out[first:stop] = overloaded_block(*motion)
+        return out.T
 
     return overloaded
+
+
+def _in_blocks(times_s: np.ndarray, q: np.ndarray) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
+    """(first, stop, (q, velocity, acceleration)) for q (k, joints; rad at `times_s`), DYNAMICS_BLOCK samples
+    at a time: each block's velocity and acceleration (np.gradient twice) are worked out with two samples
+    more on either side, so they are those of the whole trajectory — the same results as one pass, a few
+    MB at a time instead of several arrays of the whole (hours of song: hundreds of MB)."""
+    k = len(q)
+    for first in range(0, k, DYNAMICS_BLOCK):
+        stop = min(first + DYNAMICS_BLOCK, k)
+        lo, hi = max(first - 2, 0), min(stop + 2, k)
+        velocity = np.gradient(q[lo:hi], times_s[lo:hi], axis=0)
+        acceleration = np.gradient(velocity, times_s[lo:hi], axis=0)
+        inside = slice(first - lo, stop - lo)
+        yield first, stop, (q[first:stop], velocity[inside], acceleration[inside])
 
 
 def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
@@ -258,5 +279,8 @@ def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> n
     q = np.asarray(angles_rad, dtype=np.float64)
     if len(q) < 3:
         return np.zeros(q.shape[1])
-    torque, _ = inverse_dynamics(rig, times_s, q)
-    return np.abs(torque).max(axis=0) + gear_friction_nm(rig)
+    links = _InverseModel(rig)
+    peak = np.zeros(q.shape[1])
+    for _, _, motion in _in_blocks(times_s, q):
+        peak = np.maximum(peak, np.abs(links.torques(*motion)).max(axis=0))
+    return peak + gear_friction_nm(rig)
