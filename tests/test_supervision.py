@@ -156,3 +156,36 @@ def test_a_joint_blocked_near_the_end_is_caught_in_the_ramp_to_rest():
         server.stop()
     assert stopped.value.report.ended.startswith("safety stop: servo 3 (r_elbow) trails its goals")
     assert not any(s.torque for s in server.sim.bus.servos.values())
+
+
+# The last write's guard -----------------------------------------------------------------------------------
+def test_no_goal_asks_more_than_the_speed_limit_from_where_the_servo_is():
+    # Before: an overdue start ramp wrote its frames back to back (an elbow at 342°/s, 4.75× the ramp's
+    # limit), and nothing at the last write bounded a goal's step.
+    from midi_dancer.robot.bus.driver import SPEED_GUARD_MARGIN
+
+    server = PtyServer(simulated_rig(RIG)).start()
+    bus = DynamixelBus.open(RIG, port_name=server.path)
+    try:
+        bus.configure(profiled=False)
+        start = bus.present_ticks()
+        bus.write_goals(start, hold=True)
+        joint = RIG.joints[2]
+        most = joint.max_velocity_dps * bus.frame_s * SPEED_GUARD_MARGIN * 4096 / 360 + 1
+        far = start.copy()
+        far[2] = start[2] + 1000
+        bus.write_goals(far)  # a jump: held to one frame's worth
+        first = bus.last_goal[2] - start[2]
+        assert 0 < first <= most and bus.speed_guarded_writes == 1
+        bus.write_goals(far)  # at once again, the last frame's profile not run out: less still
+        second = bus.last_goal[2] - start[2] - first
+        assert 0 <= second < first
+        import time
+        time.sleep(2 * bus.frame_s)
+        before = int(bus.last_goal[2])
+        bus.write_goals(far)  # on time: a whole frame's worth again
+        assert int(bus.last_goal[2]) - before == pytest.approx(first, abs=1)
+        assert bus.last_goal[0] == start[0]  # the other joints were not moved
+    finally:
+        bus.close()
+        server.stop()

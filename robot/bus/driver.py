@@ -8,6 +8,7 @@ proper byte stuffing by this module (the SDK would send it unstuffed), and Fast 
 from __future__ import annotations
 
 import errno
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -53,6 +54,8 @@ class DynamixelBus:
     last_goal: np.ndarray | None = None  # the Goal Position last written to every joint (ticks, rig order)
     speed_guarded_writes: int = 0  # goals held to a joint's speed limit by the guard in write_goals
     frame_s: float | None = None  # the per-frame profile's time (dense streaming), once configured
+    _last_step: np.ndarray | None = None  # the last dense goal's step from the one before (ticks)
+    _last_write_s: float | None = None  # when the last goal was written (monotonic s)
 
     # ---- opening --------------------------------------------------------------------------------
     @classmethod
@@ -155,7 +158,7 @@ class DynamixelBus:
                 raise SafetyError(f"servo {joint.servo_id} ({joint.name}): goal {int(tick)} is outside its limits "
                                   f"{low}–{high}; nothing was written")
         ticks = [int(t) for t in ticks] if hold else self.speed_guarded(ticks, joints, profile)
-        self._remember(ticks, joints)
+        self._remember(ticks, joints, hold or profile is not None)
         if profile is None:
             self.sync_write_bytes(GOAL_POSITION, 4, ticks, joints)
         else:
@@ -168,29 +171,40 @@ class DynamixelBus:
                       profile: tuple[Sequence[int], Sequence[int]] | None) -> list[int]:
         """`ticks`, each held to what its joint's speed limit allows from the goal last written in the
         time the servo is given to get there: its profile's move time, the per-frame profile's, or a
-        control period (SPEED_GUARD_MARGIN over, for rounding and compensation)."""
+        control period (SPEED_GUARD_MARGIN over, for rounding and compensation). A dense goal written
+        before the last one's per-frame profile has run out (the frame before was late) moves the servo on
+        from where that profile is, not from its goal: the part still to go counts against the step."""
         if self.last_goal is None:
             return [int(t) for t in ticks]
         index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
+        unfinished = np.zeros(len(self.rig.joints))
+        if profile is None and self.frame_s and self._last_write_s is not None:
+            left = max(0.0, 1.0 - (time.monotonic() - self._last_write_s) / self.frame_s)
+            unfinished = self._last_step * left
         out = []
         for n, (joint, tick) in enumerate(zip(joints, ticks, strict=True)):
             move_s = profile[1][n] / 1000.0 if profile is not None else (self.frame_s or 1.0 / self.rig.control_hz)
             most = joint.max_velocity_dps * max(move_s, 1.0 / self.rig.control_hz) * SPEED_GUARD_MARGIN
             most_ticks = most * TICKS_PER_REV / 360.0 + 1
-            last = int(self.last_goal[index[joint.servo_id]])
-            out.append(int(np.clip(int(tick), last - most_ticks, last + most_ticks)))
+            k = index[joint.servo_id]
+            here = float(self.last_goal[k] - unfinished[k])  # where the servo's own profile is now
+            out.append(int(np.clip(int(tick), np.ceil(here - most_ticks), np.floor(here + most_ticks))))
         if out != [int(t) for t in ticks]:
             self.speed_guarded_writes += 1
         return out
 
-    def _remember(self, ticks: Sequence[int], joints: Sequence[Joint]) -> None:
+    def _remember(self, ticks: Sequence[int], joints: Sequence[Joint], hold: bool = False) -> None:
         if self.last_goal is None:
             if len(joints) < len(self.rig.joints):
                 return
             self.last_goal = np.zeros(len(self.rig.joints), dtype=np.int64)
+            self._last_step = np.zeros(len(self.rig.joints))
         index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
         for joint, tick in zip(joints, ticks, strict=True):
-            self.last_goal[index[joint.servo_id]] = int(tick)
+            k = index[joint.servo_id]
+            self._last_step[k] = 0.0 if hold else int(tick) - int(self.last_goal[k])
+            self.last_goal[k] = int(tick)
+        self._last_write_s = time.monotonic()
 
     def sync_write_bytes(
         self, address: int, size: int, values: Sequence[int], joints: Sequence[Joint] | None = None
