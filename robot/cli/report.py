@@ -39,6 +39,8 @@ def run_report(args: argparse.Namespace) -> int:
 def read_report(path: Path, rig: str | None = None) -> dict:
     """A perform report with its motion record (of several rigs': the one named `rig`, else the first);
     one line naming the file for anything else."""
+    if not path.exists() and not path.is_symlink():
+        raise MidiDancerError(f"{path}: no such report")
     data = read_bounded(path, MidiDancerError, MAX_REPORT_BYTES, "a performance report")
     try:
         result = json.loads(data.decode("utf-8"))
