@@ -55,9 +55,10 @@ def make_feasible(
     The motion starts at q[:, 0] at rest, or moving by `initial_step` (rad per sample) when it continues
     a motion already under way (live streaming). Returns the trajectory and the number of stretches that
     were scaled down. `progress` is told the fraction of the samples followed (by pass: a later pass,
-    which starts where the first lagging stretch does, counts from there). `overloaded(path)` (J, k
-    bool; e.g. `rig_model.overload_check`: too much torque) marks more samples to be made smaller: a
-    stretch where a joint is overloaded is scaled down further for that joint, as one where it lagged.
+    which starts where the first lagging stretch does, counts from there). `overloaded(path, low, high)`
+    (J, k bool, for the path clamped to [low, high]; e.g. `rig_model.overload_check`: too much torque)
+    marks more samples to be made smaller: a stretch where a joint is overloaded is scaled down further
+    for that joint, as one where it lagged.
     """
     target = _clamp(q, limits)
     anchor_samples = np.asarray(anchors if anchors is not None else [], dtype=np.int64)
@@ -79,7 +80,8 @@ def make_feasible(
         else:
             rerun_stretches(x, path, limits, dt, initial_step, stretches, redo)
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
-        over = overloaded(_clamp(path, limits)) if overloaded is not None and round_ < MAX_LAG_ROUNDS - 1 else None
+        over = (overloaded(path, limits.low, limits.high) if overloaded is not None and round_ < MAX_LAG_ROUNDS - 1
+                else None)  # (the path clamped to the limits, block by block: no copy of the whole)
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
             worse = np.abs(_clamp(path[:, c : b + 1], limits) - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD

@@ -237,7 +237,8 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
     """For the feasibility pass: a function of a trajectory (joints, k; rad at `times_s`, rig joint order)
     giving where (joints, k, bool) a joint needs more than `budget` × its stall torque — and could need
     less by moving less: where holding the pose still (gravity and friction only) is within the budget.
-    Needs MuJoCo (raises PhysicsError)."""
+    Needs MuJoCo (raises PhysicsError). `low`, `high` (joints,): the trajectory clipped to them first.
+    """
     links = _InverseModel(rig)
     stall = np.array([DRIVES[j.model.name].stall_torque_nm for j in rig.joints])
     allowed = budget * stall - gear_friction_nm(rig)
@@ -248,29 +249,33 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
         holding = links.torques(q, rest, rest)
         return (np.abs(moving) > allowed) & (np.abs(holding) <= allowed)
 
-    def overloaded(angles_rad: np.ndarray) -> np.ndarray:
-        q = np.asarray(angles_rad, dtype=np.float64).T
+    def overloaded(angles_rad: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None
+                   ) -> np.ndarray:
+        q = np.asarray(angles_rad, dtype=np.float64).T  # (a view: the path itself is never copied whole)
         out = np.empty(q.shape, dtype=bool)
-        for first, stop, motion in _in_blocks(times_s, q):
+        for first, stop, motion in _in_blocks(times_s, q, low, high):
             out[first:stop] = overloaded_block(*motion)
         return out.T
 
     return overloaded
 
 
-def _in_blocks(times_s: np.ndarray, q: np.ndarray) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
+def _in_blocks(times_s: np.ndarray, q: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None
+               ) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
     """(first, stop, (q, velocity, acceleration)) for q (k, joints; rad at `times_s`), DYNAMICS_BLOCK samples
     at a time: each block's velocity and acceleration (np.gradient twice) are worked out with two samples
     more on either side, so they are those of the whole trajectory — the same results as one pass, a few
-    MB at a time instead of several arrays of the whole (hours of song: hundreds of MB)."""
+    MB at a time instead of several arrays of the whole (hours of song: hundreds of MB). With `low` and
+    `high`, each block is clipped to them first (as clipping the whole would)."""
     k = len(q)
     for first in range(0, k, DYNAMICS_BLOCK):
         stop = min(first + DYNAMICS_BLOCK, k)
         lo, hi = max(first - 2, 0), min(stop + 2, k)
-        velocity = np.gradient(q[lo:hi], times_s[lo:hi], axis=0)
+        block = q[lo:hi] if low is None else np.clip(q[lo:hi], low, high)
+        velocity = np.gradient(block, times_s[lo:hi], axis=0)
         acceleration = np.gradient(velocity, times_s[lo:hi], axis=0)
         inside = slice(first - lo, stop - lo)
-        yield first, stop, (q[first:stop], velocity[inside], acceleration[inside])
+        yield first, stop, (block[inside], velocity[inside], acceleration[inside])
 
 
 def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
