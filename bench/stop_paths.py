@@ -201,14 +201,8 @@ def rig_as_report(env, tmp) -> dict:
 
 def desk(env, tmp) -> dict:
     """A stage on loopback: a 500-character style name; a long /load and /status meanwhile; 2000 junk packets."""
-    from pythonosc.osc_message_builder import OscMessageBuilder
+    from midi_dancer.robot.stage.control import encode
     from pythonosc.osc_packet import OscPacket
-
-    def encode(address, args):
-        b = OscMessageBuilder(address=address)
-        for a in args:
-            b.add_arg(a)
-        return b.build().dgram
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))

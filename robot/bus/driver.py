@@ -8,6 +8,7 @@ proper byte stuffing by this module (the SDK would send it unstuffed), and Fast 
 from __future__ import annotations
 
 import errno
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -176,7 +177,7 @@ class DynamixelBus:
         from where that profile is, not from its goal: the part still to go counts against the step."""
         if self.last_goal is None:
             return [int(t) for t in ticks]
-        index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
+        index = self._joint_index
         unfinished = np.zeros(len(self.rig.joints))
         if profile is None and self.frame_s and self._last_write_s is not None:
             left = max(0.0, 1.0 - (time.monotonic() - self._last_write_s) / self.frame_s)
@@ -199,12 +200,16 @@ class DynamixelBus:
                 return
             self.last_goal = np.zeros(len(self.rig.joints), dtype=np.int64)
             self._last_step = np.zeros(len(self.rig.joints))
-        index = {j.servo_id: k for k, j in enumerate(self.rig.joints)}
         for joint, tick in zip(joints, ticks, strict=True):
-            k = index[joint.servo_id]
+            k = self._joint_index[joint.servo_id]
             self._last_step[k] = 0.0 if hold else int(tick) - int(self.last_goal[k])
             self.last_goal[k] = int(tick)
         self._last_write_s = time.monotonic()
+
+    @functools.cached_property
+    def _joint_index(self) -> dict[int, int]:
+        """Servo ID → its joint's place in the rig's order."""
+        return {j.servo_id: k for k, j in enumerate(self.rig.joints)}
 
     def sync_write_bytes(
         self, address: int, size: int, values: Sequence[int], joints: Sequence[Joint] | None = None

@@ -18,6 +18,7 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Callable
 from types import SimpleNamespace
 
 import mido
@@ -42,7 +43,6 @@ DEFAULT_OSC_PORT = 9000
 TOKEN_ENVIRONMENT = "MIDI_DANCER_OSC_TOKEN"
 DESK_STOPPED = "stopped by the desk (/midi-dancer/stop)"
 POLL_S = 0.2  # the control port is looked at this often for a stop request meanwhile
-MAX_PATH_CHARS = 4096
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -130,24 +130,21 @@ def is_loopback(host: str) -> bool:
 class Loading:
     """A song being loaded on a thread of its own: its outcome (a line), or why it failed."""
 
-    def __init__(self, song: str, style: str) -> None:
-        self.song, self.style = song, style
+    def __init__(self, song: str, style: str, load: Callable[[Loading], None]) -> None:
+        """`load(self)` does the work on `thread` (not started yet)."""
+        self.song, self.style, self._load = song, style, load
         self.cancelled = self.reported = False
         self.outcome: str | None = None
         self.failure: str | None = None
-        self.thread = threading.Thread(name="stage-load", daemon=True, target=lambda: None)
+        self.thread = threading.Thread(name="stage-load", daemon=True, target=self._run)
 
-    def start(self, load) -> None:
-        def run() -> None:
-            try:
-                load(self)
-            except MidiDancerError as exc:
-                self.failure = f"cannot load {self.song}: {exc}"
-            except Exception as exc:  # noqa: BLE001 - a failed load is a line, never the end of the stage
-                self.failure = f"cannot load {self.song}: {type(exc).__name__}: {exc}"
-
-        self.thread = threading.Thread(name="stage-load", daemon=True, target=run)
-        self.thread.start()
+    def _run(self) -> None:
+        try:
+            self._load(self)
+        except MidiDancerError as exc:
+            self.failure = f"cannot load {self.song}: {exc}"
+        except Exception as exc:  # noqa: BLE001 - a failed load is a line, never the end of the stage
+            self.failure = f"cannot load {self.song}: {type(exc).__name__}: {exc}"
 
 
 class StageShow:
@@ -182,13 +179,11 @@ class StageShow:
         """Read, plan and retarget `song` on a thread of its own (a song loading before is cancelled); its
         outcome goes to the log (`report_loading`) and to `status`."""
         self._idle("load a song")
-        if not isinstance(song, str) or len(song) > MAX_PATH_CHARS:
-            raise MidiDancerError("not a path: too long")
         with self._lock:
             if self._loading is not None:
                 self._loading.cancelled = True  # superseded: its result is dropped when it comes
-            self._loading = Loading(song, self.style_name)
-        self._loading.start(self._load_now)
+            self._loading = Loading(song, self.style_name, self._load_now)
+        self._loading.thread.start()
         return f"loading {song} (planning: `status` says when it is ready)"
 
     def _load_now(self, job: Loading) -> None:

@@ -32,8 +32,6 @@ from ..trajectory import JointTrajectory
 from .following import follow_timeline
 from .profiled import MAX_PIECE_S, profile_commands
 
-CLOCK_LEAD_S = 0.05  # the show's clock starts this long after it is made: the first deadline is never late
-
 
 @dataclass(frozen=True)
 class PerformOptions:
@@ -76,7 +74,7 @@ def perform(
     watchdog = None
     if profiled:  # commands come at most MAX_PIECE_S apart
         watchdog = min(WATCHDOG_MAX, int(np.ceil(MAX_PIECE_S / WATCHDOG_UNIT_S)) + 10)
-    clock = DeadlineClock(now() + CLOCK_LEAD_S, now)
+    clock = DeadlineClock(now(), now)  # (restarted when the servos are ready: `Show.ramp_to`)
     try:
         with safe_show(bus, report, options.safety, stop, music, profiled, watchdog, now) as show:
             first = frames[0] if timeline is None else interpolate_frame(trajectory.times_s, frames, from_s)

@@ -141,7 +141,7 @@ class Show:
     watch: FollowingWatch | None = None
 
     def __post_init__(self) -> None:
-        self.watch = FollowingWatch(self.bus.rig, self.options.following_bound_deg, self.options.following_time_s)
+        self.watch = following_watch(self.bus.rig, self.options)
 
     def ramp_to(self, goal: np.ndarray, clock: DeadlineClock) -> bool:
         """Ramp from the start pose to `goal` (ticks), one frame a control period; the clock starts now
@@ -154,13 +154,12 @@ class Show:
                            watch=self.watch)
         self.moved = self.moved or reached > 0
         self.position = frames[max(reached - 1, 0)]
-        self.watch.commanded(self.now(), self.position)
         return reached == len(frames)
 
     def write(self, goal: Sequence[int], profile: tuple[Sequence[int], Sequence[int]] | None = None) -> None:
         """Write one goal (ticks, rig joint order), limit-checked; with `profile`, its profile first."""
         self.bus.write_goals(goal, profile=profile)
-        self.position = self.bus.last_goal.copy() if self.bus.last_goal is not None else np.asarray(goal)
+        self.position = self.bus.last_goal.copy()  # (what the guard let through)
         self.moved = True
         self.watch.commanded(self.now(), self.position)
         self.report.commands += 1
@@ -174,6 +173,11 @@ class Show:
         if health or positions:
             self.failures = read_telemetry(self.bus, self.report, clock, offset_s, self.failures, self.options,
                                            check_health=health, watch=self.watch, positions=positions)
+
+
+def following_watch(rig: Rig, options: SafetyOptions) -> FollowingWatch:
+    """The following-error watch with the options' bound and time."""
+    return FollowingWatch(rig, options.following_bound_deg, options.following_time_s)
 
 
 @contextlib.contextmanager
@@ -249,7 +253,7 @@ def run_ramp(bus: DynamixelBus, frames: np.ndarray, dt: float, clock: DeadlineCl
             clock.start += late
         bus.write_goals(goal)
         if watch is not None:
-            watch.commanded(clock.now(), bus.last_goal.copy() if bus.last_goal is not None else goal)
+            watch.commanded(clock.now(), bus.last_goal.copy())
         if k % check_every == check_every - 1:
             present = check_servo_state(bus, positions=watch is not None)
             if watch is not None and present is not None:
@@ -267,9 +271,7 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool, stop: thre
     since = stop_count(stop)
     check_servo_state(bus)  # a stopped servo would ignore the ramp
     frames = ramp_frames(rig, position, rig.rest_ticks())
-    if watch is None:
-        options = SafetyOptions()
-        watch = FollowingWatch(rig, options.following_bound_deg, options.following_time_s)
+    watch = watch or following_watch(rig, SafetyOptions())
     if run_ramp(bus, frames, 1.0 / rig.control_hz, DeadlineClock(now(), now), stop, since, watch) < len(frames):
         bus.torque_off_confirmed()
         raise PerformanceStopped("stopped again during the ramp to rest: torque turned off where the robot was")

@@ -49,26 +49,26 @@ class FaultPlan:
         return servo_id in self.silent and now_s >= self.silent[servo_id]
 
     def apply_due(self, bus: SimBus, now_s: float) -> None:
-        """Trigger the timed hardware faults whose time has come (each once)."""
-        for kind, table, bit in (("overheat", self.overheat, OVERHEATING), ("overload", self.overload, OVERLOAD)):
+        """Trigger the timed faults whose time has come (each once)."""
+        timed = {"overheat": self.overheat, "overload": self.overload, "limp": self.limp, "block": self.block,
+                 "sag": {servo_id: at for servo_id, (at, _) in self.sag.items()}}
+        for kind, table in timed.items():
             for servo_id, at in table.items():
-                if now_s >= at and (kind, servo_id) not in self._done and servo_id in bus.servos:
-                    self._done.add((kind, servo_id))
-                    if kind == "overheat":
-                        bus.servos[servo_id].temperature = bus.servos[servo_id].get("temperature_limit") + 1.0
-                    bus.servos[servo_id].raise_hardware_error(bit)
-        for kind, table in (("limp", self.limp), ("block", self.block)):
-            for servo_id, at in table.items():
-                if now_s >= at and (kind, servo_id) not in self._done and servo_id in bus.servos:
-                    self._done.add((kind, servo_id))
-                    if kind == "limp":
-                        bus.servos[servo_id].set("torque_enable", 0)
-                    else:
-                        bus.servos[servo_id].blocked = True
-        for servo_id, (at, volts) in self.sag.items():
-            if now_s >= at and ("sag", servo_id) not in self._done and servo_id in bus.servos:
-                self._done.add(("sag", servo_id))
-                bus.servos[servo_id].voltage_sag_01v = round(volts * 10)
+                if now_s < at or (kind, servo_id) in self._done or servo_id not in bus.servos:
+                    continue
+                self._done.add((kind, servo_id))
+                servo = bus.servos[servo_id]
+                if kind == "overheat":
+                    servo.temperature = servo.get("temperature_limit") + 1.0
+                    servo.raise_hardware_error(OVERHEATING)
+                elif kind == "overload":
+                    servo.raise_hardware_error(OVERLOAD)
+                elif kind == "limp":
+                    servo.set("torque_enable", 0)
+                elif kind == "block":
+                    servo.blocked = True
+                else:
+                    servo.voltage_sag_01v = round(self.sag[servo_id][1] * 10)
 
     def disturb(self, data: bytes, rng: random.Random) -> bytes | None:
         """A reply as it reaches the controller: lost (None), one byte flipped, or intact."""
