@@ -1,6 +1,6 @@
 """Style parameters: every parameter of the paper (Table 1) and of the spec's decisions, with units and ranges.
 
-    style = preset("paper-a")                 # or "paper-b", "default"
+    style = preset("paper-a")                 # or "paper-b", "default", "calm"
     style = style_from_toml(text, "mine.toml")  # a TOML file: optional `base = "paper-a"`, then any keys
     text = style_to_toml(style)
 
@@ -181,11 +181,16 @@ PAPER_EXACT = {"segmentation": "paper", "max_segment_beats": 0.0, "max_segment_n
 PAPER_A = {"weights": (1.0, 1.0, 1.0, 1.0), "v": 2.0, "swing": 7.0, "nod": 10.0, "y_scale": 14.0,
            "smooth": 100.0, "reflectance": 100.0, "l1": 85.0, "l2": 50.0, **PAPER_ONLY, **PAPER_EXACT}
 PAPER_B = {**PAPER_A, "y_scale": 3.0, "smooth": 11.0, "reflectance": 12.0, "l1": 26.0, "l2": 58.0}
-PRESETS: dict[str, dict[str, Any]] = {"default": {}, "paper-a": PAPER_A, "paper-b": PAPER_B}
+# A first run on a new robot (docs/performing.md): the default's dance, smaller and slower — narrower
+# sweeps, less height per semitone, longer segments, smaller accents and body, accents no closer than 0.8 s.
+CALM = {"x_available": 120.0, "y_scale": 5.0, "v": 4.0, "l1": 25.0, "l2": 25.0, "smooth": 40.0, "swing": 4.0,
+        "nod": 6.0, "min_accent_s": 0.8, "stretch": 90.0, "lift": 40.0, "left_pulse": 35.0, "settle": 30.0}
+PRESETS: dict[str, dict[str, Any]] = {"default": {}, "calm": CALM, "paper-a": PAPER_A, "paper-b": PAPER_B}
 
 
 def preset(name: str) -> Style:
-    """A named style: `default` (tuned), `paper-a` and `paper-b` (the paper's Table 1)."""
+    """A named style: `default` (tuned), `calm` (smaller and slower: a first run on a new robot), `paper-a`
+    and `paper-b` (the paper's Table 1)."""
     if name not in PRESETS:
         raise StyleError(f"unknown style preset {name!r} (choose from {', '.join(PRESETS)})")
     return Style(**PRESETS[name])

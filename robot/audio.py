@@ -35,6 +35,10 @@ class AudioError(MidiDancerError):
     """No FluidSynth, no SoundFont, or the rendering failed: one line naming what is missing."""
 
 
+class NoSoundCard(AudioError):
+    """The built-in synth found no sound card (or sound server) to play on."""
+
+
 def find_soundfont(explicit: str | os.PathLike[str] | None = None) -> Path:
     """The SoundFont to use: `explicit` (which must exist), else the first of `SOUNDFONT_PLACES` present."""
     if explicit is not None:

@@ -41,6 +41,7 @@ REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of t
 MAX_BRAKING_FRACTION = 1.0  # a beat's braking takes at most this share of the curve into it
 BRAKING_MARGIN = 1.25  # brake a little longer than the limit needs, so the exact pass never lags
 LIMITED_DEG = 0.05  # a sample moved more than this by the limits counts as limited
+VISIBLE_DEG = 3.0  # a joint this far (deg) off its plan is a visible change of the dance (robot/verdict.py)
 TORQUE_BUDGET = 0.8  # a joint may ask this share of its stall torque (the rest: the P control's error, the model's)
 
 
@@ -49,6 +50,7 @@ class JointReport:
     name: str
     limited_samples: int
     largest_change_deg: float
+    visible_samples: int  # samples more than VISIBLE_DEG off the plan
     demanded_speed_ratio: float  # the plan's peak speed over the joint's limit (before)
     speed_ratio: float  # after: at most 1
     acceleration_ratio: float  # after: at most 1 (up to the final position clamp)
@@ -64,6 +66,7 @@ class RetargetReport:
     unreachable_samples: dict[str, int]
     iterations: int
     joints: tuple[JointReport, ...] = field(default=())
+    visible_samples: int = 0  # samples in which any joint is more than VISIBLE_DEG off its plan
 
     @property
     def limited_samples(self) -> int:
@@ -82,7 +85,8 @@ class RetargetReport:
             "rig": self.rig, "samples": self.samples, "rate_hz": self.rate_hz,
             "workspace_scale": {k: round(v, 5) for k, v in self.workspace_scale.items()},
             "unreachable_samples": self.unreachable_samples, "iterations": self.iterations,
-            "limited_samples": self.limited_samples, "largest_change_deg": round(self.largest_change_deg, 3),
+            "limited_samples": self.limited_samples, "visible_samples": self.visible_samples,
+            "largest_change_deg": round(self.largest_change_deg, 3),
             "worst_speed_ratio": round(self.worst_speed_ratio, 4),
             "joints": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in j.__dict__.items()}
                        for j in self.joints],
@@ -157,7 +161,11 @@ def retarget(plan: MotionPlan, rig: Rig,
     if joints == list(rig.joints):
         reports = _with_torque(reports, rig, times, feasible.T)
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
-    report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports)
+    off_plan = np.zeros(len(times), bool)
+    for i in range(len(joints)):  # a row at a time (no whole copy of a long song's path)
+        off_plan |= np.abs(feasible[i] - q[i]) > np.radians(VISIBLE_DEG)
+    report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports,
+                            int(np.count_nonzero(off_plan)))
     return trajectory, report
 
 
@@ -258,6 +266,7 @@ def _joint_report(name: str, wanted: np.ndarray, got: np.ndarray, limits: Limits
         name=name,
         limited_samples=int(np.sum(change > LIMITED_DEG)),
         largest_change_deg=float(change.max(initial=0.0)),
+        visible_samples=int(np.sum(change > VISIBLE_DEG)),
         demanded_speed_ratio=float(demanded.max(initial=0.0) / limits.speed[i]),
         speed_ratio=float(speed.max(initial=0.0) / limits.speed[i]),
         acceleration_ratio=float(acc.max(initial=0.0) / limits.acceleration[i]),

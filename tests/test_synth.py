@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from midi_dancer.robot.audio import AudioError
+from midi_dancer.robot.audio import AudioError, NoSoundCard
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.deadlines import DeadlineClock
 from midi_dancer.robot.midi.player import MidiPlayer
@@ -122,7 +122,7 @@ def test_a_sound_driver_asked_for_that_cannot_start_is_one_line(capsys):
 
 def test_without_a_sound_card_the_song_performs_with_one_line_saying_why(capsys, monkeypatch):
     def no_card(*_):
-        raise AudioError("no sound card: FluidSynth could not start its 'alsa' audio driver")
+        raise NoSoundCard("no sound card: FluidSynth could not start its 'alsa' audio driver")
 
     monkeypatch.setattr("midi_dancer.robot.midi.synth.open_synth", no_card)
     monkeypatch.setattr("midi_dancer.robot.midi.ports.output_names", lambda: [])
@@ -130,8 +130,8 @@ def test_without_a_sound_card_the_song_performs_with_one_line_saying_why(capsys,
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "warning" in line]
     assert status == 0
-    assert lines == ["midi-dancer: warning: no MIDI output port; performing without music (the built-in synth: "
-                     "no sound card: FluidSynth could not start its 'alsa' audio driver)"], err
+    assert lines == ["midi-dancer: warning: no sound card: performing silently — `--audio out.wav` to hear it, "
+                     "`--no-music` to hush this"], err
 
 
 def test_live_rehearsal_with_sound_plays_the_song_on_the_synth(jack_sound_card, capsys):

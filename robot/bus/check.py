@@ -67,8 +67,7 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
     """Findings for the rig on an open bus; a performance needs no "fail"."""
     rig, out = bus.rig, []
     if rig.latency_ms <= 0:
-        out.append(Finding("warning", rig.name, "latency_ms is 0: run `midi-dancer calibrate --latency` "
-                                                "so commands reach the servos on the beat"))
+        out.append(Finding("warning", rig.name, "latency_ms is 0: " + latency_advice(rig)))
     for joint in rig.joints:
         subject = f"servo {joint.servo_id} ({joint.name})"
         number, result, _ = bus.retried(bus.packets.ping, joint.servo_id)
@@ -90,9 +89,8 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
             out.append(Finding("fail", subject, f"hardware error: {describe_hardware_error(errors)} (reboot it)"))
         low, high = joint.tick_limits()
         limits = (values["min_position"], values["max_position"])
-        if limits != (low, high):
-            out.append(Finding("warning", subject, f"position limits in the servo are {limits[0]}–{limits[1]}, "
-                                                   f"the rig's {low}–{high} (perform writes them)"))
+        written = "" if limits == (low, high) else (f"; its limits {limits[0]}–{limits[1]} become the rig's "
+                                                    f"{low}–{high} as a show starts")
         if not low <= position <= high:
             out.append(Finding("fail", subject, f"is at tick {position}, outside its limits {low}–{high}: "
                                                 "move it inside by hand"))
@@ -105,5 +103,18 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
                                                 f"{v_max / 10:.1f} V"))
         if not any(f.subject == subject for f in out):
             out.append(Finding("ok", subject, f"{joint.model.name}, tick {position}, {temperature} °C, "
-                                              f"{voltage / 10:.1f} V"))
+                                              f"{voltage / 10:.1f} V{written}"))
     return out
+
+
+def latency_advice(rig) -> str:
+    """What to run so that the rig's commands reach the servos on the beat (a default rig is copied first:
+    calibrate never writes one)."""
+    from pathlib import Path
+
+    from ..rig_file import is_default_rig
+
+    if is_default_rig(Path(rig.source)):
+        return (f"a default rig: copy it (`cp {rig.source} my-rig.toml`), then run `midi-dancer calibrate "
+                "--latency --rig my-rig.toml` so commands reach the servos on the beat")
+    return f"run `midi-dancer calibrate --latency --rig {rig.source}` so commands reach the servos on the beat"

@@ -81,10 +81,15 @@ def rig_bus(rig, args: argparse.Namespace):
 
 
 def register_check(sub: argparse._SubParsersAction) -> None:
+    from .common import add_style_option
+
     parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
     _add_rig_bus_options(parser)
+    parser.add_argument("--song", metavar="SONG.mid",
+                        help="the song whose dance the rig's servos are checked for (default: the bundled song)")
+    add_style_option(parser)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
-    parser.set_defaults(handler=run_check)
+    parser.set_defaults(handler=run_check, melody_track=None, rhythm_track=None)
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -92,8 +97,9 @@ def run_check(args: argparse.Namespace) -> int:
     from ..rig import load_rig
 
     rig = load_rig(args.rig)
+    motion = _motion_finding(rig, args)  # (a bad song or style is one line before the bus is opened)
     with rig_bus(rig, args) as bus:
-        findings = check_rig(bus)
+        findings = check_rig(bus) + [motion]
     fails = sum(f.level == "fail" for f in findings)
     warnings = sum(f.level == "warning" for f in findings)
     verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
@@ -104,8 +110,23 @@ def run_check(args: argparse.Namespace) -> int:
     else:
         for f in findings:
             print(f"{f.level.upper():8s} {f.subject}: {f.text}")
-        print(f"verdict: {verdict}: {fails} failing, {warnings} warnings, {len(rig.joints)} servos")
+        print(f"verdict: {verdict}: {fails} failing, {warnings} warning{'s' * (warnings != 1)}, "
+              f"{len(rig.joints)} servos")
     return EXIT_NOT_READY if fails else 0
+
+
+def _motion_finding(rig, args: argparse.Namespace):
+    """Whether the rig's servos can dance the song (--song, else the bundled one) in the --style as planned:
+    the feasibility verdict, a warning when the dance is too fast for them."""
+    from ..bus.check import Finding
+    from ..retarget import retarget
+    from ..verdict import feasibility_verdict
+    from .motion import plan_from_args
+
+    source, plan = plan_from_args(args, rig)
+    verdict = feasibility_verdict(retarget(plan, rig)[1], args.style)
+    text = verdict.line().removeprefix("feasibility: ") + f" ({source}, style {args.style})"
+    return Finding("warning" if verdict.level == "too fast" else "ok", "dance", text)
 
 
 def register_calibrate(sub: argparse._SubParsersAction) -> None:
@@ -135,16 +156,21 @@ def _calibrate_latency(bus, path) -> None:
     from ..bus.latency import lag_beyond, measure_latency, measure_tracking_lag, rig_latency_ms, write_latency
 
     results = measure_latency(bus)
-    for name, values in results.items():
-        print(f"{name:20s} " + " ".join(f"{v:5.1f}" for v in values) + " ms")
+    steps = max((len(v) for v in results.values()), default=0)
+    print("write → motion latency of a step, each try (ms):")
+    print(format_table(("joint", *(f"#{n + 1}" for n in range(steps))),
+                       [(name, *(f"{v:.1f}" for v in values)) for name, values in results.items()]))
     latency = rig_latency_ms(results)
-    print(f"latency {latency:.1f} ms (median)")
+    period_ms = 1000.0 / bus.rig.control_hz
+    print(f"latency_ms = {latency:.1f} (the median): perform sends every command this much early")
     lags = measure_tracking_lag(bus)
-    for name, lag in lags.items():
-        print(f"{name:20s} trails a moving goal by {lag.lag_ms:5.1f} ms, and {lag.friction_deg:4.2f}° at any speed "
-              "(friction)")
     beyond = {name: dataclasses.replace(lag, lag_ms=lag_beyond(lag.lag_ms, latency, bus.rig.control_hz))
               for name, lag in lags.items()}
+    print(f"tracking a moving goal: what each joint trails beyond the latency and one control period "
+          f"({period_ms:.0f} ms, which perform leads by already) is its tracking_lag_ms:")
+    print(format_table(("joint", "trails by (ms)", "tracking_lag_ms (written)", "friction_offset_deg (written)"),
+                       [(name, f"{lags[name].lag_ms:.1f}", f"{lag.lag_ms:.1f}", f"{lag.friction_deg:.2f}")
+                        for name, lag in beyond.items()]))
     print(f"written to {write_latency(path, latency, beyond)}")
 
 

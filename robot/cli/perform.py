@@ -22,6 +22,7 @@ from ..rig import Rig, load_rig
 from ..safety import SafetyOptions
 from ..stage.ensemble import first_failure, run_together
 from ..stage.timeline import LinkTimeline, SharedStart, SongBeats
+from ..verdict import Verdict, feasibility_verdict
 from .common import add_song_command, midi_from_args, named_style
 from .progress import ProgressLine
 from .retarget import rig_paths
@@ -52,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="how goals make up for the servos' tracking: lag (measured lags) or model (the rig's "
                              "physics; docs/performing.md) (default: the rig file's)")
     add_music_options(parser)
-    add_audio_options(parser)
+    add_audio_options(parser, soundfont=False)
     add_link_options(parser)
 
     ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
@@ -87,10 +88,11 @@ def run_perform(args: argparse.Namespace) -> int:
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
     shared = len(rigs) > 1 or args.link  # on a timeline: several rigs started together, or Link's
-    parts = [prepare_part(song, rig, style, args, shared) for rig, style in zip(rigs, styles, strict=True)]
-    port = open_music(args)
-    music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
+    port = open_music(args)  # (a sound driver asked for that cannot start is an error before the planning)
     try:
+        parts = [prepare_part(song, rig, style, args, shared, name)
+                 for rig, (name, style) in zip(rigs, styles, strict=True)]
+        music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
         with link_session(args, song) as link, stop_on_signals() as stop:
             timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play",
                                      announce=lambda text: print(text, file=sys.stderr)) if link
@@ -123,6 +125,7 @@ class Part:
     trajectory: object
     retarget_report: object
     options: PerformOptions
+    verdict: Verdict
     session: dict = dataclasses.field(default_factory=dict)
 
 
@@ -131,25 +134,29 @@ def _rig(path: str, args: argparse.Namespace) -> Rig:
     return dataclasses.replace(rig, compensation=args.compensation) if args.compensation else rig
 
 
-def _styles(args: argparse.Namespace, rigs: int) -> list:
+def _styles(args: argparse.Namespace, rigs: int) -> list[tuple[str, object]]:
+    """(name, style) for each rig."""
     names = args.style or ["default"]
     if len(names) not in (1, rigs):
         raise MidiDancerError(f"give --style once, or once per --rig ({rigs} rigs, {len(names)} styles)")
-    return [named_style(name) for name in (names * rigs if len(names) == 1 else names)]
+    return [(name, named_style(name)) for name in (names * rigs if len(names) == 1 else names)]
 
 
-def prepare_part(song, rig: Rig, style, args: argparse.Namespace, shared: bool) -> Part:
-    """One rig's plan, trajectory and options; `shared`: it will perform on a timeline (dense frames)."""
+def prepare_part(song, rig: Rig, style, args: argparse.Namespace, shared: bool, style_name: str | None = None) -> Part:
+    """One rig's plan, trajectory and options; `shared`: it will perform on a timeline (dense frames). The
+    feasibility verdict (`style_name` shapes its advice) is printed on stderr."""
     plan = plan_song(song, style_for_rig(style, rig), args.melody_track, args.rhythm_track)
     with ProgressLine(f"retargeting for {rig.name}") as progress:
         trajectory, retarget_report = retarget(plan, rig, progress)
+    verdict = feasibility_verdict(retarget_report, style_name)
+    print(f"{rig.name}: {verdict.line()}", file=sys.stderr)
     streaming = "dense" if shared else (args.stream or rig.streaming)
     if shared and rig.streaming == "profiled" and not args.stream:
         print(f"{rig.name}: dense streaming (its rig file's profiled streaming is timed at the song's own tempo, "
               "not a shared timeline's)", file=sys.stderr)
     options = PerformOptions(streaming=streaming, latency_compensation=not args.no_latency,
                              audio_offset_s=args.audio_offset / 1000.0, safety=SafetyOptions(hold=args.hold))
-    return Part(rig, song, plan, trajectory, retarget_report, options)
+    return Part(rig, song, plan, trajectory, retarget_report, options, verdict)
 
 
 def part_show(part: Part, args: argparse.Namespace, stop, music, timeline, first: bool, from_s: float = 0.0):
@@ -183,7 +190,8 @@ def part_result(song, part: Part, report, failure, args: argparse.Namespace, lin
     rig, plan, trajectory = part.rig, part.plan, part.trajectory
     result = {"source": song.source, "rig": rig.name, **outcome(report, failure),
               "retarget": {"limited_samples": part.retarget_report.limited_samples,
-                           "worst_speed_ratio": round(part.retarget_report.worst_speed_ratio, 4)}}
+                           "worst_speed_ratio": round(part.retarget_report.worst_speed_ratio, 4),
+                           "verdict": part.verdict.as_dict()}}
     if link_figures is not None:
         result["link"] = link_figures
     server = part.session.get("server")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
-from midi_dancer.planner.inputs import read_bounded
+from midi_dancer.planner.inputs import printable, read_bounded
 
 from .motion import PICTURE_SUFFIXES
 from .paths import checked_output
@@ -33,6 +33,10 @@ def run_report(args: argparse.Namespace) -> int:
     out = plot_report(result, args.output)
     print(f"wrote {out}: {len(result['motion']['joints'])} joints over {len(result['motion']['t_s'])} "
           f"telemetry reads, {len(result['motion']['beats_s'])} beats, {result.get('comm_errors', 0)} comm errors")
+    feasibility = result.get("retarget")
+    verdict = feasibility.get("verdict") if isinstance(feasibility, dict) else None
+    if isinstance(verdict, dict) and isinstance(verdict.get("line"), str):
+        print(printable(verdict["line"])[:400])
     return 0
 
 

@@ -8,6 +8,7 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
+from ..verdict import feasibility_verdict
 from .common import add_option, add_song_command, number
 from .motion import midi_and_plan_from_args, plan_from_args
 from .output import format_table, print_json
@@ -75,13 +76,15 @@ def run_retarget(args: argparse.Namespace) -> int:
     with ProgressLine("retargeting") as progress:
         trajectory, report = retarget(plan, rig, progress)
     written = trajectory.save(args.output) if args.output else None
+    verdict = feasibility_verdict(report, args.style)
     if args.json:
         print_json({"source": source, "rig": rig.source, "output": str(written) if written else None,
-                    "report": report.as_dict()})
+                    "report": report.as_dict(), "verdict": verdict.as_dict()})
         return 0
     print(f"{source} → {rig.name}: {report.samples} samples at {report.rate_hz:g} Hz, "
           f"{len(trajectory.names)} joints; limited samples {report.limited_samples}, largest change "
           f"{report.largest_change_deg:.2f}°, worst speed {report.worst_speed_ratio:.2f} of the limit")
+    print(verdict.line())
     if args.report:
         print(format_report(report))
     if written:

@@ -26,9 +26,9 @@ from .retarget import add_rig_option
 
 
 def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str,
-                    several_rigs: bool = False) -> None:
-    """--rig (repeatable with `several_rigs`), --port | --sim, --no-latency, --hold, --faults, --record,
-    --report, --quiet."""
+                    several_rigs: bool = False, outputs: bool = True) -> None:
+    """--rig (repeatable with `several_rigs`), --port | --sim, --no-latency, --hold, --faults, --record and
+    --report (unless not `outputs`: then both are None), --quiet."""
     add_rig_option(parser, several_rigs)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port of the bus (default: the rig file's)")
@@ -39,8 +39,11 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
                         help="with --sim: the physical twin (motors, inertia, gravity, the servos' PID) instead "
                              "of ideal servos (docs/simulator.md)")
     parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
-    parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
-    parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    if outputs:
+        parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
+        parser.add_argument("--report", metavar="FILE.json", help="write the report as JSON")
+    else:
+        parser.set_defaults(record=None, report=None)
     parser.add_argument("--quiet", action="store_true", help=quiet_help)
 
 

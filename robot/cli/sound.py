@@ -11,17 +11,24 @@ import mido
 from .paths import checked_output
 
 
-def add_audio_options(parser: argparse.ArgumentParser) -> None:
+def add_audio_options(parser: argparse.ArgumentParser, soundfont: bool = True) -> None:
+    """--audio OUT.wav|OUT.flac, and --soundfont unless the music options (`add_music_options`) have it."""
     parser.add_argument("--audio", metavar="OUT.wav|OUT.flac",
                         help="also render the song's sound (FluidSynth with a General MIDI SoundFont)")
+    if soundfont:
+        add_soundfont_option(parser)
+
+
+def add_soundfont_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--soundfont", metavar="FILE.sf2",
                         help="the SoundFont for the song's sound (default: the system's General MIDI one)")
 
 
 def add_music_options(parser: argparse.ArgumentParser) -> None:
-    """perform's music: --midi-out, --sound-driver, --no-music, --audio-offset."""
+    """A show's music (perform, stage): --midi-out, --sound-driver, --soundfont, --no-music, --audio-offset."""
     from .common import number
 
+    add_soundfont_option(parser)
     parser.add_argument("--midi-out", metavar="NAME",
                         help="MIDI output for the music (`midi-dancer ports`; default: the built-in synth)")
     parser.add_argument("--sound-driver", metavar="NAME",
@@ -32,11 +39,13 @@ def add_music_options(parser: argparse.ArgumentParser) -> None:
                         help="shift the music (ms; later when positive)")
 
 
-def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.stderr)):
-    """Where perform's music goes: the --midi-out port; else the built-in synth (FluidSynth on the sound
-    card, its latency made up for by the player); else, with one line saying why, the first MIDI output;
-    else nothing (that line says so). None with --no-music."""
-    from ..audio import AudioError
+def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.stderr),
+               hear_it: str = "`--audio out.wav` to hear it"):
+    """Where a show's music goes: the --midi-out port; else the built-in synth (FluidSynth on the sound
+    card, its latency made up for by the player); else the first MIDI output, with one line saying so;
+    else nothing, with one short line saying why and what to do (`hear_it`, and `--no-music`). None with
+    --no-music."""
+    from ..audio import AudioError, NoSoundCard
     from ..midi.ports import open_output
     from ..midi.synth import open_synth
 
@@ -49,11 +58,18 @@ def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.
     except AudioError as no_synth:
         if args.sound_driver:  # asked for by name: its failure is the error
             raise
-        why = str(no_synth)
+        why = "no sound card" if isinstance(no_synth, NoSoundCard) else f"no built-in synth ({no_synth})"
     else:
         print(f"music: {synth.describe()}", file=sys.stderr)
         return synth
-    return open_output(None, lambda text: warn(f"{text} (the built-in synth: {why})"))
+    port = open_output(None, lambda _text: None)
+    if port is None:
+        if getattr(args, "audio", None):
+            hear_it = f"{args.audio} gets the sound"
+        warn(f"midi-dancer: warning: {why}: performing silently — {hear_it}, `--no-music` to hush this")
+    else:
+        warn(f"music: the MIDI output {port.name!r} ({why} for the built-in synth)")
+    return port
 
 
 def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
@@ -64,9 +80,22 @@ def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
     alone = not args.audio and not str(getattr(args, "preview", "") or "").endswith(".mp4")
     if args.soundfont and alone and not synth:
         raise MidiDancerError("--soundfont needs --audio OUT.wav (or a --preview OUT.mp4)")
-    if synth and args.sound_driver and (args.no_music or args.midi_out):
-        raise MidiDancerError("--sound-driver is for the built-in synth: not with --midi-out or --no-music")
+    if synth:
+        check_music_options(args)
     checked_output(args, args.audio, (".wav", ".flac"))
+    if args.soundfont:
+        from ..audio import find_soundfont
+
+        find_soundfont(args.soundfont)
+
+
+def check_music_options(args: argparse.Namespace) -> None:
+    """The music options (`add_music_options`) agree: --sound-driver only for the built-in synth, and a
+    --soundfont that exists (before any work)."""
+    from midi_dancer.planner.errors import MidiDancerError
+
+    if args.sound_driver and (args.no_music or args.midi_out):
+        raise MidiDancerError("--sound-driver is for the built-in synth: not with --midi-out or --no-music")
     if args.soundfont:
         from ..audio import find_soundfont
 

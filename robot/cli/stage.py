@@ -37,7 +37,7 @@ from .perform import Part, part_result, part_show, prepare_part
 from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options, stop_on_signals
 from .show_options import add_link_options, check_rig_ports, link_session
-from .sound import add_music_options, open_music
+from .sound import add_music_options, check_music_options, open_music
 
 DEFAULT_OSC_PORT = 9000
 TOKEN_ENVIRONMENT = "MIDI_DANCER_OSC_TOKEN"
@@ -50,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                           "bar, stop, status (docs/show.md)")
     parser.add_argument("song", nargs="?", metavar="SONG", help="a song to load now (default: none until /load)")
     add_bus_options(parser, sim_help="dry run: every song on the simulated bus", quiet_help="no progress line",
-                    several_rigs=True)
+                    several_rigs=True, outputs=False)  # each song's summary goes to the log, how it ended to
+    # /midi-dancer/status
     add_style_option(parser)
     add_music_options(parser)
     add_link_options(parser)
@@ -69,9 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_stage(args: argparse.Namespace) -> int:
     check_sim_options(args)
-    if args.record or args.report:
-        raise MidiDancerError("stage keeps no --record or --report: each song's summary goes to the log, and how "
-                              "it ended to /midi-dancer/status")
+    check_music_options(args)
     if not 1 <= args.osc_port <= 65535:
         raise MidiDancerError(f"--osc-port {args.osc_port}: give 1–65535")
     token = args.osc_token or os.environ.get(TOKEN_ENVIRONMENT) or None
@@ -84,7 +83,7 @@ def run_stage(args: argparse.Namespace) -> int:
     rigs = [load_rig(path) for path in rig_paths(args)]
     check_rig_ports(rigs, args)
     sock = open_socket(args.osc_host, args.osc_port)
-    port = open_music(args)
+    port = open_music(args, hear_it="`--midi-out NAME` for a synth")
     try:
         with link_session(args) as link, stop_on_signals() as ended:
             stage = StageShow(args, rigs, port, link)
@@ -222,7 +221,8 @@ class StageShow:
 
     def _prepare(self, song, style_name: str) -> list[Part]:
         style = named_style(style_name)
-        return [prepare_part(song, rig, style, self._options, shared=True) for rig in self.rigs]  # (a timeline)
+        return [prepare_part(song, rig, style, self._options, shared=True, style_name=style_name)  # (a timeline)
+                for rig in self.rigs]
 
     @property
     def bars(self) -> int:

@@ -27,7 +27,7 @@ from typing import Any
 
 import mido
 
-from ..audio import AudioError, find_soundfont
+from ..audio import AudioError, NoSoundCard, find_soundfont
 from .ports import c_stderr_silenced
 
 GAIN = 0.5  # FluidSynth's output gain (0–10; its own default 0.2 is quiet for one song's voices)
@@ -97,7 +97,7 @@ def open_synth(soundfont: str | os.PathLike[str] | None = None, driver: str | No
         handle = fluidsynth.new_fluid_audio_driver(synth.settings, synth.synth)
     if not handle:
         _free(synth)
-        raise AudioError(f"no sound card: FluidSynth could not start its {name!r} audio driver")
+        raise NoSoundCard(f"no sound card: FluidSynth could not start its {name!r} audio driver")
     output = SynthOutput(synth, handle, name, font, _latency_s(synth, name))
     if synth.sfload(str(font), 1) < 0:
         output.close()

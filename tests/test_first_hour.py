@@ -1,0 +1,95 @@
+"""A user's first hour: the feasibility verdict, messages that say what to do, the calm preset, check's
+warnings, calibrate's printout (issue 30; the stage as the README shows it is in tests/test_stage.py)."""
+
+from __future__ import annotations
+
+import json
+
+from midi_dancer.planner.style import preset
+from midi_dancer.robot.cli import main
+from midi_dancer.robot.retarget import JointReport, RetargetReport
+from midi_dancer.robot.verdict import TOO_FAST_SHARE, feasibility_verdict
+
+from tests.helpers import SCALE, conductor, make_midi, note_track
+
+
+def fast_song(path):
+    """Octave leaps on every eighth note at 160 BPM: faster than any servo of the default rig."""
+    notes = [(48 + (24 if i % 2 else 0) + (i * 7) % 12, 0.5 * i, 0.5) for i in range(160)]
+    make_midi(conductor(((0, 160),)), note_track(notes)).save(path)
+    return path
+
+
+def joint(name: str, visible: int, change: float) -> JointReport:
+    return JointReport(name, limited_samples=visible + 5, largest_change_deg=change, visible_samples=visible,
+                       demanded_speed_ratio=1.0, speed_ratio=1.0, acceleration_ratio=1.0)
+
+
+def report(visible: int, *joints: JointReport) -> RetargetReport:
+    return RetargetReport("r", 1000, 50.0, {}, {}, 1, joints, visible)
+
+
+def test_the_verdict_names_the_share_the_joints_and_what_to_do():
+    assert feasibility_verdict(report(0, joint("a", 0, 1.2))).level == "follows"
+    trimmed = feasibility_verdict(report(40, joint("a", 40, 9.0), joint("b", 0, 2.0)))
+    assert trimmed.level == "trimmed" and trimmed.limiting_joints == ("a",) and not trimmed.advice
+    assert "4 % of the song is cut down by more than 3° (up to 9° on a)" in trimmed.line()
+    many = int(1000 * TOO_FAST_SHARE) + 1
+    fast = feasibility_verdict(report(many, joint("a", 30, 5.0), joint("b", many, 40.0)), "default")
+    assert fast.level == "too fast" and fast.limiting_joints == ("b", "a")  # the most often first
+    assert "try `--style calm`" in fast.line()
+    assert "even the calm style" in feasibility_verdict(report(many, joint("b", many, 40.0)), "calm").advice
+
+
+def test_a_song_too_fast_for_the_servos_gets_a_verdict_and_calm_makes_it_smaller(tmp_path, capsys):
+    song = str(fast_song(tmp_path / "fast.mid"))
+    verdicts = {}
+    for style in ("default", "calm"):
+        assert main(["retarget", song, "--style", style, "--json"]) == 0
+        verdicts[style] = json.loads(capsys.readouterr().out)["verdict"]
+    assert verdicts["default"]["level"] == "too fast" and "--style calm" in verdicts["default"]["advice"]
+    assert verdicts["calm"]["visible_share"] < verdicts["default"]["visible_share"]
+    assert verdicts["calm"]["largest_change_deg"] < verdicts["default"]["largest_change_deg"]
+    assert main(["retarget", song]) == 0
+    assert "feasibility: too fast for the servos" in capsys.readouterr().out
+
+
+def test_the_calm_preset_is_smaller_and_slower_than_the_default():
+    calm, default = preset("calm"), preset("default")
+    for key in ("x_available", "y_scale", "l1", "swing", "nod"):
+        assert getattr(calm, key) < getattr(default, key), key
+    assert calm.min_accent_s > default.min_accent_s and calm.v > default.v
+
+
+def test_check_warns_only_of_what_a_user_can_act_on_and_checks_the_dance(tmp_path, capsys):
+    assert main(["check", "--sim", "--rig", "arm-torso-4"]) == 0
+    out = capsys.readouterr().out
+    warnings = [line for line in out.splitlines() if line.startswith("WARNING")]
+    assert len(warnings) == 1 and "cp " in warnings[0] and "calibrate --latency --rig my-rig.toml" in warnings[0]
+    assert "as a show starts" in out  # the servos' own limits: said, not warned of (perform writes them)
+    assert "OK       dance:" in out and "verdict: READY (with warnings): 0 failing, 1 warning," in out
+    assert main(["check", "--sim", "--rig", "arm-torso-4", "--song", str(fast_song(tmp_path / "f.mid"))]) == 0
+    assert "WARNING  dance: too fast for the servos" in capsys.readouterr().out
+
+
+def test_calibrate_latency_says_what_it_writes_and_why(tmp_path, capsys):
+    rig = tmp_path / "mine.toml"
+    rig.write_text((__import__("midi_dancer.robot.rig", fromlist=["CALIBRATION_DIR"]).CALIBRATION_DIR
+                    / "arm-torso-4.toml").read_text())
+    assert main(["calibrate", "--latency", "--sim", "--rig", str(rig)]) == 0
+    out = capsys.readouterr().out
+    assert "joint" in out.splitlines()[1] and "#1" in out.splitlines()[1]  # the table has its headers
+    assert "latency_ms = " in out and "tracking_lag_ms (written)" in out and f"written to {rig}" in out
+
+
+def test_a_slow_song_follows_the_plan(tmp_path, capsys):
+    path = tmp_path / "slow.mid"
+    make_midi(conductor(((0, 60),)), note_track(SCALE)).save(path)
+    assert main(["retarget", str(path), "--style", "calm", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["verdict"]["level"] in ("follows", "trimmed")
+
+
+def test_stage_offers_no_option_it_refuses(capsys):
+    assert main(["stage", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "--record" not in out and "--report" not in out and "--soundfont" in out
