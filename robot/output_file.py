@@ -41,3 +41,10 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def check_video(path: str | os.PathLike[str] | None) -> None:
+    """Before the work: an MP4 is written through ffmpeg, so without it one line says so (a GIF needs none)."""
+    if path is not None and Path(path).suffix.lower() == ".mp4" and shutil.which("ffmpeg") is None:
+        raise MidiDancerError(f"{path}: MP4 previews need ffmpeg (apt install ffmpeg; macOS: brew install "
+                              "ffmpeg), or write a .gif")

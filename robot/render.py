@@ -6,7 +6,6 @@ Offscreen rendering needs OpenGL without a screen: EGL (the default here) or OSM
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
@@ -14,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
-from .output_file import replacing
+from .output_file import check_video, replacing
 from .rig import Rig
 from .rig_model import require_physics, rig_mjcf
 
@@ -39,14 +38,19 @@ def _frames_at(times_s: np.ndarray, fps: float) -> np.ndarray:
     return np.arange(float(times_s[0]), float(times_s[-1]) + 1e-9, 1.0 / fps)
 
 
+def check_render(out: str | Path):
+    """Before the work: MuJoCo to draw the robot with (returned), and ffmpeg for an MP4."""
+    mujoco = require_physics("drawing the robot (`rig render`, `retarget --preview`)")
+    check_video(out)
+    return mujoco
+
+
 def render_motion(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray, out: str | Path,
                   size: tuple[int, int] = (320, 240), progress: Callable[[float], None] | None = None) -> int:
     """Render the rig moving through `angles_rad` (k, joints, rig joint order; radians) at `times_s` into
     `out` (.gif or .mp4), its duration the motion's; returns the number of frames written."""
-    mujoco = require_physics()
+    mujoco = check_render(out)
     out = Path(out)
-    if out.suffix == ".mp4" and shutil.which("ffmpeg") is None:
-        raise RenderError(f"{out}: writing MP4 needs ffmpeg (apt install ffmpeg), or write a .gif")
     waist = rig.load.waist_to_shoulders_mm / 1000.0
     model = mujoco.MjModel.from_xml_string(rig_mjcf(rig).replace("<worldbody>", _scene(waist), 1))
     data = mujoco.MjData(model)

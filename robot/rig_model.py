@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
@@ -57,14 +58,28 @@ class PhysicsError(MidiDancerError):
     """The physical model cannot be used (MuJoCo missing, or a model it refuses)."""
 
 
-def require_physics():
-    """The mujoco module, or a PhysicsError saying how to get it (checked before a simulator starts)."""
+def require_physics(what: str = "the physical twin (--physics)"):
+    """The mujoco module, or a PhysicsError saying that `what` needs it and how to get it (checked before
+    the work starts). MuJoCo's warnings become the program's own warning lines, once each (by default it
+    writes them to MUJOCO_LOG.TXT in the working directory)."""
     os.environ.setdefault("MUJOCO_GL", "egl")  # pictures offscreen (robot/render.py): read when mujoco loads
     try:
         import mujoco
     except ImportError:
-        raise PhysicsError("the physical twin (--physics) needs MuJoCo: pip install mujoco") from None
+        raise PhysicsError(f"{what} needs MuJoCo: pip install mujoco (or pip install 'midi-dancer[physics]')") from None
+    mujoco.set_mju_user_warning(_warn_once)
     return mujoco
+
+
+_warned: set[str] = set()
+
+
+def _warn_once(message: str) -> None:
+    """A MuJoCo warning on stderr, the first time it is given (its "Time = …" tail left out)."""
+    text = message.split(" Time = ")[0].strip()
+    if text not in _warned:
+        _warned.add(text)
+        print(f"midi-dancer: warning: MuJoCo: {text}", file=sys.stderr)
 
 
 def _rod(mass: float, length: float) -> Vec:

@@ -93,3 +93,61 @@ def test_stage_offers_no_option_it_refuses(capsys):
     assert main(["stage", "--help"]) == 0
     out = capsys.readouterr().out
     assert "--record" not in out and "--report" not in out and "--soundfont" in out
+
+
+def test_an_mp4_preview_without_ffmpeg_says_so_before_the_work(tmp_path, capsys, monkeypatch):
+    import shutil
+
+    real_which = shutil.which
+    monkeypatch.setattr(shutil, "which", lambda name, *a, **k: None if name == "ffmpeg" else real_which(name, *a, **k))
+    out = tmp_path / "x.mp4"
+    assert main(["animate", "--preview", str(out)]) == 2
+    assert capsys.readouterr().err.strip() == (f"midi-dancer: error: {out}: MP4 previews need ffmpeg (apt install "
+                                               "ffmpeg; macOS: brew install ffmpeg), or write a .gif")
+    assert main(["rig", "render", "--trajectory", "none.csv", "-o", str(out)]) == 2
+    assert "MP4 previews need ffmpeg" in capsys.readouterr().err
+
+
+def test_a_robot_render_without_mujoco_names_the_render_before_the_work(tmp_path, capsys, monkeypatch):
+    import sys
+
+    def no_planning(*_args, **_kwargs):
+        raise AssertionError("planned before saying MuJoCo is missing")
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # `import mujoco` fails as where it is not installed
+    monkeypatch.setattr("midi_dancer.robot.cli.retarget.plan_from_args", no_planning)
+    monkeypatch.setattr("midi_dancer.robot.cli.retarget.midi_and_plan_from_args", no_planning)
+    assert main(["retarget", "--preview", str(tmp_path / "x.gif")]) == 2
+    err = capsys.readouterr().err
+    assert "drawing the robot (`rig render`, `retarget --preview`) needs MuJoCo" in err and "--physics" not in err
+
+
+def test_mujoco_warnings_are_the_programs_own_lines_and_no_log_file(tmp_path, capsys, monkeypatch):
+    from midi_dancer.robot.rig_model import require_physics
+
+    monkeypatch.chdir(tmp_path)
+    mujoco = require_physics()
+    model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><joint type="hinge"/><geom size=".1"/>'
+                                           "</body></worldbody></mujoco>")
+    data = mujoco.MjData(model)
+    for _ in range(2):  # twice: one line
+        data = mujoco.MjData(model)
+        data.qvel[:] = 1e200
+        mujoco.mj_step(model, data)
+    err = capsys.readouterr().err
+    assert err.count("midi-dancer: warning: MuJoCo: Nan, Inf or huge value in QVEL") == 1, err
+    assert not list(tmp_path.iterdir())  # no MUJOCO_LOG.TXT
+
+
+def test_busy_machine_warning_after_a_show(capsys):
+    from midi_dancer.robot.cli.session import print_busy_machine
+
+    print_busy_machine(500, 408, {"count": 0, "max_ms": 0.0})
+    print_busy_machine(500, 3, None)
+    err = capsys.readouterr().err
+    assert err.count("warning") == 1 and "408 of 500 control frames were written late" in err
+
+
+def test_live_writes_no_terminal_status_line_into_a_log(capsys):
+    assert main(["live", "--sim", "--from-file", "--duration", "2"]) == 0
+    assert "\r" not in capsys.readouterr().err

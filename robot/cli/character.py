@@ -12,7 +12,7 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
-from ..output_file import replacing
+from ..output_file import check_video, replacing
 from .common import add_song_command, number
 from .motion import midi_and_plan_from_args
 from .paths import checked_output
@@ -41,6 +41,7 @@ def run_animate(args: argparse.Namespace) -> int:
     checked_output(args, args.output, (".bvh",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     check_audio_options(args)
+    check_video(args.preview)
     midi, source, plan = midi_and_plan_from_args(args)
     write_audio(args, midi)
     if args.output:

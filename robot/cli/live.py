@@ -30,6 +30,7 @@ from .session import (
     check_sim_options,
     finish_show,
     outcome,
+    print_busy_machine,
     save_record,
     stall_summary,
     stop_on_signals,
@@ -141,7 +142,7 @@ def run_live_command(args: argparse.Namespace) -> int:
             source = args.midi_in or (args.from_file or "the demo song") + " (played in)"
             print(f"live: {source} → {rig.name} on {where}, {mode}, {rig.control_hz:g} Hz; Ctrl-C stops",
                   file=sys.stderr)
-            status = None if args.quiet else _status_printer()
+            status = None if args.quiet or not sys.stderr.isatty() else _status_printer()  # (no `\r` in a log)
             try:
                 return run_live(bus, engine, inbox, SafetyOptions(hold=args.hold),
                                 latency_compensation=not args.no_latency, stop=stop, duration_s=args.duration,
@@ -168,6 +169,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         result["sim_stalls"] = stall_summary(server)
     if report is not None:
         print(_summary(report, result))
+        print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"))
     return finish_show(args.report, result, failure, [record_problem])
 
 

@@ -33,14 +33,13 @@ from .session import (
     check_sim_options,
     finish_show,
     outcome,
+    print_busy_machine,
     save_record,
     stall_summary,
     stop_on_signals,
 )
 from .show_options import add_link_options, check_rig_ports, check_show_options, link_session, record_path
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
-
-NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -215,9 +214,7 @@ def _print_report(result: dict) -> None:
           f"p99 {result['jitter_p99_ms']:.2f} ms, comm errors {result['comm_errors']}, "
           f"max temperature {max(result['max_temperature_c'].values(), default=0)} °C")
     sim = result.get("simulated")
-    if sim and sim["stalls"]["max_ms"] >= NOTABLE_STALL_MS:
-        print(f"the simulator itself was starved of CPU {sim['stalls']['count']} times (longest "
-              f"{sim['stalls']['max_ms']:.0f} ms): a busy machine, not the servos; its truth is less exact there")
+    print_busy_machine(result["frames"], result["overruns"], sim and sim["stalls"])
     if sim and "fidelity_rms_deg" in sim:
         worst = max(sim["fidelity_rms_deg"].items(), key=lambda kv: kv[1])
         print(f"simulated truth: fidelity RMS worst {worst[1]:.2f}° ({worst[0]}), bus load {sim['bus_load']:.1%}")

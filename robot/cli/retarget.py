@@ -69,6 +69,10 @@ def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.plot, (".png",))
     checked_output(args, args.preview, (".gif", ".mp4"))
     rig = load_rig(args.rig)
+    if args.preview:
+        from ..render import check_render
+
+        check_render(args.preview)  # before the planning and the retarget
     if args.preview:  # its sound needs the MIDI file; else it is let go before the planning (a long song's is large)
         midi, source, plan = midi_and_plan_from_args(args, rig)
     else:

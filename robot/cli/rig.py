@@ -52,12 +52,13 @@ def run_render(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..perform.analysis import true_angles
-    from ..render import render_motion
+    from ..render import check_render, render_motion
     from ..sim import load_recording
     from ..trajectory import load_trajectory
     from .progress import ProgressLine
 
     checked_output(args, args.output, (".gif", ".mp4"))
+    check_render(args.output)
     rig = load_rig(args.rig)
     if args.trajectory:
         trajectory = load_trajectory(args.trajectory)

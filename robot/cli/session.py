@@ -90,6 +90,23 @@ def stall_summary(server: SimProcess) -> dict:
     return {"count": len(server.stalls), "max_ms": round(1000 * max(server.stalls, default=0.0), 1)}
 
 
+NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the summary
+BUSY_OVERRUN_SHARE = 0.05  # more than this share of frames late: the machine was too busy for the loop
+
+
+def print_busy_machine(frames: int, overruns: int, stalls: dict | None) -> None:
+    """After perform's and live's summary: a warning on stderr when control frames were written late
+    (overruns: the machine was too busy for the loop), and a line when the simulator itself was starved
+    of CPU (`stall_summary`) — the machine, not the servos, was the trouble."""
+    if frames and overruns > BUSY_OVERRUN_SHARE * frames:
+        print(f"midi-dancer: warning: {overruns} of {frames} control frames were written late: this machine "
+              "was too busy for the control loop (close other programs, or lower the rig's bus.control_hz)",
+              file=sys.stderr)
+    if stalls and stalls["max_ms"] >= NOTABLE_STALL_MS:
+        print(f"the simulator itself was starved of CPU {stalls['count']} times (longest {stalls['max_ms']:.0f} "
+              "ms): a busy machine, not the servos; its truth is less exact there")
+
+
 def save_record(path: str | None, server: SimProcess | None) -> str | None:
     """The simulator's record as NPZ at `path` (with --record), once the simulator has stopped; returns
     why it could not be written (None when it was, or none was asked for) — the show's own outcome and
