@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import tomli_w
+import tomlkit
 
 from .errors import MidiDancerError
 from .inputs import parse_toml, printable
@@ -222,11 +222,40 @@ def style_from_toml(text: str, source: str | None = None) -> Style:
     return style_from_mapping(parse_toml(text, source or "<style>", StyleError), source)
 
 
-def style_to_toml(style: Style) -> str:
-    """The style as a TOML document with every key (tuples as lists); `load_style` reads it back."""
-    data = {f.name: list(v) if isinstance(v := getattr(style, f.name), tuple) else v
-            for f in dataclasses.fields(style)}
-    return tomli_w.dumps(data)
+GROUPS = {"weights": "Segmentation (paper §4.2)", "x_available": "Right hand: keys (§5.1–5.2)",
+          "smooth": "Right hand: trajectories (§5.3)",
+          "ease_to_beat": "Speed functions (§5.4): cubic easings (x1, y1, x2, y2), time → share of the path",
+          "left_rest": "Left hand (§5.6.1)", "swing": "Body and head (§5.6.2)",
+          "lead_switch_bars": "Dancing the whole song (beyond the paper)"}  # a heading above each group's first key
+
+
+def style_to_toml(style: Style, title: str | None = None) -> str:
+    """The style as a TOML document with every key (tuples as lists), each with its unit, range and meaning
+    as a comment, under `title` (a comment line) when given; `style_from_toml` reads it back."""
+    document = tomlkit.document()
+    if title:
+        document.add(tomlkit.comment(title))
+        document.add(tomlkit.comment("Lengths in mm (body frame: x to the character's left, y up, z forward), "
+                                     "angles in degrees, times in beats unless a key says otherwise."))
+    for f in dataclasses.fields(style):
+        if f.name in GROUPS:
+            document.add(tomlkit.nl())
+            document.add(tomlkit.comment(GROUPS[f.name]))
+        value = getattr(style, f.name)
+        item = tomlkit.item(list(value) if isinstance(value, tuple) else value)
+        item.comment(_key_comment(f))
+        document.add(f.name, item)
+    return tomlkit.dumps(document).lstrip("\n")
+
+
+def _key_comment(f: dataclasses.Field) -> str:
+    """`unit, range: meaning` for a style key, e.g. "mm, 20…1000: width of one sweep of the right wrist"."""
+    meta = f.metadata
+    if "choices" in meta:
+        return f"{' | '.join(meta['choices'])}: {meta['doc']}"
+    low, high = meta["range"]
+    unit = f"{meta['unit']}, " if meta["unit"] else ""
+    return f"{unit}{low:g}…{high:g}: {meta['doc']}"
 
 
 def describe_parameters() -> list[dict[str, Any]]:

@@ -29,6 +29,11 @@ class PlottingUnavailable(MidiDancerError):
     """matplotlib is not installed."""
 
 
+def require_plotting() -> None:
+    """Raise PlottingUnavailable (one line saying how to get it) where matplotlib is not installed."""
+    _pyplot()
+
+
 def _pyplot():
     try:
         import matplotlib
@@ -304,6 +309,7 @@ def plot_report(result: dict, path: str | Path) -> Path:
     joints = motion["joints"]
     fig, axes = plt.subplots(len(joints), 1, figsize=(12, 1.5 * len(joints) + 1.2), sharex=True,
                              constrained_layout=True, squeeze=False)
+    accents = list(motion.get("accents_s", []))
     for ax, joint in zip(axes[:, 0], joints, strict=True):
         for b in motion["beats_s"]:
             ax.axvline(b, color="crimson", lw=0.5, alpha=0.35)
@@ -313,15 +319,20 @@ def plot_report(result: dict, path: str | Path) -> Path:
         for limit in joint["limits_deg"]:
             if low - margin <= limit <= high + margin:
                 ax.axhline(limit, color="0.4", lw=1.0, ls="--")
-        ax.plot(t, joint["planned_deg"], color="tab:blue", lw=2.6, alpha=0.45, label="planned")
+        planned = np.asarray(joint["planned_deg"], dtype=float)  # (null: NaN)
+        ax.plot(t, planned, color="tab:blue", lw=2.6, alpha=0.45, label=motion.get("planned", "planned"))
         ax.plot(t, joint["true_deg"], color="tab:orange", lw=1.0, marker=".", ms=2.5, label="true (read on the bus)")
+        if accents:
+            ax.plot(accents, np.full(len(accents), high + 0.75 * margin), "v", color="crimson", ms=4)
         for when in result.get("comm_error_t_s", []):
             ax.plot(when, high + 0.5 * margin, "kx", ms=6)
         ax.set_ylim(low - margin, high + margin)
         ax.set_ylabel(f"{joint['name']}\n(deg)", fontsize=8)
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
-    axes[-1, 0].set_xlabel("time in the song (s); red lines: beats; dashed: a joint limit (drawn when near); "
-                           "×: a comm error")
+    keys = ((["red lines: the song's beats"] if motion["beats_s"] else [])
+            + (["▼: the dance's accents"] if accents else []))
+    axes[-1, 0].set_xlabel("; ".join(["time in the song (s)" if motion["beats_s"] else "time in the show (s)", *keys,
+                                      "dashed: a joint limit (drawn when near)", "×: a comm error"]))
     fidelity = result.get("simulated", {}).get("fidelity_rms_deg")
     worst = f", fidelity worst {max(fidelity.values()):.2f}°" if fidelity else ""
     fig.suptitle(f"{result.get('source', '?')} on {result.get('rig', '?')}: {result.get('ended', '?')}, "

@@ -104,3 +104,13 @@ def note_events(messages: list) -> list[tuple[str, int, int]]:
     """(type, channel, note) of the note-ons and note-offs among `messages`, in order: what a MIDI
     port test compares between what was sent and what arrived."""
     return [(m.type, m.channel, m.note) for m in messages if m.type in ("note_on", "note_off")]
+
+
+def short_song(folder) -> str:
+    """A 4-s song (the scale, one quarter note each at 120 BPM) saved in `folder`: a show whose length is
+    not the point of the test."""
+    from pathlib import Path
+
+    path = Path(folder) / "short.mid"
+    make_midi(conductor(), note_track(SCALE)).save(path)
+    return str(path)

@@ -1,14 +1,16 @@
 """The `midi-dancer` music commands: output, JSON, and one-line errors with exit code 2."""
 
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from midi_dancer.planner.music import load_song
 from midi_dancer.robot.cli import main
 
-from tests.helpers import SCALE, conductor, make_midi, note_track
+from tests.helpers import SCALE, conductor, make_midi, note_track, short_song
 
 
 def test_demo_runs_on_the_bundled_song(capsys):
@@ -16,15 +18,24 @@ def test_demo_runs_on_the_bundled_song(capsys):
     out = capsys.readouterr().out
     assert "Air" in out and "Melody (Violin I)" in out and "43 notes" in out
     assert "Planned vs true motion of each joint: demo-output/perform-report.png" in out
+    video = "demo-output/dance.mp4" if shutil.which("ffmpeg") else "demo-output/dance.gif"
+    assert f"Watch it: {video}" in out and Path(video).stat().st_size > 10_000
 
 
 @pytest.mark.realtime
 def test_demo_without_matplotlib_says_what_it_skipped(capsys, monkeypatch, tmp_path):
-    """`pip install .` (no viz extra): the demo runs and says in one line that it drew no picture, and why."""
+    """`pip install .` (no viz extra): the demo runs and says in one line that it drew no picture, and why
+    (on a 4-s song in place of the bundled one: what it skips does not depend on the song)."""
+    import mido
+
+    short = mido.MidiFile(short_song(tmp_path))
+    for module in ("common", "demo", "live"):
+        monkeypatch.setattr(f"midi_dancer.robot.cli.{module}.demo_midi", lambda: short)
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib → ImportError
     assert main(["demo", "--output-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "Wrist paths and channels: skipped (plotting needs matplotlib: pip install matplotlib)" in out
+    assert "The dance, drawn: skipped (plotting needs matplotlib" in out
     assert "Dry run on the simulated bus" in out and not (tmp_path / "plan.png").exists()
     assert "Planned vs true motion of each joint: skipped (plotting needs matplotlib" in out
     assert (tmp_path / "perform-report.json").exists() and not (tmp_path / "perform-report.png").exists()

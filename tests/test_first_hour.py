@@ -151,3 +151,16 @@ def test_busy_machine_warning_after_a_show(capsys):
 def test_live_writes_no_terminal_status_line_into_a_log(capsys):
     assert main(["live", "--sim", "--from-file", "--duration", "2"]) == 0
     assert "\r" not in capsys.readouterr().err
+
+
+def test_a_dumped_style_says_what_every_key_means(capsys):
+    from midi_dancer.planner.style import describe_parameters, style_from_toml
+
+    assert main(["style", "--dump", "default"]) == 0
+    dumped = capsys.readouterr().out
+    keys = {line.split(" = ")[0]: line for line in dumped.splitlines() if " = " in line and not line.startswith("#")}
+    for p in describe_parameters():
+        line = keys[p["name"]]
+        assert f"# {p['unit']}, " in line if p["unit"] else "# " in line, line
+        assert line.endswith(p["doc"]), line
+    assert style_from_toml(dumped) == preset("default")

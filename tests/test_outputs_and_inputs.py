@@ -13,6 +13,8 @@ import pytest
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.rig import CALIBRATION_DIR
 
+from tests.helpers import short_song
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -59,7 +61,8 @@ def test_a_record_that_cannot_be_written_loses_neither_summary_nor_report(tmp_pa
 
     session.save_recording = disk_full
     try:
-        code = main(["perform", "--sim", "--rig", "arm-torso-4", "--no-music", "--quiet", "--record", str(record),
+        code = main(["perform", short_song(tmp_path), "--sim", "--rig", "arm-torso-4", "--no-music", "--quiet",
+                     "--record", str(record),
                      "--report", str(report)])
     finally:
         session.save_recording = real

@@ -324,7 +324,7 @@ def test_perform_command_dry_run_and_exit_code_3(tmp_path, capsys):
     song = tmp_path / "s.mid"
     short_midi(2).save(song)
     assert main(["perform", str(song), "--rig", "arm-torso-4", "--sim", "--no-music", "--quiet"]) == 0
-    assert "simulated truth: fidelity" in capsys.readouterr().out
+    assert "servos (simulated truth): within" in capsys.readouterr().out
     assert main(["perform", str(song), "--rig", "arm-torso-4", "--sim", "--no-music", "--quiet",
                  "--faults", "overload=1@1.0"]) == 3
     err = capsys.readouterr().err.strip().splitlines()[-1]

@@ -13,6 +13,7 @@ from midi_dancer.robot.midi.player import MidiPlayer
 from midi_dancer.robot.midi.schedule import midi_schedule
 from midi_dancer.robot.midi.synth import open_synth
 
+from tests.helpers import short_song
 from tests.test_audio import clicks
 
 pytestmark = pytest.mark.realtime
@@ -120,13 +121,13 @@ def test_a_sound_driver_asked_for_that_cannot_start_is_one_line(capsys):
     assert "no sound card: FluidSynth could not start its 'oss' audio driver" in err, err
 
 
-def test_without_a_sound_card_the_song_performs_with_one_line_saying_why(capsys, monkeypatch):
+def test_without_a_sound_card_the_song_performs_with_one_line_saying_why(capsys, monkeypatch, tmp_path):
     def no_card(*_):
         raise NoSoundCard("no sound card: FluidSynth could not start its 'alsa' audio driver")
 
     monkeypatch.setattr("midi_dancer.robot.midi.synth.open_synth", no_card)
     monkeypatch.setattr("midi_dancer.robot.midi.ports.output_names", lambda: [])
-    status = main(["perform", "--sim", "--quiet"])
+    status = main(["perform", short_song(tmp_path), "--sim", "--quiet"])
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if "warning" in line]
     assert status == 0

@@ -1,8 +1,8 @@
 """`midi-dancer demo`: the main job end to end on built-in defaults (bundled song, default settings).
 
-It grows as the product grows; today it shows the music model of the bundled song, its segments, and
-the motion plan (with a picture), a dry run on the simulated bus (with a picture of its report), and a
-short live-mode rehearsal.
+It grows as the product grows; today it shows the music model of the bundled song, its segments, the
+motion plan (with a picture), the dance itself (a short video of the character, with the song's sound),
+a dry run on the simulated bus (with a picture of its report), and a short live-mode rehearsal.
 """
 
 from __future__ import annotations
@@ -65,6 +65,7 @@ def run_demo(args: argparse.Namespace) -> int:
         print(f"Wrist paths and channels: {picture}")
     except PlottingUnavailable as missing:  # `pip install .` without the viz extra: the rest still runs
         print(f"Wrist paths and channels: skipped ({missing})")
+    _dance_video(args.output_dir)
     print()
     print("Dry run on the simulated bus (rig upper-body-8, no hardware):", flush=True)
     report = args.output_dir / "perform-report.json"
@@ -85,6 +86,29 @@ def run_demo(args: argparse.Namespace) -> int:
     return status
 
 
+DANCE_SECONDS = 12.0  # the demo's video of the dance: its first seconds
+
+
+def _dance_video(folder: Path) -> None:
+    """The dance itself: the character performing the song's first DANCE_SECONDS, as `animate --preview`
+    draws it — an MP4 with the song's sound where ffmpeg is, else a GIF; skipped without matplotlib."""
+    import shutil
+
+    from ..plots import PlottingUnavailable, require_plotting
+
+    try:
+        require_plotting()
+    except PlottingUnavailable as missing:
+        print(f"The dance, drawn: skipped ({missing})")
+        return
+    video = folder / ("dance.mp4" if shutil.which("ffmpeg") else "dance.gif")
+    print(f"The dance, drawn (the character, the first {DANCE_SECONDS:g} s"
+          + (", with the song's sound):" if video.suffix == ".mp4" else "; MP4 with sound needs ffmpeg):"), flush=True)
+    animate_args = _command_line(["animate", "--preview", str(video), "--seconds", str(DANCE_SECONDS)])
+    animate_args.handler(animate_args)
+    print(f"Watch it: {video}")
+
+
 def _report_picture(report: Path, out: Path) -> None:
     """The dry run's report as a picture (planned vs true motion of each joint), when matplotlib is there."""
     from ..plots import PlottingUnavailable, plot_report
@@ -100,6 +124,6 @@ def _report_picture(report: Path, out: Path) -> None:
 def _command_line(argv: list[str]) -> argparse.Namespace:
     """`midi-dancer perform …` / `midi-dancer live …` parsed as the command line would (the demo runs
     them as a user would)."""
-    from . import live, perform
+    from . import character, live, perform
 
-    return command_parser((perform, live)).parse_args(argv)
+    return command_parser((perform, live, character)).parse_args(argv)

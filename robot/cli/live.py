@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.music.pitch import note_number
@@ -19,6 +20,7 @@ from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
 from ..midi.ports import MidiPortError, input_names, open_output
 from ..midi.schedule import schedule_with_clock
 from ..midi.synth import open_synth
+from ..perform.analysis import motion_record
 from ..retarget import style_for_rig
 from ..rig import load_rig
 from ..safety import INPUT_GONE, SafetyOptions
@@ -169,6 +171,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         result["sim_stalls"] = stall_summary(server)
     if report is not None:
         print(_summary(report, result))
+        result["motion"] = motion_record(rig, None, report.performance, np.zeros(0))  # for `midi-dancer report`
         print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"))
     return finish_show(args.report, result, failure, [record_problem])
 

@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     plot.add_argument("--from", dest="start", type=song_time, metavar="T",
                       help="start of the window: seconds (12.5) or a bar (9b: where bar 9 starts; bars from 1)")
     plot.add_argument("--to", dest="end", type=song_time, metavar="T",
-                      help="end of the window: seconds, or a bar (16b: where bar 16 ends) (default: the song's end)")
+                      help="end of the window: seconds, or a bar (16b: where bar 16 ends) (default: the song's end, "
+                           "or for a longer song a page of about 30 s)")
     plot.add_argument("--segments", type=number(1, 10_000, integer=True), metavar="N",
                       help="only the first N segments (default: the whole song, or the window)")
 
@@ -111,6 +112,10 @@ def run_plot(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {start:.1f}–{end:.1f} s of {plan.duration_s:.1f} s"
           f"{' (the whole song)' if whole else ''}, segments {segments[0]}–{segments[-1]} of "
           f"{len(plan.segmentation)}, with the melody's piano roll")
+    if end < plan.duration_s and args.end is None and args.segments is None:
+        bar = int(np.searchsorted(song.grid.bar_seconds, end - 1e-6, side="right")) + 1
+        print(f"  (a longer song is drawn a page of about {READABLE_S:.0f} s at a time: the next with --from {bar}b, "
+              f"the whole song with --to {plan.duration_s:.0f})")
     return 0
 
 
@@ -127,6 +132,18 @@ def song_time(text: str) -> tuple[str, float]:
     if kind == "bar" and not number_given.is_integer():
         raise argparse.ArgumentTypeError(f"{text!r}: a bar is a whole number (9b)")
     return kind, number_given
+
+
+READABLE_S = 30.0  # a plot of a longer song shows its first bars up to about this long (the rest: --from/--to)
+
+
+def default_end(start: float, bar_ends: np.ndarray, duration_s: float) -> float:
+    """The end of a plot with no --to: the song's end when it is short enough to read in one picture (up to
+    1.5 × READABLE_S), else the end of the bar that is sounding READABLE_S after `start`."""
+    if duration_s - start <= 1.5 * READABLE_S:
+        return duration_s
+    later = bar_ends[bar_ends >= start + READABLE_S]
+    return float(later[0]) if len(later) else duration_s
 
 
 def plot_window(args: argparse.Namespace, bar_seconds: np.ndarray, plan: MotionPlan) -> tuple[float, float]:
@@ -147,7 +164,8 @@ def plot_window(args: argparse.Namespace, bar_seconds: np.ndarray, plan: MotionP
             raise MidiDancerError(f"plot: bar {value:g} is past the song's end (it has {bars} bars)")
         return float(edge[int(value) - 1])
 
-    start, end = at(args.start, 0.0, bar_seconds), at(args.end, plan.duration_s, ends)
+    start = at(args.start, 0.0, bar_seconds)
+    end = at(args.end, default_end(start, ends, plan.duration_s), ends)
     if end <= start:
         raise MidiDancerError(f"plot: the window {start:.1f}–{end:.1f} s is empty (--to must come after --from)")
     return start, end

@@ -202,30 +202,47 @@ def part_result(song, part: Part, report, failure, args: argparse.Namespace, lin
         result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}
     if report is not None:
         _print_report(result)
-        result["motion"] = motion_record(rig, trajectory, report, plan.beat_times)  # for `midi-dancer report`
+        result["motion"] = motion_record(rig, trajectory, report, song.grid.seconds,  # for `midi-dancer report`
+                                         plan.beat_times)
     return result
 
 
+ON_BEAT_MS = 30.0  # arriving at a beat stop within this (median, either way) reads as on the beat
+ON_BEAT_P95_MS = 60.0  # … and no beat further off than this (p95)
+
+
+def beat_headline(arrival: dict) -> str:
+    """"on the beat" or "N ms late/early", from the wrist's arrival at the plan's beat stops (`beat_arrival`)."""
+    late, p95 = arrival["late_median_ms"], arrival["error_p95_ms"]
+    verdict = ("on the beat" if abs(late) <= ON_BEAT_MS and p95 <= ON_BEAT_P95_MS
+               else f"{abs(late):.0f} ms {'late' if late > 0 else 'early'}" if abs(late) > ON_BEAT_MS
+               else "on the beat on the whole, some beats far off")
+    return (f"{verdict}: the wrist reaches the plan's {arrival['beats']} beat stops {late:+.0f} ms from the "
+            f"beat (median; 95 % within {p95:.0f} ms; within {ON_BEAT_MS:.0f} ms reads as on the beat)")
+
+
 def _print_report(result: dict) -> None:
-    """A short summary on stdout (the whole report with --report FILE.json)."""
-    print(f"performed {result['source']} on {result['rig']}: {result['ended']}, {result['frames']} frames "
-          f"({result['streaming']}, compensation {result.get('compensation', 'none')}), "
-          f"overruns {result['overruns']}, jitter p50 {result['jitter_p50_ms']:.2f} ms "
-          f"p99 {result['jitter_p99_ms']:.2f} ms, comm errors {result['comm_errors']}, "
-          f"max temperature {max(result['max_temperature_c'].values(), default=0)} °C")
-    sim = result.get("simulated")
-    print_busy_machine(result["frames"], result["overruns"], sim and sim["stalls"])
-    if sim and "fidelity_rms_deg" in sim:
+    """A short summary on stdout (the whole report with --report FILE.json): a headline, then the figures
+    under it with their units."""
+    sim = result.get("simulated") or {}
+    arrival = sim.get("arrival", {})
+    print(f"performed {result['source']} on {result['rig']}: {result['ended']}"
+          + (f" — {beat_headline(arrival)}" if arrival.get("beats") else ""))
+    if "fidelity_rms_deg" in sim:
         worst = max(sim["fidelity_rms_deg"].items(), key=lambda kv: kv[1])
-        print(f"simulated truth: fidelity RMS worst {worst[1]:.2f}° ({worst[0]}), bus load {sim['bus_load']:.1%}")
-        if "beats" in sim:
-            b = sim["beats"]
-            print(f"beats: alignment score {b['bas_music']:.3f} (music beats) / {b['bas_motion']:.3f} (motion beats), "
-                  f"timing error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
-        arrival = sim.get("arrival", {})
-        if arrival.get("beats"):
-            print(f"arrival at the plan's {arrival['beats']} beat stops: {arrival['late_median_ms']:+.0f} ms late "
-                  f"(median), error median {arrival['error_median_ms']:.0f} ms, p95 {arrival['error_p95_ms']:.0f} ms")
+        print(f"  servos (simulated truth): within {worst[1]:.2f}° RMS of the plan (worst joint {worst[0]}; "
+              f"under 1° is close), bus load {sim['bus_load']:.1%}")
+    print(f"  bus: {result['frames']} frames ({result['streaming']} streaming, compensation "
+          f"{result.get('compensation', 'none')}), comm errors {result['comm_errors']}, max temperature "
+          f"{max(result['max_temperature_c'].values(), default=0)} °C")
+    print(f"  timing: overruns {result['overruns']}, deadline jitter p50 {result['jitter_p50_ms']:.2f} ms "
+          f"p99 {result['jitter_p99_ms']:.2f} ms")
+    if "beats" in sim:
+        b = sim["beats"]
+        print(f"  motion beats against the music's (every wrist stop, not only the plan's): alignment score "
+              f"{b['bas_music']:.3f} over music beats / {b['bas_motion']:.3f} over motion beats (1: all on a "
+              f"beat), nearest-stop error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
+    print_busy_machine(result["frames"], result["overruns"], sim.get("stalls"))
 
 
 def _progress_printer(plan, grid):

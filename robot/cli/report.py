@@ -76,7 +76,9 @@ def read_report(path: Path, rig: str | None = None) -> dict:
                     raise ValueError(f"joint {str(joint.get('name'))[:40]!r} has series of other lengths than t_s")
             np.asarray(joint.get("limits_deg", []), dtype=float)
         np.asarray(motion["t_s"], dtype=float)
-        motion["beats_s"] = list(motion.get("beats_s", []))
+        for times in ("beats_s", "accents_s"):
+            motion[times] = np.asarray(motion.get(times, []), dtype=float).reshape(-1).tolist()
+        motion["planned"] = printable(str(motion.get("planned", "planned")))[:40]
     except (KeyError, TypeError, ValueError) as exc:
         raise MidiDancerError(f"{path}: a broken motion record ({exc})") from None
     return result

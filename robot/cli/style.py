@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.style import PRESETS, describe_parameters, style_to_toml
 
 from .common import style_from_args
@@ -21,7 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_style(args: argparse.Namespace) -> int:
     if args.dump:
         args.style = args.dump
-        print(style_to_toml(style_from_args(args)), end="")
+        title = (f"midi-dancer style {args.dump!r}: each key's unit, range and meaning after it (docs/motion.md). A "
+                 "style file may keep only the keys it changes, with `base = \"PRESET\"` for the rest.")
+        print(style_to_toml(style_from_args(args), printable(title)), end="")
         return 0
     params = describe_parameters()
     if args.json:

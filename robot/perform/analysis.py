@@ -130,17 +130,27 @@ def analyse_recording(rig: Rig, trajectory: JointTrajectory, beat_times_s: np.nd
     return out
 
 
-def motion_record(rig: Rig, trajectory: JointTrajectory, report, beats_s: np.ndarray) -> dict:
+def motion_record(rig: Rig, trajectory: JointTrajectory | None, report, beats_s: np.ndarray,
+                  accents_s: np.ndarray | None = None) -> dict:
     """What `midi-dancer report` draws, from what the performance read on the bus (real or simulated): the
-    true angle of each joint at every telemetry read (degrees; 10 Hz), the planned angle at the same
-    times, each joint's limits, the beats (s) and when comm errors were — JSON-ready."""
+    true angle of each joint at every telemetry read (degrees; 10 Hz); the planned angle at the same times
+    (from `trajectory`; without one — a live show, planned as it goes — the goal last written before each
+    read, "commanded"); each joint's limits; the song's beats and the dance's accents (s) — JSON-ready."""
     t = np.asarray(report.telemetry_t_s, dtype=np.float64)
     ticks = np.asarray(report.telemetry_ticks, dtype=np.float64).reshape(len(t), len(rig.joints))
+    goals = np.asarray(report.telemetry_goal_ticks, dtype=np.float64).reshape(-1, len(rig.joints))
     joints = []
     for k, joint in enumerate(rig.joints):
-        planned = np.interp(t, trajectory.times_s, trajectory.column(joint.name)) if len(t) else t
+        if trajectory is not None:
+            planned = np.interp(t, trajectory.times_s, trajectory.column(joint.name)) if len(t) else t
+        else:
+            planned = joint.from_ticks(goals[:, k]) if len(goals) == len(t) else np.full(len(t), np.nan)
         joints.append({"name": joint.name, "limits_deg": [joint.min_deg, joint.max_deg],
                        "true_deg": np.round(np.degrees(joint.from_ticks(ticks[:, k])), 2).tolist(),
-                       "planned_deg": np.round(np.degrees(planned), 2).tolist()})
-    return {"t_s": np.round(t, 3).tolist(), "joints": joints,
-            "beats_s": np.round(beats_s[beats_s <= float(trajectory.times_s[-1])], 3).tolist()}
+                       "planned_deg": [None if not np.isfinite(v) else v
+                                       for v in np.round(np.degrees(planned), 2).tolist()]})
+    end = float(trajectory.times_s[-1]) if trajectory is not None else float(t[-1]) if len(t) else 0.0
+    accents = np.asarray(accents_s if accents_s is not None else [], dtype=np.float64)
+    return {"t_s": np.round(t, 3).tolist(), "joints": joints, "planned": "planned" if trajectory else "commanded",
+            "beats_s": np.round(beats_s[beats_s <= end], 3).tolist(),
+            "accents_s": np.round(accents[accents <= end], 3).tolist()}

@@ -87,6 +87,7 @@ class PerformanceReport:
     ended: str = END_OF_SONG
     telemetry_t_s: list[float] = field(default_factory=list)
     telemetry_ticks: list[list[int]] = field(default_factory=list)
+    telemetry_goal_ticks: list[list[int]] = field(default_factory=list)  # the goal last written before each read
     comm_error_t_s: list[float] = field(default_factory=list)  # when each comm error was (s of the performance)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
@@ -421,6 +422,8 @@ def read_telemetry(bus: DynamixelBus, report: PerformanceReport, clock: Deadline
         if present is not None:
             report.telemetry_t_s.append(clock.elapsed() - offset)
             report.telemetry_ticks.append([int(t) for t in present])
+            goal = bus.last_goal if bus.last_goal is not None else present
+            report.telemetry_goal_ticks.append([int(t) for t in goal])
         if watch is not None and present is not None:
             try:
                 watch.check(clock.now(), present)
