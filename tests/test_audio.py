@@ -105,3 +105,20 @@ def test_an_mp4_preview_carries_the_songs_sound(tmp_path, capsys):
     streams = _streams(out)
     assert streams["video"] == pytest.approx(2.0, abs=1 / 15)  # the song's length, within a frame
     assert streams["audio"] == pytest.approx(streams["video"], abs=1 / 15)
+
+
+@pytest.mark.parametrize("velocity", [20, 127])
+def test_the_sound_is_normalised_and_ends_when_the_song_has_died_away(tmp_path, velocity):
+    """Peak at −1 dBFS however quietly the song plays (FluidSynth's own render peaked at −26 dBFS on the
+    bundled song), and no seconds of silence after it (FluidSynth renders ~8 s more)."""
+    font = _soundfont_or_skip()
+    midi = clicks([0.5, 1.0, 2.0])
+    for message in midi.tracks[0]:
+        if message.type == "note_on":
+            message.velocity = velocity
+    out = render_audio(midi, tmp_path / "song.wav", font)
+    with wave.open(str(out)) as w:
+        samples = np.frombuffer(w.readframes(w.getnframes()), np.int16)
+        seconds = w.getnframes() / w.getframerate()
+    assert 20 * np.log10(np.abs(samples).max() / 32768) == pytest.approx(-1.0, abs=0.1)
+    assert midi.length <= seconds <= midi.length + 1.5, seconds
