@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from midi_dancer.planner.style import preset
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.retarget import JointReport, RetargetReport
 from midi_dancer.robot.verdict import TOO_FAST_SHARE, feasibility_verdict
 
-from tests.helpers import SCALE, conductor, make_midi, note_track
+from tests.helpers import SCALE, conductor, make_midi, note_track, short_song
 
 
 def fast_song(path):
@@ -164,3 +165,34 @@ def test_a_dumped_style_says_what_every_key_means(capsys):
         assert f"# {p['unit']}, " in line if p["unit"] else "# " in line, line
         assert line.endswith(p["doc"]), line
     assert style_from_toml(dumped) == preset("default")
+
+
+def test_a_longer_song_is_plotted_a_readable_page_at_a_time(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "long.mid"
+    make_midi(conductor(), note_track([(60 + (k % 12), float(k), 1.0) for k in range(160)])).save(path)  # 80 s
+    assert main(["plot", str(path), "-o", str(tmp_path / "p.png")]) == 0
+    out = capsys.readouterr().out
+    assert "0.0–30.0 s of 80.0 s" in out and "the next with --from 16b" in out, out
+    assert main(["plot", str(path), "-o", str(tmp_path / "p.png"), "--from", "16b"]) == 0
+    assert "30.0–60.0 s of 80.0 s" in capsys.readouterr().out
+    assert main(["plot", str(path), "-o", str(tmp_path / "p.png"), "--to", "80"]) == 0
+    assert "(the whole song)" in capsys.readouterr().out
+
+
+def test_a_report_draws_the_songs_beats_and_a_live_report_is_drawn_too(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    song, report, live = short_song(tmp_path), tmp_path / "r.json", tmp_path / "live.json"
+    assert main(["perform", song, "--sim", "--no-music", "--quiet", "--rig", "arm-torso-4", "--report", str(report)]) == 0
+    motion = json.loads(report.read_text())["motion"]
+    assert len(motion["beats_s"]) == 8 and motion["planned"] == "planned"  # every beat of the 8-beat song
+    assert 0 < len(motion["accents_s"]) <= 8
+    assert main(["report", str(report), "-o", str(tmp_path / "r.png")]) == 0
+    out = capsys.readouterr().out
+    assert "8 beats" in out and "feasibility: " in out
+    assert main(["live", "--sim", "--from-file", song, "--duration", "2", "--quiet", "--report", str(live)]) == 0
+    data = json.loads(live.read_text())["motion"]
+    assert data["planned"] == "commanded" and len(data["t_s"]) > 5
+    assert all(v is not None for v in data["joints"][0]["planned_deg"])
+    assert main(["report", str(live), "-o", str(tmp_path / "live.png")]) == 0
+    assert (tmp_path / "live.png").stat().st_size > 10_000
