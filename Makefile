@@ -18,9 +18,12 @@ demo: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-# pytest exit code 5 means "no tests collected": not a failure of the suite.
+# Two at a time (pytest-xdist, one per core), then alone the tests marked `serial` (timing to the
+# millisecond, the JACK server, Link's private network: tests/conftest.py). pytest exit code 5 means
+# "no tests collected": not a failure of the suite.
 test: lint
-	$(BIN)/python -m pytest -q; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
+	$(BIN)/python -m pytest -q -n 2 -m "not serial"; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
+	$(BIN)/python -m pytest -q -m serial; rc=$$?; [ $$rc -eq 0 ] || [ $$rc -eq 5 ]
 
 bench: $(STAMP)
 	$(BIN)/python bench/tracks.py

@@ -35,7 +35,7 @@ class Verdict:
         down (up to 38° on r_shoulder_roll, r_shoulder_pitch): try `--style calm`"."""
         if self.level == "follows":
             return (f"feasibility: the servos follow the plan (at most {self.largest_change_deg:.1f}° off it, "
-                    f"{self.limited_share:.0%} of samples touched)")
+                    f"{_percent(self.limited_share)} of samples touched)")
         joints = ", ".join(self.limiting_joints[:3]) + (", …" if len(self.limiting_joints) > 3 else "")
         what = "trimmed where it is fastest" if self.level == "trimmed" else "too fast for the servos"
         return (f"feasibility: {what} — {_percent(self.visible_share)} of the song is cut down by more than "
@@ -49,7 +49,7 @@ class Verdict:
 
 
 def _percent(share: float) -> str:
-    return "under 1 %" if 0 < share < 0.01 else f"{share:.0%}".replace("%", " %")
+    return "under 1 %" if 0 < share < 0.01 else f"{100 * share:.0f} %"
 
 
 def feasibility_verdict(report: RetargetReport, style_name: str | None = None) -> Verdict:

@@ -281,7 +281,9 @@ def test_a_song_at_the_length_cap_performs_on_the_simulated_bus(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "midi_dancer.robot.cli", "perform", str(song), "--rig", str(rig), "--sim",
                              "--no-music", "--quiet", "--report", str(report)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    first = proc.stderr.readline()  # "... → rig on /dev/pts/N (simulated) ...": the bus is about to start
+    first = proc.stderr.readline()  # the feasibility verdict, then "... → rig on /dev/pts/N (simulated) ..."
+    while first and "(simulated)" not in first:
+        first = proc.stderr.readline()
     assert "(simulated)" in first, first
     time.sleep(5.0)  # verify, configure, arm, the start ramp, the first seconds of the show
     os.killpg(proc.pid, signal.SIGINT)

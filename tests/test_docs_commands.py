@@ -72,6 +72,16 @@ def runnable(line: str) -> bool:
     return command_name(words) in RUN and not SLOW_OPTIONS & set(words) and "--port" not in words
 
 
+@pytest.fixture(scope="module")
+def a_report(tmp_path_factory) -> Path:
+    """A perform report of a short show (the report command is the point, not the show)."""
+    folder = tmp_path_factory.mktemp("report")
+    report = folder / "run.json"
+    assert main(["perform", short_song(folder), "--sim", "--no-music", "--quiet", "--rig", "arm-torso-4",
+                 "--report", str(report)]) == 0
+    return report
+
+
 @pytest.fixture
 def placeholders(tmp_path, monkeypatch):
     """The docs' placeholders made real in tmp_path, which becomes the working directory: the bundled song
@@ -86,11 +96,10 @@ def placeholders(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(("where", "line"), [(w, line) for w, line in LINES if runnable(line)],
                          ids=[w for w, line in LINES if runnable(line)])
-def test_the_docs_commands_that_need_no_robot_run_on_the_bundled_song(where, line, placeholders, capsys):
+def test_the_docs_commands_that_need_no_robot_run_on_the_bundled_song(where, line, placeholders, a_report, capsys):
     words = arguments(line)
     if command_name(words) == "report":
-        assert main(["perform", short_song(placeholders), "--sim", "--no-music", "--quiet", "--rig", "arm-torso-4",
-                     "--report", words[1]]) == 0  # (a report of a short show: the report command is the point)
+        shutil.copy(a_report, words[1])
     code = main(words)
     err = capsys.readouterr().err
     assert code == 0, f"{where}: `{line}` exited {code}: {err.strip()[-300:]}"

@@ -145,4 +145,6 @@ def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
     # (which perform leads by anyway), and the gears' friction keeps it ~1.4° behind at any speed.
     assert all(15.0 <= lag <= 70.0 for lag in lags), lags
     assert all(0.5 <= f <= 3.0 for f in friction), friction
-    assert "trails a moving goal by" in capsys.readouterr().out
+    out = capsys.readouterr().out  # what it writes, and why (each table with its headers)
+    assert "joint" in out.splitlines()[1] and "#1" in out.splitlines()[1]
+    assert "latency_ms = " in out and "tracking_lag_ms (written)" in out and f"written to {copy}" in out

@@ -1,5 +1,5 @@
 """A user's first hour: the feasibility verdict, messages that say what to do, the calm preset, check's
-warnings, calibrate's printout (issue 30; the stage as the README shows it is in tests/test_stage.py)."""
+warnings (issue 30; calibrate's printout: tests/test_feedforward.py; the stage as the README shows it is in tests/test_stage.py)."""
 
 from __future__ import annotations
 
@@ -71,16 +71,6 @@ def test_check_warns_only_of_what_a_user_can_act_on_and_checks_the_dance(tmp_pat
     assert "OK       dance:" in out and "verdict: READY (with warnings): 0 failing, 1 warning," in out
     assert main(["check", "--sim", "--rig", "arm-torso-4", "--song", str(fast_song(tmp_path / "f.mid"))]) == 0
     assert "WARNING  dance: too fast for the servos" in capsys.readouterr().out
-
-
-def test_calibrate_latency_says_what_it_writes_and_why(tmp_path, capsys):
-    rig = tmp_path / "mine.toml"
-    rig.write_text((__import__("midi_dancer.robot.rig", fromlist=["CALIBRATION_DIR"]).CALIBRATION_DIR
-                    / "arm-torso-4.toml").read_text())
-    assert main(["calibrate", "--latency", "--sim", "--rig", str(rig)]) == 0
-    out = capsys.readouterr().out
-    assert "joint" in out.splitlines()[1] and "#1" in out.splitlines()[1]  # the table has its headers
-    assert "latency_ms = " in out and "tracking_lag_ms (written)" in out and f"written to {rig}" in out
 
 
 def test_a_slow_song_follows_the_plan(tmp_path, capsys):

@@ -86,7 +86,7 @@ def run_demo(args: argparse.Namespace) -> int:
     return status
 
 
-DANCE_SECONDS = 12.0  # the demo's video of the dance: its first seconds
+DANCE_SECONDS = 8.0  # the demo's video of the dance: its first seconds
 
 
 def _dance_video(folder: Path) -> None:
