@@ -68,28 +68,27 @@ REALTIME_CODE = ("PtyServer", "SimProcess", "subprocess", "jack_server", "jack_s
 # Run alone (`make test`'s second pass, `pytest -m serial`), not beside another test: the tests that
 # measure timing to the millisecond (the twin's beat arrival, Link's shared beat, the synth's notes in
 # time, music sent early by a port's latency) and those that hold a machine-wide resource (the JACK
-# server, a private network namespace).
-SERIAL_MODULES = ("test_feedforward.py", "test_stage.py", "test_synth.py")
-SERIAL_CODE = ("jack_server", "jack_sound_card", "require_private_network", "goes_out_early")
+# server, a private network namespace). Found by what their code uses, as `realtime` is.
+SERIAL_MODULES = ("test_feedforward.py",)  # the twin's beat arrival, to the millisecond
+SERIAL_CODE = ("jack_server", "jack_sound_card", "require_private_network(", "goes_out_early", "notes_in_time")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     import inspect
 
     for item in items:
-        if item.path.name in SERIAL_MODULES or any(name in item.name for name in SERIAL_CODE) or any(
-                name in getattr(getattr(item, "_fixtureinfo", None), "names_closure", ()) for name in SERIAL_CODE):
-            item.add_marker(pytest.mark.serial)
         function = getattr(item, "function", None)
-        if function is None or item.get_closest_marker("realtime"):
+        if function is None:
             continue
         fixtures = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})  # what it uses counts too
         functions = [function] + [definition.func for definitions in fixtures.values() for definition in definitions]
-        code = ""
+        code = item.name
         for part in functions:
             try:
                 code += inspect.getsource(part)
             except (OSError, TypeError):
                 continue
-        if any(name in code for name in REALTIME_CODE):
+        if item.path.name in SERIAL_MODULES or any(name in code for name in SERIAL_CODE):
+            item.add_marker(pytest.mark.serial)
+        if not item.get_closest_marker("realtime") and any(name in code for name in REALTIME_CODE):
             item.add_marker(pytest.mark.realtime)
