@@ -52,11 +52,27 @@ def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = 
     # Dense goals each carry a profile one period long (DynamixelBus.configure): the servo's own trajectory
     # reaches a goal one period after it is written, so every goal goes that much ahead as well.
     leads = list(lag_leads_s(rig, profiled))
-    measured = any(j.tracking_lag_ms for j in rig.joints)
     led = friction_frames(rig, trajectory, lag_frames(trajectory.times_s, frames, leads), leads)
+    return led, lag_name(rig)
+
+
+def lag_name(rig: Rig) -> str:
+    """What `lag` compensation amounts to for this rig, as a report says it: "lag and friction", "lag", or
+    "latency and profile only" (nothing measured by `calibrate --latency` yet)."""
     if any(j.friction_offset_deg for j in rig.joints):
-        return led, "lag and friction"
-    return led, "lag" if measured else "latency and profile only"
+        return "lag and friction"
+    return "lag" if any(j.tracking_lag_ms for j in rig.joints) else "latency and profile only"
+
+
+def model_available() -> bool:
+    """Whether `model` compensation can be had here (MuJoCo installed); else it falls back to `lag`."""
+    from .rig_model import PhysicsError, require_physics
+
+    try:
+        require_physics()
+    except PhysicsError:
+        return False
+    return True
 
 
 def lag_leads_s(rig: Rig, profiled: bool) -> np.ndarray:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
@@ -222,6 +223,7 @@ class _InverseModel:
         self.data = self._mj.MjData(self.model)
         self.qadr = np.array([self.model.joint(j.name).qposadr[0] for j in rig.joints])
         self.dadr = np.array([self.model.joint(j.name).dofadr[0] for j in rig.joints])
+        self.lock = threading.Lock()  # one MjData: one caller at a time
 
     def torques(self, q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
         """(k, joints) N·m for poses `q` (k, joints, rad) moving at `velocity` with `acceleration`."""
@@ -240,7 +242,20 @@ def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> t
     (rad/s). Needs MuJoCo and at least two samples."""
     q = np.asarray(angles_rad, dtype=np.float64)
     velocity = np.gradient(q, times_s, axis=0)
-    return _InverseModel(rig).torques(q, velocity, np.gradient(velocity, times_s, axis=0)), velocity
+    links = _links(rig)
+    with links.lock:
+        return links.torques(q, velocity, np.gradient(velocity, times_s, axis=0)), velocity
+
+
+_LINKS: dict[int, tuple[Rig, _InverseModel]] = {}
+
+
+def _links(rig: Rig) -> _InverseModel:
+    """The rig's inverse model, built once per rig (live replans ask for it ten times a second)."""
+    cached = _LINKS.get(id(rig))
+    if cached is None or cached[0] is not rig:
+        cached = _LINKS[id(rig)] = (rig, _InverseModel(rig))
+    return cached[1]
 
 
 def gear_friction_nm(rig: Rig) -> np.ndarray:

@@ -148,3 +148,32 @@ def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
     out = capsys.readouterr().out  # what it writes, and why (each table with its headers)
     assert "joint" in out.splitlines()[1] and "#1" in out.splitlines()[1]
     assert "latency_ms = " in out and "tracking_lag_ms (written)" in out and f"written to {copy}" in out
+
+
+def live_on_the_twin(rig, compensation: str, seconds: float = 10.0) -> float:
+    """The demo played into the live engine (delay mode, a fake clock) on `rig` with `compensation`, its
+    goals replayed on the physical twin: the worst joint's RMS (degrees) of the true shaft against the
+    engine's plan (its planning state), after the first second."""
+    from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
+
+    from tests.test_live import demo_schedule, drive
+
+    engine = LiveEngine(rig, options=LiveOptions(delay_s=1.0))
+    engine.start(engine.rest)
+    assert engine.compensate(compensation) == {"lag": "lag and friction"}.get(compensation, compensation)
+    times, planned, goals = drive(engine, demo_schedule(seconds), seconds)
+    t, true = replay_dense(rig, times, goals, physics=True)
+    shaft = np.stack([np.interp(times, t, true[:, k]) for k in range(true.shape[1])], axis=1)
+    after = times >= 1.0
+    return float(np.degrees(np.sqrt(np.mean((shaft[after] - planned[after]) ** 2, axis=0))).max())
+
+
+def test_live_honours_the_rig_files_model_compensation_on_the_twin():
+    """Live takes `compensation = "model"` from the rig file as perform does (it ignored it: it always
+    used the measured lag): on the twin the shaft follows the live plan closer than with the measured lag
+    and friction, and far closer than uncompensated."""
+    rig = load_rig("upper-body-8")
+    measured = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=33.0, friction_offset_deg=1.4)
+                                                     for j in rig.joints))  # what calibrate measures on the twin
+    none, lag, model = (live_on_the_twin(measured, how) for how in ("none", "lag", "model"))
+    assert model < 0.6 * lag and model < 0.3 * none and model < 1.0, (none, lag, model)

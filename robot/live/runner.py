@@ -148,10 +148,7 @@ def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensat
     rig, stop, perf = show.bus.rig, show.stop, report.performance
     dt = 1.0 / rig.control_hz
     latency = rig.latency_ms / 1000.0 if latency_compensation else 0.0
-    if latency_compensation:  # each joint's goals ahead by what its shaft trails them (calibrate --latency)
-        # (+ one period: live frames carry dense streaming's per-frame profile too)
-        engine.leads_s = np.array([j.tracking_lag_ms / 1000.0 + dt for j in engine.joints])
-        engine.friction_rad = np.radians([j.friction_offset_deg for j in engine.joints])
+    perf.compensation = engine.compensate(rig.compensation if latency_compensation else "none")
     show.ramp_to(rig.rest_ticks(), DeadlineClock(now(), now))  # stopped early: the loop ends at once
     start = now()
     engine.start(engine.rest, 0.0)
