@@ -24,15 +24,16 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.planner.music import load_song, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
+from midi_dancer.planner.style import preset  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
 from midi_dancer.robot.perform.analysis import analyse_recording  # noqa: E402
-from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
 from midi_dancer.robot.safety import SafetyOptions  # noqa: E402
+from midi_dancer.robot.show.parts import prepare_part  # noqa: E402
+from midi_dancer.robot.show.request import ShowRequest  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from songs import available_songs  # noqa: E402
 
@@ -46,8 +47,8 @@ def songs(count: int) -> list[tuple[str, object]]:
 
 
 def run(song, rig, options: PerformOptions, physics: bool = False) -> dict:
-    plan = plan_song(song)
-    trajectory, _ = retarget(plan, rig)
+    part = prepare_part(song, rig, preset("default"), ShowRequest(sim=True), shared=False)  # the plan perform makes
+    plan, trajectory = part.plan, part.trajectory
     keys = plan.key_times_s
     with SimProcess(rig, record=True, physics=physics) as server:  # as `perform --sim` runs it
         bus = DynamixelBus.open(rig, port_name=server.path)

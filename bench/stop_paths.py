@@ -138,7 +138,9 @@ def plain(env, tmp, *extra) -> dict:
 
 
 def sigterm_planning(env, tmp) -> dict:
-    script = ("import sys, time\nimport midi_dancer.robot.cli.perform as p\nreal = p.plan_song\n"
+    script = ("import sys, time\ntry:\n    import midi_dancer.robot.show.parts as p\n"
+              "except ImportError:  # (a commit before the show room)\n    import midi_dancer.robot.cli.perform as p\n"
+              "real = p.plan_song\n"
               "def slow(*a, **k):\n    print('planning', file=sys.stderr, flush=True); time.sleep(3)\n"
               "    return real(*a, **k)\np.plan_song = slow\n"
               "try:\n    from midi_dancer.robot.stop_signals import interrupt_on_signals; interrupt_on_signals()\n"

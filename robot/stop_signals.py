@@ -4,7 +4,7 @@ script installs them before anything heavy is imported).
 Ctrl-C (SIGINT), SIGTERM (`kill`, a service manager), SIGHUP (the terminal closed, an SSH session
 dropped, the parent process died) and SIGQUIT (Ctrl-\\) all end the command: outside a show as an
 `Interrupted` exception (a KeyboardInterrupt: files being written are cleaned up, one line, exit code
-128 + the signal's number); during a show as a stop request (robot/cli/session.py `stop_on_signals`:
+128 + the signal's number); during a show as a stop request (robot/show/session.py `stop_on_signals`:
 the robot ramps to rest first, with its line and report).
 """
 

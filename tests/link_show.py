@@ -113,19 +113,19 @@ def true_wrist(rig_path: str, record: Path) -> tuple[np.ndarray, np.ndarray]:
 def planned_arrivals(song_path: str, rig_path: str):
     """The plan's beats: (song s the planned wrist arrives at each beat's pose, those poses (n, 3) mm),
     planned and retargeted as perform does; and the song."""
-    from midi_dancer.planner.motion import plan_song
     from midi_dancer.planner.music import song_from_midi
     from midi_dancer.planner.music.demo import demo_midi
     from midi_dancer.planner.music.song import load_song
     from midi_dancer.planner.style import preset
     from midi_dancer.robot.perform.analysis import wrist_path
-    from midi_dancer.robot.retarget import retarget, style_for_rig
     from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.show.parts import prepare_part
+    from midi_dancer.robot.show.request import ShowRequest
 
     rig = load_rig(rig_path)
     song = load_song(song_path) if song_path else song_from_midi(demo_midi())
-    plan = plan_song(song, style_for_rig(preset("default"), rig))
-    trajectory, _ = retarget(plan, rig)
+    part = prepare_part(song, rig, preset("default"), ShowRequest(sim=True, link=True), shared=True)  # as perform
+    plan, trajectory = part.plan, part.trajectory
     t = trajectory.times_s
     path = wrist_path(rig, trajectory.angles_rad, list(trajectory.names))
     arrivals, poses = [], []

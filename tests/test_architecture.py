@@ -32,8 +32,11 @@ ROOMS: dict[str, set[str]] = {
     "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi",
                       "robot.stage"},
     "robot.live": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
+    # the show as a library: requests, parts, the session every show shares, the desk's state machine
+    "robot.show": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
+                   "robot.perform", "robot.live", "robot.stage"},
     "robot.cli": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
-                  "robot.perform", "robot.live", "robot.stage"},
+                  "robot.perform", "robot.live", "robot.stage", "robot.show"},
 }
 PLANNER_BASE = {"planner", "planner.errors", "planner.inputs"}
 

@@ -228,3 +228,65 @@ def test_cue_without_a_stage_says_so(capsys, monkeypatch):
     monkeypatch.setattr("midi_dancer.robot.cli.cue.REPLY_TIMEOUT_S", 0.3)
     assert main(["cue", "--port", str(free_port()), "--token", TOKEN, "status"]) == 4
     assert "no reply from 127.0.0.1" in capsys.readouterr().err
+
+
+# ---- the desk's state machine, in process (robot/show/desk.py) ---------------------------------------------
+class RecordingPort:
+    """A MIDI output that keeps what it is sent (mido's port interface: send, reset, close)."""
+
+    def __init__(self) -> None:
+        self.sent: list = []
+
+    def send(self, message) -> None:
+        self.sent.append(message)
+
+    def reset(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def wait_for(condition, within_s: float) -> None:
+    deadline = time.monotonic() + within_s
+    while not condition():
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize("music", [True, False], ids=["with music", "silent"])
+def test_the_desk_loads_changes_style_starts_at_a_bar_and_stops_on_a_simulated_bus(tmp_path, music):
+    from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.show.desk import DESK_STOPPED, StageShow
+    from midi_dancer.robot.show.request import ShowRequest
+
+    from tests.helpers import SCALE, conductor, make_midi, note_track
+
+    song = tmp_path / "song.mid"  # 4 bars of the scale (2 s a bar at 120 BPM)
+    make_midi(conductor(), note_track([(p, o + 8 * k, n) for k in range(2) for p, o, n in SCALE])).save(song)
+    port, lines = (RecordingPort() if music else None), []
+    desk = StageShow(ShowRequest(sim=True), [load_rig("arm-torso-4")], port, None, "default", log=lines.append)
+    with pytest.raises(MidiDancerError, match="no song loaded"):
+        desk.start(1)
+    assert desk.load(str(song)).startswith("loading")
+    wait_for(lambda: not desk.loading, 60)
+    desk.report_loading()
+    assert f"stage: loaded {song}: 8.0 s, 4 bars" in lines and any("feasibility: " in line for line in lines)
+    assert desk.style("calm") == "style calm" and desk.status()["style"] == "calm"
+    with pytest.raises(MidiDancerError, match="bars 1–4"):
+        desk.start(5)
+    assert desk.start(3) == f"starting {song} at bar 3"
+    assert desk.status()["state"] == "performing" and desk.status()["started_at_bar"] == 3
+    with pytest.raises(MidiDancerError, match="while a song is performing"):
+        desk.load(str(song))
+    if music:  # the last two bars, to their end
+        wait_for(lambda: not desk.performing, 60)
+        assert desk.status()["last"][0]["ended"] == "end of song"
+        notes = [m for m in port.sent if m.type == "note_on" and m.velocity]
+        assert [m.note for m in notes] == [p for p, _, _ in SCALE], [m.note for m in notes]  # bars 3–4: once
+    else:
+        time.sleep(3.0)  # the simulator's start and the start ramp
+        assert desk.stop() == "stopping: ramping to rest"
+        wait_for(lambda: not desk.performing, 30)
+        assert desk.status()["last"][0]["ended"] == DESK_STOPPED
+    assert desk.status()["state"] == "idle" and desk.failure is None

@@ -131,7 +131,7 @@ def test_mujoco_warnings_are_the_programs_own_lines_and_no_log_file(tmp_path, ca
 
 
 def test_busy_machine_warning_after_a_show(capsys):
-    from midi_dancer.robot.cli.session import print_busy_machine
+    from midi_dancer.robot.show.session import print_busy_machine
 
     print_busy_machine(500, 408, {"count": 0, "max_ms": 0.0})
     print_busy_machine(500, 3, None)

@@ -25,7 +25,7 @@ def test_a_safety_stop_whose_report_cannot_be_written_still_exits_3_with_its_lin
     report = tmp_path / "r.json"
     argv = ["perform", "--sim", "--rig", "arm-torso-4", "--no-music", "--quiet", "--faults", "overheat=2@2",
             "--report", str(report)]
-    import midi_dancer.robot.cli.session as session
+    import midi_dancer.robot.show.session as session
 
     real = session.write_report
 
@@ -52,7 +52,7 @@ def test_a_record_that_cannot_be_written_loses_neither_summary_nor_report(tmp_pa
     record = tmp_path / "sub" / "rec.npz"
     (tmp_path / "sub").mkdir()
     report = tmp_path / "r.json"
-    import midi_dancer.robot.cli.session as session
+    import midi_dancer.robot.show.session as session
 
     real = session.save_recording
 

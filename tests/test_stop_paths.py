@@ -111,7 +111,7 @@ PLANNING_SLOWLY = """
 import sys, time
 from midi_dancer.robot.stop_signals import interrupt_on_signals
 interrupt_on_signals()
-import midi_dancer.robot.cli.perform as perform
+import midi_dancer.robot.show.parts as perform
 real = perform.plan_song
 def slow(*args, **kwargs):
     print("planning", file=sys.stderr, flush=True)

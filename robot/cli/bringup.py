@@ -70,7 +70,7 @@ def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
 @contextlib.contextmanager
 def rig_bus(rig, args: argparse.Namespace):
     """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
-    from .session import bus_session
+    from ..show.session import bus_session
 
     if args.physics and not args.sim:
         from midi_dancer.planner.errors import MidiDancerError

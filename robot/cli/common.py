@@ -5,16 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import mido
 from midi_dancer import __version__
-from midi_dancer.planner.inputs import printable, read_text_file
+from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.music import GRID, Melody, Song, melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.music.song import read_midi
-from midi_dancer.planner.style import PRESETS, Style, StyleError, preset, style_from_toml
+from midi_dancer.planner.style import PRESETS, Style
+
+from ..show.request import named_style
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
 
@@ -125,16 +126,6 @@ def add_style_option(parser: argparse.ArgumentParser, several: bool = False) -> 
 def style_from_args(args: argparse.Namespace) -> Style:
     """The preset or TOML style file the command names."""
     return named_style(args.style)
-
-
-def named_style(name: str) -> Style:
-    """A preset by name, or a TOML style file."""
-    if name in PRESETS:
-        return preset(name)
-    path = Path(name)
-    if not path.exists():
-        raise StyleError(f"{path}: no such style file (presets: {', '.join(PRESETS)})")
-    return style_from_toml(read_text_file(path, StyleError), str(path))
 
 
 def add_song_command(

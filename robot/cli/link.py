@@ -10,9 +10,9 @@ import time
 
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
+from ..show.session import stop_on_signals
 from ..stage.link import LinkSession
 from .common import number
-from .session import stop_on_signals
 from .show_options import DISCOVERY_S
 
 

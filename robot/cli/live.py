@@ -24,12 +24,9 @@ from ..perform.analysis import motion_record
 from ..retarget import style_for_rig
 from ..rig import load_rig
 from ..safety import INPUT_GONE, SafetyOptions
-from .common import add_style_option, number, style_from_args, warn_skipped
-from .session import (
-    add_bus_options,
+from ..show.session import (
     attempt,
     bus_session,
-    check_sim_options,
     finish_show,
     outcome,
     print_busy_machine,
@@ -37,6 +34,8 @@ from .session import (
     stall_summary,
     stop_on_signals,
 )
+from .common import add_style_option, number, style_from_args, warn_skipped
+from .session import add_bus_options, check_sim_options
 from .show_options import add_link_options, link_session
 
 

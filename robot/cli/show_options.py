@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import re
 import sys
 import time
 from collections.abc import Iterator
@@ -62,15 +61,6 @@ def check_rig_ports(rigs: list[Rig], args: argparse.Namespace) -> None:
 
 def _repeated(items: list[str]) -> str:
     return next(item for item in items if items.count(item) > 1)
-
-
-def record_path(path: str | None, rig: Rig, rigs: int) -> str | None:
-    """--record FILE.npz for one rig; FILE-<rig name>.npz each for several."""
-    if not path or rigs == 1:
-        return path
-    p = Path(path)
-    safe = re.sub(r"[^A-Za-z0-9_.-]", "_", rig.name)  # (a name is printable, but may hold spaces)
-    return str(p.with_name(f"{p.stem}-{safe}{p.suffix}"))
 
 
 @contextlib.contextmanager
