@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .dynamixel.control_table import TABLES
-from .dynamixel.models import TICKS_PER_REV
+from .dynamixel.models import degrees_to_ticks, ticks_to_radians
 from .rig import Rig
 
 COMPENSATIONS = ("lag", "model")
@@ -106,7 +106,7 @@ def friction_frames(rig: Rig, trajectory, frames: np.ndarray, leads_s: list[floa
             speed_dps = np.interp(t + leads_s[k], t, np.degrees(np.gradient(trajectory.column(joint.name), t)))
             offset_deg = joint.friction_offset_deg * np.clip(speed_dps / FRICTION_FADE_DPS, -1.0, 1.0)
             low, high = joint.tick_limits()
-            moved = frames[:, k] + joint.direction * offset_deg * TICKS_PER_REV / 360.0
+            moved = frames[:, k] + joint.direction * degrees_to_ticks(offset_deg)
             out[:, k] = np.clip(np.rint(moved), low, high)
     return out
 
@@ -145,7 +145,7 @@ def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> 
         pwm[:, i] = needed / (motor.peak_torque_nm * volts / motor.drive.rated_v) * PWM_FULL
         gains[:, i] = table.item("position_p_gain").default / 128.0, table.item("position_d_gain").default / 16.0
     error_ticks = _error_for_pwm(pwm, gains[0], gains[1] * CONTROL_PERIOD_S / np.median(np.diff(t)))
-    out = error_ticks * 2 * math.pi / TICKS_PER_REV
+    out = ticks_to_radians(error_ticks)
     return np.clip(out, -math.radians(MAX_OFFSET_DEG), math.radians(MAX_OFFSET_DEG))
 
 

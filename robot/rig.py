@@ -17,7 +17,7 @@ from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 
 from .dynamixel.control_table import PORT_BAUDS
-from .dynamixel.models import MODELS, TICKS_PER_REV, ServoModel
+from .dynamixel.models import MODELS, ServoModel, degrees_to_ticks, radians_to_ticks, ticks_to_radians
 from .dynamixel.protocol import MAX_ID, wire_time_s
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
@@ -58,7 +58,7 @@ def angle_to_ticks(zero_tick: np.ndarray | float, direction: np.ndarray | float,
     angle raises ValueError (rint would make it INT64_MIN, which clipping turns into a limit)."""
     if not np.all(np.isfinite(angle_rad)):
         raise ValueError("a joint angle is not a finite number (NaN or inf)")
-    return np.rint(zero_tick + direction * np.asarray(angle_rad) * TICKS_PER_REV / (2 * math.pi)).astype(np.int64)
+    return np.rint(zero_tick + direction * radians_to_ticks(np.asarray(angle_rad))).astype(np.int64)
 
 
 @dataclass(frozen=True)
@@ -95,11 +95,11 @@ class Joint:
 
     def from_ticks(self, ticks: np.ndarray) -> np.ndarray:
         """Joint angles (radians) of servo ticks."""
-        return (np.asarray(ticks, dtype=np.float64) - self.zero_tick) * self.direction * 2 * math.pi / TICKS_PER_REV
+        return ticks_to_radians((np.asarray(ticks, dtype=np.float64) - self.zero_tick) * self.direction)
 
     def tick_limits(self) -> tuple[int, int]:
         """The calibrated limits in ticks (low, high), rounded inward so no tick lies outside them."""
-        a, b = (self.zero_tick + self.direction * d * TICKS_PER_REV / 360.0 for d in (self.min_deg, self.max_deg))
+        a, b = (self.zero_tick + self.direction * degrees_to_ticks(d) for d in (self.min_deg, self.max_deg))
         return int(math.ceil(min(a, b) - 1e-9)), int(math.floor(max(a, b) + 1e-9))
 
 
@@ -343,7 +343,7 @@ def _joint(data: Any, index: int) -> Joint:
     if not joint.min_deg < joint.max_deg:
         raise RigError(f"{where}: min_deg {joint.min_deg:g} must be below max_deg {joint.max_deg:g}")
     for key, deg in (("min_deg", joint.min_deg), ("max_deg", joint.max_deg)):
-        tick = joint.zero_tick + direction * deg * TICKS_PER_REV / 360.0
+        tick = joint.zero_tick + direction * degrees_to_ticks(deg)
         if not model.tick_min <= tick <= model.tick_max:
             raise RigError(f"{where}.{key}: {deg:g} deg is tick {tick:.0f}, outside {model.name}'s range "
                            f"{model.tick_min}–{model.tick_max} (zero_tick {joint.zero_tick})")

@@ -285,8 +285,8 @@ def test_the_desk_loads_changes_style_starts_at_a_bar_and_stops_on_a_simulated_b
         notes = [m for m in port.sent if m.type == "note_on" and m.velocity]
         assert [m.note for m in notes] == [p for p, _, _ in SCALE], [m.note for m in notes]  # bars 3–4: once
     else:
-        time.sleep(3.0)  # the simulator's start and the start ramp
+        time.sleep(3.0)  # the simulator's start and (on a quiet machine) the start ramp
         assert desk.stop() == "stopping: ramping to rest"
         wait_for(lambda: not desk.performing, 30)
-        assert desk.status()["last"][0]["ended"] == DESK_STOPPED
+        assert desk.status()["last"][0]["ended"].startswith(DESK_STOPPED)  # (… "during the start ramp" when busy)
     assert desk.status()["state"] == "idle" and desk.failure is None

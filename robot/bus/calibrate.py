@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..dynamixel.control_table import PRESENT_POSITION
-from ..dynamixel.models import TICKS_PER_REV
+from ..dynamixel.models import ticks_to_degrees
 from ..rig import Joint, Rig
 from ..rig_file import edit_rig_file, set_joint_values
 from .driver import BusError, DynamixelBus
@@ -55,7 +55,7 @@ def calibrate_joint(
     first = ticks()
     prompt(f"{joint.name}: now to the other end of its safe range, then Enter", ticks)
     second = ticks()
-    degrees = sorted(direction * (t - zero) * 360.0 / TICKS_PER_REV for t in (first, second))
+    degrees = sorted(ticks_to_degrees(direction * (t - zero)) for t in (first, second))
     low, high = _inward(degrees[0], up=True), _inward(degrees[1], up=False)
     if not low < high:
         raise BusError(f"servo {joint.servo_id} ({joint.name}): the two ends of its range are the same")

@@ -33,8 +33,8 @@ from ..dynamixel.control_table import (
     VELOCITY_LIMIT,
     VELOCITY_UNIT_RPM,
 )
-from ..dynamixel.models import BY_NUMBER
-from ..rig import TICKS_PER_REV, Joint, Rig
+from ..dynamixel.models import BY_NUMBER, degrees_to_ticks
+from ..rig import Joint, Rig
 from .errors import BusError, SafetyError
 from .packets import CheckedPacketHandler, read_bytes
 from .port import BlockingPort
@@ -186,7 +186,7 @@ class DynamixelBus:
         for n, (joint, tick) in enumerate(zip(joints, ticks, strict=True)):
             move_s = profile[1][n] / 1000.0 if profile is not None else (self.frame_s or 1.0 / self.rig.control_hz)
             most = joint.max_velocity_dps * max(move_s, 1.0 / self.rig.control_hz) * SPEED_GUARD_MARGIN
-            most_ticks = most * TICKS_PER_REV / 360.0 + 1
+            most_ticks = degrees_to_ticks(most) + 1
             k = index[joint.servo_id]
             here = float(self.last_goal[k] - unfinished[k])  # where the servo's own profile is now
             out.append(int(np.clip(int(tick), np.ceil(here - most_ticks), np.floor(here + most_ticks))))

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from midi_dancer.planner.errors import MidiDancerError
-
-EXIT_NOT_READY = 4  # the bus or the robot is not ready (nothing moved): docs/index.md, "Exit codes"
+from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
 
 
 class BusError(MidiDancerError):

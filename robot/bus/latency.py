@@ -27,7 +27,8 @@ from pathlib import Path
 
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
-from ..rig import TICKS_PER_REV, RigError
+from ..dynamixel.models import degrees_to_ticks
+from ..rig import RigError
 from ..rig_file import edit_rig_file, set_joint_values, set_values
 from .driver import BusError, DynamixelBus
 
@@ -104,7 +105,7 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, Tra
             errors = {}  # speed (deg/s) → the error it trails by (deg)
             for share in RAMP_SPEED_SHARES:
                 speed_dps = share * joint.max_velocity_dps
-                lag_s = _ramp_lag_s(bus, k, joint, speed_dps * TICKS_PER_REV / 360, start, now)
+                lag_s = _ramp_lag_s(bus, k, joint, degrees_to_ticks(speed_dps), start, now)
                 if lag_s is not None:
                     errors[speed_dps] = lag_s * speed_dps
             lags[joint.name] = _fit_lag(errors)
@@ -122,7 +123,7 @@ def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now) -> f
     """The median lag (s) of joint k behind ramps at `speed` (ticks/s), out and back; None when the ramps
     are too short to settle."""
     low, high = joint.tick_limits()
-    span = min(RAMP_DEG * TICKS_PER_REV / 360, (high - low) / 3)
+    span = min(degrees_to_ticks(RAMP_DEG), (high - low) / 3)
     direction = 1 if start[k] < (low + high) / 2 else -1
     period = 1.0 / bus.rig.control_hz
     samples: list[float] = []

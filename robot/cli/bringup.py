@@ -6,9 +6,8 @@ import argparse
 import contextlib
 import dataclasses
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
 
-from ..bus.errors import EXIT_NOT_READY
 from ..bus.scan import ALL_BAUDS, scan
 from ..dynamixel.control_table import FACTORY_BAUD
 from .output import format_table, print_json

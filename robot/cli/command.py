@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from ..stop_signals import exit_code
@@ -38,7 +38,6 @@ from . import (
 )
 from .common import command_parser
 
-EXIT_OK, EXIT_FAILED, EXIT_USER_ERROR = 0, 1, 2
 COMMAND_GROUPS = (demo, perform, report, live, link, stage, cue, music, segment, motion, style, character, retarget,
                   rig, sim, bringup)
 

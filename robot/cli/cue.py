@@ -9,14 +9,13 @@ import os
 import socket
 import sys
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..stage.control import COMMANDS, PREFIX, STATUS_ADDRESS, encode
 from ..stage.cues import sign
 from .stage import DEFAULT_OSC_PORT, TOKEN_ENVIRONMENT
 
 REPLY_TIMEOUT_S = 3.0
-EXIT_NO_REPLY = 4  # the stage is not there (nothing happened)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,7 +55,7 @@ def run_cue(args: argparse.Namespace) -> int:
         except TimeoutError:
             print(f"midi-dancer: error: no reply from {args.host}:{args.port} within {REPLY_TIMEOUT_S:g} s "
                   "(is `midi-dancer stage` running there?)", file=sys.stderr)
-            return EXIT_NO_REPLY
+            return EXIT_NOT_READY  # the stage is not there (nothing happened)
         except OSError as exc:
             raise MidiDancerError(f"{args.host}:{args.port}: {exc.strerror or exc}") from None
     from pythonosc.osc_message import OscMessage

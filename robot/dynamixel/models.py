@@ -6,9 +6,32 @@ the models' datasheets (no-load speeds at the rated voltage). Position mode cove
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 TICKS_PER_REV = 4096
+TICKS_PER_DEGREE = TICKS_PER_REV / 360.0
+TICKS_PER_RADIAN = TICKS_PER_REV / (2 * math.pi)
+
+
+def degrees_to_ticks(degrees):
+    """Degrees (a number or an array) as position ticks (not rounded, no zero offset)."""
+    return degrees * TICKS_PER_DEGREE
+
+
+def ticks_to_degrees(ticks):
+    """Position ticks (a number or an array; no zero offset) as degrees."""
+    return ticks / TICKS_PER_DEGREE
+
+
+def radians_to_ticks(radians):
+    """Radians (a number or an array) as position ticks (not rounded, no zero offset)."""
+    return radians * TICKS_PER_RADIAN
+
+
+def ticks_to_radians(ticks):
+    """Position ticks (a number or an array; no zero offset) as radians."""
+    return ticks / TICKS_PER_RADIAN
 
 
 @dataclass(frozen=True)

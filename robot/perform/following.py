@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..deadlines import DeadlineClock
-from ..dynamixel.models import TICKS_PER_REV
+from ..dynamixel.models import degrees_to_ticks
 from ..midi.player import MidiPlayer
 from ..safety import END_OF_SONG, PerformanceReport, Show, stop_reason
 from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
@@ -36,7 +36,7 @@ def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timelin
     leads = np.zeros(frames.shape[1]) if leads_s is None else np.asarray(leads_s)
     report, stop, rig = show.report, show.stop, show.bus.rig
     dt = 1.0 / rig.control_hz
-    max_step = np.array([j.max_velocity_dps * dt * TICKS_PER_REV / 360.0 for j in rig.joints])
+    max_step = np.array([degrees_to_ticks(j.max_velocity_dps * dt) for j in rig.joints])
     offset = report.start_ramp_s
     timeline.ready(clock.now())
     if music is not None:

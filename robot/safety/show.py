@@ -30,7 +30,8 @@ from ..bus.errors import LinkLost
 from ..bus.reads import ServoState
 from ..deadlines import DeadlineClock, collector_kept_short
 from ..dynamixel.control_table import BUS_WATCHDOG, WATCHDOG_TRIPPED, describe_hardware_error
-from ..rig import TICKS_PER_REV, Rig, ramp_duration_s
+from ..dynamixel.models import degrees_to_ticks, ticks_to_degrees
+from ..rig import Rig, ramp_duration_s
 from .stops import (
     END_OF_SONG,
     SAFETY_STOP,
@@ -108,7 +109,7 @@ class PerformanceReport:
 def ramp_frames(rig: Rig, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Frames (m, J) in ticks from start to end at the rig's control rate, with a smoothstep, slow enough
     for every joint."""
-    degrees = np.abs(np.asarray(end) - np.asarray(start)) * 360.0 / TICKS_PER_REV
+    degrees = ticks_to_degrees(np.abs(np.asarray(end) - np.asarray(start)))
     duration = max(MIN_RAMP_S, max(ramp_duration_s(j.max_velocity_dps, d) for j, d in zip(rig.joints, degrees,
                                                                                          strict=True)))
     u = np.linspace(0.0, 1.0, max(2, int(round(duration * rig.control_hz)) + 1))[:, None]
@@ -287,7 +288,7 @@ def stop_at_rest(bus: DynamixelBus, position: np.ndarray, hold: bool, stop: thre
 def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic) -> None:
     """Every joint within REST_TOLERANCE_DEG of its rest angle within SETTLE_S, or PerformanceStopped."""
     rest = bus.rig.rest_ticks()
-    tolerance = np.array([REST_TOLERANCE_DEG * TICKS_PER_REV / 360.0] * len(rest))
+    tolerance = np.array([degrees_to_ticks(REST_TOLERANCE_DEG)] * len(rest))
     deadline = now() + SETTLE_S
     off, failure = None, None
     while True:
@@ -305,7 +306,7 @@ def verify_at_rest(bus: DynamixelBus, now: Callable[[], float] = time.monotonic)
     if np.any(off > tolerance):
         worst = int(np.argmax(off))
         joint = bus.rig.joints[worst]
-        degrees = off[worst] * 360.0 / TICKS_PER_REV
+        degrees = ticks_to_degrees(off[worst])
         raise PerformanceStopped(f"servo {joint.servo_id} ({joint.name}) ended {degrees:.1f}° from its rest pose: "
                                  "the robot did not reach rest")
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import threading
 from typing import Final
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_SAFETY_STOP, MidiDancerError
 
 # How a show ended (the report's `ended`); a safety stop is "safety stop: <why>".
 END_OF_SONG: Final = "end of song"
@@ -22,7 +22,7 @@ class PerformanceStopped(MidiDancerError):
     """The performance was stopped for safety (hardware error, silent servo, watchdog, lost link, not at
     rest at the end): exit code 3. `report` is the report of the part performed, when there is one."""
 
-    exit_code = 3
+    exit_code = EXIT_SAFETY_STOP
     report: object | None = None
 
 

@@ -18,7 +18,8 @@ from collections import deque
 
 import numpy as np
 
-from ..rig import TICKS_PER_REV, Rig
+from ..dynamixel.models import degrees_to_ticks, ticks_to_degrees
+from ..rig import Rig
 from .stops import PerformanceStopped
 
 WINDOW_S = 0.3  # the goals of this long before a position read span where the joint may be
@@ -29,7 +30,7 @@ class FollowingWatch:
     """The goals written (monotonic s, ticks per rig joint) and each joint's time beyond the bound."""
 
     def __init__(self, rig: Rig, bound_deg: float, time_s: float) -> None:
-        self.rig, self.bound_ticks, self.time_s = rig, bound_deg * TICKS_PER_REV / 360.0, time_s
+        self.rig, self.bound_ticks, self.time_s = rig, degrees_to_ticks(bound_deg), time_s
         self.goals: deque[tuple[float, np.ndarray]] = deque()
         self.beyond_since: dict[int, float] = {}  # joint index → when it first was beyond the bound
         self.worst_deg = 0.0  # the largest following error seen (degrees)
@@ -54,7 +55,7 @@ class FollowingWatch:
         """A position read at monotonic time `t`; raises PerformanceStopped for a joint beyond the bound
         for `time_s` in a row."""
         error = self.error_ticks(t, np.asarray(present))
-        self.worst_deg = max(self.worst_deg, float(error.max(initial=0.0)) * 360.0 / TICKS_PER_REV)
+        self.worst_deg = max(self.worst_deg, ticks_to_degrees(float(error.max(initial=0.0))))
         for j, e in enumerate(error):
             if e <= self.bound_ticks:
                 self.beyond_since.pop(j, None)
@@ -63,5 +64,5 @@ class FollowingWatch:
             if t - since >= self.time_s:
                 joint = self.rig.joints[j]
                 raise PerformanceStopped(
-                    f"servo {joint.servo_id} ({joint.name}) trails its goals by {e * 360.0 / TICKS_PER_REV:.0f}° "
+                    f"servo {joint.servo_id} ({joint.name}) trails its goals by {ticks_to_degrees(e):.0f}° "
                     f"for {t - since:.1f} s: limp, blocked or overloaded — torque turned off")

@@ -11,7 +11,7 @@ import threading
 from collections.abc import Callable
 
 import mido
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_SAFETY_STOP, MidiDancerError
 from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.music import Song
 from midi_dancer.planner.music.song import read_midi, song_from_midi
@@ -167,7 +167,7 @@ class StageShow:
         failure = first_failure(outcomes)
         if failure is not None:
             self.log(f"stage: {failure}")
-            if getattr(failure, "exit_code", 0) == 3:  # a safety stop ends the stage: look at the robot first
+            if failure.exit_code == EXIT_SAFETY_STOP:  # a safety stop ends the stage: look at the robot first
                 self.failure = failure
 
     def stop(self) -> str:

@@ -10,7 +10,7 @@ import sys
 from collections.abc import Callable, Iterator
 from typing import Any
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from ..bus.driver import DynamixelBus
@@ -103,8 +103,8 @@ def finish_show(report_path: str | None, result: dict, failure: MidiDancerError 
     if report_lost:
         print(json.dumps(result, default=float), file=sys.stderr)
     if failure is not None:
-        return getattr(failure, "exit_code", 2)
-    return 2 if problems else 0
+        return failure.exit_code
+    return EXIT_USER_ERROR if problems else EXIT_OK
 
 
 @contextlib.contextmanager

@@ -19,7 +19,7 @@ import multiprocessing
 from multiprocessing.connection import Connection
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..rig import Rig
 from ..stop_signals import ignore_ending_signals, signals_held
@@ -32,7 +32,7 @@ STOP_TIMEOUT_S = 30.0  # a long song's record is large
 class SimulatorError(MidiDancerError):
     """The simulator's process did not start or did not answer: the simulated bus is not ready (exit 4)."""
 
-    exit_code = 4
+    exit_code = EXIT_NOT_READY
 
 
 class SimProcess:
