@@ -69,8 +69,8 @@ REALTIME_CODE = ("PtyServer", "SimProcess", "subprocess", "jack_server", "jack_s
 # measure timing to the millisecond (the twin's beat arrival, Link's shared beat, the synth's notes in
 # time, music sent early by a port's latency) and those that hold a machine-wide resource (the JACK
 # server, a private network namespace). Found by what their code uses, as `realtime` is.
-SERIAL_MODULES = ("test_feedforward.py",)  # the twin's beat arrival, to the millisecond
-SERIAL_CODE = ("jack_server", "jack_sound_card", "require_private_network(", "goes_out_early", "notes_in_time")
+SERIAL_CODE = ("jack_server", "jack_sound_card", "require_private_network(", "goes_out_early", "notes_in_time",
+               "measures_the_twins_tracking_lag")  # (the twin's replays elsewhere run on no clock: in parallel)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
@@ -88,7 +88,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
                 code += inspect.getsource(part)
             except (OSError, TypeError):
                 continue
-        if item.path.name in SERIAL_MODULES or any(name in code for name in SERIAL_CODE):
+        if any(name in code for name in SERIAL_CODE):
             item.add_marker(pytest.mark.serial)
         if not item.get_closest_marker("realtime") and any(name in code for name in REALTIME_CODE):
             item.add_marker(pytest.mark.realtime)
