@@ -157,13 +157,15 @@ def retarget(plan: MotionPlan, rig: Rig,
                             "(NaN or inf): check its arm lengths and shoulder positions")
     overloaded = _torque_check(rig, times) if joints == list(rig.joints) else None
     feasible, iterations = make_feasible(q, limits, dt, anchors, progress=progress, overloaded=overloaded)
-    reports = tuple(_joint_report(j.name, q[i], feasible[i], limits, i, dt) for i, j in enumerate(joints))
+    joint_reports, off_plan = [], np.zeros(len(times), bool)  # off_plan: any joint visibly off its plan
+    for i, j in enumerate(joints):  # a row at a time (no whole copy of a long song's path)
+        joint_report, visible = _joint_report(j.name, q[i], feasible[i], limits, i, dt)
+        joint_reports.append(joint_report)
+        off_plan |= visible
+    reports = tuple(joint_reports)
     if joints == list(rig.joints):
         reports = _with_torque(reports, rig, times, feasible.T)
     trajectory = JointTrajectory(times, tuple(j.name for j in joints), feasible.T, rig.control_hz)
-    off_plan = np.zeros(len(times), bool)
-    for i in range(len(joints)):  # a row at a time (no whole copy of a long song's path)
-        off_plan |= np.abs(feasible[i] - q[i]) > np.radians(VISIBLE_DEG)
     report = RetargetReport(rig.name, len(times), rig.control_hz, scales, unreachable, iterations, reports,
                             int(np.count_nonzero(off_plan)))
     return trajectory, report
@@ -257,20 +259,23 @@ def _braking_times(plan: MotionPlan, rig: Rig, between: tuple[float, float] | No
     return beats, braking
 
 
-def _joint_report(name: str, wanted: np.ndarray, got: np.ndarray, limits: Limits, i: int, dt: float) -> JointReport:
+def _joint_report(name: str, wanted: np.ndarray, got: np.ndarray, limits: Limits, i: int,
+                  dt: float) -> tuple[JointReport, np.ndarray]:
+    """A joint's report, and where (bool per sample) it is more than VISIBLE_DEG off its plan."""
     change = np.degrees(np.abs(got - wanted))
     demanded = np.abs(np.diff(wanted)) / dt if len(wanted) > 1 else np.zeros(1)
     speed = np.abs(np.diff(got)) / dt if len(got) > 1 else np.zeros(1)
     acc = np.abs(np.diff(got, 2)) / dt**2 if len(got) > 2 else np.zeros(1)
+    visible = change > VISIBLE_DEG
     return JointReport(
         name=name,
         limited_samples=int(np.sum(change > LIMITED_DEG)),
         largest_change_deg=float(change.max(initial=0.0)),
-        visible_samples=int(np.sum(change > VISIBLE_DEG)),
+        visible_samples=int(np.count_nonzero(visible)),
         demanded_speed_ratio=float(demanded.max(initial=0.0) / limits.speed[i]),
         speed_ratio=float(speed.max(initial=0.0) / limits.speed[i]),
         acceleration_ratio=float(acc.max(initial=0.0) / limits.acceleration[i]),
-    )
+    ), visible
 
 
 def rig_wrist_path(rig: Rig, trajectory: JointTrajectory, side: str) -> np.ndarray:

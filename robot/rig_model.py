@@ -223,15 +223,16 @@ class _InverseModel:
         self.data = self._mj.MjData(self.model)
         self.qadr = np.array([self.model.joint(j.name).qposadr[0] for j in rig.joints])
         self.dadr = np.array([self.model.joint(j.name).dofadr[0] for j in rig.joints])
-        self.lock = threading.Lock()  # one MjData: one caller at a time
+        self.lock = threading.Lock()  # one MjData (shared by every caller of `_links`): one at a time
 
     def torques(self, q: np.ndarray, velocity: np.ndarray, acceleration: np.ndarray) -> np.ndarray:
         """(k, joints) N·m for poses `q` (k, joints, rad) moving at `velocity` with `acceleration`."""
         data, torque = self.data, np.empty_like(q)
-        for k in range(len(q)):
-            data.qpos[self.qadr], data.qvel[self.dadr], data.qacc[self.dadr] = q[k], velocity[k], acceleration[k]
-            self._mj.mj_inverse(self.model, data)
-            torque[k] = data.qfrc_inverse[self.dadr]
+        with self.lock:
+            for k in range(len(q)):
+                data.qpos[self.qadr], data.qvel[self.dadr], data.qacc[self.dadr] = q[k], velocity[k], acceleration[k]
+                self._mj.mj_inverse(self.model, data)
+                torque[k] = data.qfrc_inverse[self.dadr]
         return torque
 
 
@@ -242,16 +243,15 @@ def inverse_dynamics(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> t
     (rad/s). Needs MuJoCo and at least two samples."""
     q = np.asarray(angles_rad, dtype=np.float64)
     velocity = np.gradient(q, times_s, axis=0)
-    links = _links(rig)
-    with links.lock:
-        return links.torques(q, velocity, np.gradient(velocity, times_s, axis=0)), velocity
+    return _links(rig).torques(q, velocity, np.gradient(velocity, times_s, axis=0)), velocity
 
 
 _LINKS: dict[int, tuple[Rig, _InverseModel]] = {}
 
 
 def _links(rig: Rig) -> _InverseModel:
-    """The rig's inverse model, built once per rig (live replans ask for it ten times a second)."""
+    """The rig's inverse model, built once per rig (a retarget's torque check and report, and live replans
+    ten times a second, all ask for it)."""
     cached = _LINKS.get(id(rig))
     if cached is None or cached[0] is not rig:
         cached = _LINKS[id(rig)] = (rig, _InverseModel(rig))
@@ -269,7 +269,7 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
     less by moving less: where holding the pose still (gravity and friction only) is within the budget.
     Needs MuJoCo (raises PhysicsError). `low`, `high` (joints,): the trajectory clipped to them first.
     """
-    links = _InverseModel(rig)
+    links = _links(rig)
     stall = np.array([DRIVES[j.model.name].stall_torque_nm for j in rig.joints])
     allowed = budget * stall - gear_friction_nm(rig)
 
@@ -314,7 +314,7 @@ def torque_demand_nm(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> n
     q = np.asarray(angles_rad, dtype=np.float64)
     if len(q) < 3:
         return np.zeros(q.shape[1])
-    links = _InverseModel(rig)
+    links = _links(rig)
     peak = np.zeros(q.shape[1])
     for _, _, motion in _in_blocks(times_s, q):
         peak = np.maximum(peak, np.abs(links.torques(*motion)).max(axis=0))

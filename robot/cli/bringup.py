@@ -88,7 +88,7 @@ def register_check(sub: argparse._SubParsersAction) -> None:
                         help="the song whose dance the rig's servos are checked for (default: the bundled song)")
     add_style_option(parser)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
-    parser.set_defaults(handler=run_check, melody_track=None, rhythm_track=None)
+    parser.set_defaults(handler=run_check)
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -118,13 +118,14 @@ def _motion_finding(rig, args: argparse.Namespace):
     """Whether the rig's servos can dance the song (--song, else the bundled one) in the --style as planned:
     the feasibility verdict, a warning when the dance is too fast for them."""
     from ..bus.check import Finding
-    from ..retarget import retarget
-    from ..verdict import feasibility_verdict
-    from .motion import plan_from_args
+    from ..show.parts import prepare_part
+    from ..show.request import ShowRequest, named_style
+    from .common import song_from_args
 
-    source, plan = plan_from_args(args, rig)
-    verdict = feasibility_verdict(retarget(plan, rig)[1], args.style)
-    text = verdict.line().removeprefix("feasibility: ") + f" ({source}, style {args.style})"
+    song = song_from_args(args)
+    verdict = prepare_part(song, rig, named_style(args.style), ShowRequest(), shared=False,
+                           style_name=args.style).verdict  # (as perform plans it)
+    text = verdict.line().removeprefix("feasibility: ") + f" ({song.source}, style {args.style})"
     return Finding("warning" if verdict.level == "too fast" else "ok", "dance", text)
 
 

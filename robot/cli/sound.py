@@ -81,21 +81,26 @@ def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
     if args.soundfont and alone and not synth:
         raise MidiDancerError("--soundfont needs --audio OUT.wav (or a --preview OUT.mp4)")
     if synth:
-        check_music_options(args)
+        _check_sound_driver(args)
     checked_output(args, args.audio, (".wav", ".flac"))
-    if args.soundfont:
-        from ..audio import find_soundfont
-
-        find_soundfont(args.soundfont)
+    _check_soundfont(args)
 
 
 def check_music_options(args: argparse.Namespace) -> None:
     """The music options (`add_music_options`) agree: --sound-driver only for the built-in synth, and a
     --soundfont that exists (before any work)."""
+    _check_sound_driver(args)
+    _check_soundfont(args)
+
+
+def _check_sound_driver(args: argparse.Namespace) -> None:
     from midi_dancer.planner.errors import MidiDancerError
 
     if args.sound_driver and (args.no_music or args.midi_out):
         raise MidiDancerError("--sound-driver is for the built-in synth: not with --midi-out or --no-music")
+
+
+def _check_soundfont(args: argparse.Namespace) -> None:
     if args.soundfont:
         from ..audio import find_soundfont
 

@@ -124,8 +124,10 @@ class LiveEngine:
         return "model" if self._model else lag_name(self.rig) if lag else "none"
 
     def _update_offsets(self) -> None:
-        """The model's offsets for the buffer (nothing without `model` compensation)."""
-        if self._model and self._buffer.shape[1] >= 2:
+        """The model's offsets for the buffer (nothing to do without `model` compensation: none are used)."""
+        if not self._model:
+            return
+        if self._buffer.shape[1] >= 2:
             times = self._buffer_t0 + self.dt * np.arange(self._buffer.shape[1])
             self._offsets = model_offsets_rad(self.rig, times, self._buffer.T).T
         else:

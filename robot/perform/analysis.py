@@ -151,6 +151,7 @@ def motion_record(rig: Rig, trajectory: JointTrajectory | None, report, beats_s:
                                        for v in np.round(np.degrees(planned), 2).tolist()]})
     end = float(trajectory.times_s[-1]) if trajectory is not None else float(t[-1]) if len(t) else 0.0
     accents = np.asarray(accents_s if accents_s is not None else [], dtype=np.float64)
-    return {"t_s": np.round(t, 3).tolist(), "joints": joints, "planned": "planned" if trajectory else "commanded",
+    return {"t_s": np.round(t, 3).tolist(), "joints": joints,
+            "planned": "commanded" if trajectory is None else "planned",
             "beats_s": np.round(beats_s[beats_s <= end], 3).tolist(),
             "accents_s": np.round(accents[accents <= end], 3).tolist()}
