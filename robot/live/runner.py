@@ -34,14 +34,15 @@ from ..safety import (
     INPUT_GONE,
     STOPPED,
     TIME_UP,
+    Frame,
+    Guard,
     PerformanceReport,
     PerformanceStopped,
     SafetyOptions,
-    Show,
     StopRequest,
     record_timing,
+    run_frames,
     safe_show,
-    stop_reason,
 )
 from .engine import LiveEngine
 
@@ -130,8 +131,8 @@ def run_live(
     stop = stop if stop is not None else StopRequest()
     report = LiveReport(PerformanceReport("live"))
     try:
-        with safe_show(bus, report.performance, safety or SafetyOptions(), stop, now=now) as show:
-            _run_session(show, engine, inbox, latency_compensation, duration_s, status, now, report)
+        with safe_show(bus, report.performance, safety or SafetyOptions(), stop, now=now) as guard:
+            _run_session(guard, engine, inbox, latency_compensation, duration_s, status, now, report)
     except PerformanceStopped as exc:
         report.ended = report.performance.ended
         _summarise(report, engine)
@@ -141,55 +142,63 @@ def run_live(
     return report
 
 
-def _run_session(show: Show, engine: LiveEngine, inbox: Inbox, latency_compensation: bool,
+def _run_session(guard: Guard, engine: LiveEngine, inbox: Inbox, latency_compensation: bool,
                  duration_s: float | None, status: Callable[[float, LiveEngine, LiveReport], None] | None,
                  now: Callable[[], float], report: LiveReport) -> None:
     """From the ramp to rest to the end of the loop (safe_show ramps back to rest after it)."""
-    rig, stop, perf = show.bus.rig, show.stop, report.performance
-    dt = 1.0 / rig.control_hz
+    rig, perf = guard.bus.rig, report.performance
     latency = rig.latency_ms / 1000.0 if latency_compensation else 0.0
     perf.compensation = engine.compensate(rig.compensation if latency_compensation else "none")
-    show.ramp_to(rig.rest_ticks(), DeadlineClock(now(), now))  # stopped early: the loop ends at once
+    guard.ramp_to(rig.rest_ticks(), DeadlineClock(now(), now))  # stopped early: the loop ends at once
     start = now()
     engine.start(engine.rest, 0.0)
     inbox.begin(start)
     if engine.planner.beats.link is not None:  # the Link session's beats in this session's seconds
         engine.planner.beats.link.origin_monotonic_s = start
     clock = DeadlineClock(start, now)
-    budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
-    react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)
-    k = 0
-    while True:
-        t = k * dt
-        if stop.is_set():
-            report.ended = stop_reason(stop)
-            break
-        if not inbox.alive():
-            engine.all_notes_off(t)
-            report.ended = INPUT_GONE
-            break
-        if duration_s is not None and t >= duration_s:
-            report.ended = TIME_UP
-            break
-        if inbox.finished() and engine.idle and t > 1.0:
-            report.ended = END_OF_INPUT
-            break
-        if not _wait_feeding(engine, inbox, start + t, t + latency, start, budget, now, react):
-            clock.wait_until(t)
-            _feed(engine, inbox, start)
-        show.write(engine.frame(t + latency))
-        if engine.reflected:  # the frame just written is the first to reflect these notes
-            written = now() - start
-            report.reflect_ms.extend((written - a) * 1000.0 for a in engine.reflected)
-            report.reflected_at.extend((a, written) for a in engine.reflected)
-        perf.frames = k + 1
-        show.telemetry(k, clock, 0.0)
-        if status is not None:
-            status(t, engine, report)
-        k += 1
+    source = LiveFrames(engine, inbox, clock, latency, duration_s, report)
+    progress = None if status is None else (lambda t, _perf: status(t, engine, report))
+    run_frames(guard, source, clock, progress)
+    report.ended = perf.ended
     perf.duration_s = clock.elapsed()
     record_timing(perf, clock)
     perf.performance_start = start
+
+
+class LiveFrames:
+    """The frame source (robot/safety/loop.py) of a live session: frame k at session time k periods,
+    for the servos `latency_s` later; between frames the inbox is fed to the engine (and it replans when
+    there is time: `_wait_feeding`). Ends when the input vanishes, `duration_s` passes, or a script has
+    ended and the robot is idle."""
+
+    def __init__(self, engine: LiveEngine, inbox: Inbox, clock: DeadlineClock, latency_s: float,
+                 duration_s: float | None, report: LiveReport) -> None:
+        self.engine, self.inbox, self.clock, self.report = engine, inbox, clock, report
+        self.latency_s, self.duration_s = latency_s, duration_s
+        self.budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
+        self.react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)
+
+    def next_frame(self, k: int) -> Frame | str:
+        engine, inbox, clock = self.engine, self.inbox, self.clock
+        t = k * engine.dt
+        if not inbox.alive():
+            engine.all_notes_off(t)
+            return INPUT_GONE
+        if self.duration_s is not None and t >= self.duration_s:
+            return TIME_UP
+        if inbox.finished() and engine.idle and t > 1.0:
+            return END_OF_INPUT
+        if not _wait_feeding(engine, inbox, clock.start + t, t + self.latency_s, clock.start, self.budget,
+                             clock.now, self.react):
+            clock.wait_until(t)
+            _feed(engine, inbox, clock.start)
+        return Frame(engine.frame(t + self.latency_s), k, 0.0, t)
+
+    def written(self, frame: Frame) -> None:
+        if self.engine.reflected:  # the frame just written is the first to reflect these notes
+            written = self.clock.now() - self.clock.start
+            self.report.reflect_ms.extend((written - a) * 1000.0 for a in self.engine.reflected)
+            self.report.reflected_at.extend((a, written) for a in self.engine.reflected)
 
 
 def _summarise(report: LiveReport, engine: LiveEngine) -> None:

@@ -11,79 +11,74 @@ allows in a period (the robot then trails the plan, and the report counts those 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from ..deadlines import DeadlineClock
 from ..dynamixel.models import degrees_to_ticks
 from ..midi.player import MidiPlayer
-from ..safety import END_OF_SONG, PerformanceReport, Show, stop_reason
+from ..rig import Rig
+from ..safety import END_OF_SONG, Frame, PerformanceReport
 from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
 
 RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
 
 
-def follow_timeline(show: Show, times_s: np.ndarray, frames: np.ndarray, timeline: Timeline, audio_offset_s: float,
-                    music: MidiPlayer | None, progress: Callable[[float, PerformanceReport], None] | None,
-                    clock: DeadlineClock, latency_s: float, from_s: float = 0.0,
-                    leads_s: np.ndarray | None = None) -> None:
-    """Hold the start pose (the frame at song time `from_s`) until the timeline's song starts there, then
-    one frame a period at the timeline's song time until the song's end, a stop request, or the timeline
-    ending it (a Link session stopped). `leads_s`: how far ahead in song time each joint's frames were
-    compensated (robot/feedforward.py `frame_leads_s`): kept in wall time when the song runs faster or
-    slower than written — each joint is sampled (rate − 1) × its lead further on."""
-    leads = np.zeros(frames.shape[1]) if leads_s is None else np.asarray(leads_s)
-    report, stop, rig = show.report, show.stop, show.bus.rig
-    dt = 1.0 / rig.control_hz
-    max_step = np.array([degrees_to_ticks(j.max_velocity_dps * dt) for j in rig.joints])
-    offset = report.start_ramp_s
-    timeline.ready(clock.now())
-    if music is not None:
-        music.clock = TimelineClock(timeline, music.latency_s - audio_offset_s, clock.now)
-        music.offset_s = 0.0
-        music.start()
-    clock.lateness.clear()
-    hold = interpolate_frame(times_s, frames, from_s)
-    position = hold
-    end_s = float(times_s[-1])
-    started = False
-    k = 0
-    while True:
-        if stop.is_set():
-            report.ended = stop_reason(stop)
-            return
-        why = timeline.ended_by()
+class TimelineFollower:
+    """The frame source (robot/safety/loop.py) of a song on `timeline`: the start pose (the frame at song
+    time `from_s`) until the timeline's song starts there, then one frame a period at the timeline's song
+    time until the song's end or the timeline ending it (a Link session stopped). `frames` (ticks, k × J)
+    at `times_s`; `leads_s`: how far ahead in song time each joint's frames were compensated
+    (robot/feedforward.py `frame_leads_s`), kept in wall time when the song runs faster or slower than
+    written — each joint is sampled (rate − 1) × its lead further on."""
+
+    def __init__(self, rig: Rig, report: PerformanceReport, times_s: np.ndarray, frames: np.ndarray,
+                 timeline: Timeline, clock: DeadlineClock, latency_s: float, from_s: float = 0.0,
+                 leads_s: np.ndarray | None = None) -> None:
+        self.report, self.timeline, self.clock = report, timeline, clock
+        self.times_s, self.frames, self.latency_s, self.from_s = times_s, frames, latency_s, from_s
+        self.leads_s = np.zeros(frames.shape[1]) if leads_s is None else np.asarray(leads_s)
+        self.dt = 1.0 / rig.control_hz
+        self.max_step = np.array([degrees_to_ticks(j.max_velocity_dps * self.dt) for j in rig.joints])
+        self.offset_s = report.start_ramp_s  # the loop's grid starts after the start ramp
+        self.hold = interpolate_frame(times_s, frames, from_s)
+        self.position = self.hold
+        self.end_s = float(times_s[-1])
+        self.song_offset_s: float | None = None  # song time 0 on the clock, once the song has started
+
+    def start(self, music: MidiPlayer | None, audio_offset_s: float) -> None:
+        """The robot is at the start pose: the timeline may start; the music plays on its song time."""
+        self.timeline.ready(self.clock.now())
+        if music is not None:
+            music.clock = TimelineClock(self.timeline, music.latency_s - audio_offset_s, self.clock.now)
+            music.offset_s = 0.0
+            music.start()
+        self.clock.lateness.clear()
+
+    def next_frame(self, k: int) -> Frame | str:
+        why = self.timeline.ended_by()
         if why is not None:
-            report.ended = why
-            return
-        clock.wait_until(offset + k * dt)
-        due = clock.start + offset + k * dt + latency_s
-        song_s = timeline.song_time(due)
-        if song_s is not None and song_s > end_s:
-            report.ended = END_OF_SONG
-            return
-        playing = song_s is not None and song_s >= from_s
+            return why
+        self.clock.wait_until(self.offset_s + k * self.dt)
+        due = self.clock.start + self.offset_s + k * self.dt + self.latency_s
+        song_s = self.timeline.song_time(due)
+        if song_s is not None and song_s > self.end_s:
+            return END_OF_SONG
+        playing = song_s is not None and song_s >= self.from_s
         if playing:
-            rate = (timeline.song_time(due + RATE_PROBE_S) - song_s) / RATE_PROBE_S  # song s per wall s
-            goal = interpolate_frame(times_s, frames, song_s + (rate - 1.0) * leads)
+            rate = (self.timeline.song_time(due + RATE_PROBE_S) - song_s) / RATE_PROBE_S  # song s per wall s
+            goal = interpolate_frame(self.times_s, self.frames, song_s + (rate - 1.0) * self.leads_s)
         else:
-            goal = hold
-        step = np.clip(goal - position, -max_step, max_step)
-        if np.any(step != goal - position):
-            report.speed_limited_frames += 1
-        position = np.rint(position + step).astype(np.int64)
-        show.write(position)
-        if playing:
-            if not started:  # the telemetry's times from here on are song seconds
-                started = True
-                report.performance_start = timeline.wall_time(0.0) or clock.now()
-                offset_song = report.performance_start - clock.start
-            report.frames += 1
-            report.duration_s = song_s
-            show.telemetry(k, clock, offset_song)
-            if progress is not None:
-                progress(song_s, report)
-        else:
-            show.telemetry(k, clock, offset)
-        k += 1
+            goal = self.hold
+        step = np.clip(goal - self.position, -self.max_step, self.max_step)
+        if np.any(step != goal - self.position):
+            self.report.speed_limited_frames += 1
+        self.position = np.rint(self.position + step).astype(np.int64)
+        if not playing:
+            return Frame(self.position, k, self.offset_s, None)
+        if self.song_offset_s is None:  # the telemetry's times from here on are song seconds
+            self.report.performance_start = self.timeline.wall_time(0.0) or self.clock.now()
+            self.song_offset_s = self.report.performance_start - self.clock.start
+        return Frame(self.position, k, self.song_offset_s, song_s)
+
+    def written(self, frame: Frame) -> None:
+        pass

@@ -18,18 +18,21 @@ from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
 from ..feedforward import compensated_frames, frame_leads_s
 from ..midi.player import MidiPlayer
+from ..rig import Rig
 from ..safety import (
+    END_OF_SONG,
+    Frame,
     PerformanceReport,
     SafetyOptions,
-    Show,
     StopRequest,
     record_timing,
+    run_frames,
     safe_show,
     stop_reason,
 )
 from ..stage.timeline import Timeline, interpolate_frame
 from ..trajectory import JointTrajectory
-from .following import follow_timeline
+from .following import TimelineFollower
 from .profiled import MAX_PIECE_S, profile_commands
 
 
@@ -74,18 +77,21 @@ def perform(
     watchdog = None
     if profiled:  # commands come at most MAX_PIECE_S apart
         watchdog = min(WATCHDOG_MAX, int(np.ceil(MAX_PIECE_S / WATCHDOG_UNIT_S)) + 10)
-    clock = DeadlineClock(now(), now)  # (restarted when the servos are ready: `Show.ramp_to`)
+    clock = DeadlineClock(now(), now)  # (restarted when the servos are ready: `Guard.ramp_to`)
     try:
-        with safe_show(bus, report, options.safety, stop, music, profiled, watchdog, now) as show:
+        with safe_show(bus, report, options.safety, stop, music, profiled, watchdog, now) as guard:
             first = frames[0] if timeline is None else interpolate_frame(trajectory.times_s, frames, from_s)
-            if show.ramp_to(first, clock):
+            if guard.ramp_to(first, clock):
                 report.performance_start = clock.start + report.start_ramp_s
                 if timeline is None:
-                    _stream(show, trajectory, schedule, options, music, progress, clock, latency)
+                    source = SongOnClock(rig, report, schedule, clock, latency, profiled, float(trajectory.times_s[-1]))
                 else:
-                    follow_timeline(show, trajectory.times_s, frames, timeline, options.audio_offset_s, music,
-                                    progress, clock, latency, from_s,
-                                    frame_leads_s(rig, report.compensation, profiled))
+                    source = TimelineFollower(rig, report, trajectory.times_s, frames, timeline, clock, latency, from_s,
+                                              frame_leads_s(rig, report.compensation, profiled))
+                source.start(music, options.audio_offset_s)
+                run_frames(guard, source, clock, progress)
+                if timeline is None and report.ended == END_OF_SONG:
+                    report.duration_s = clock.elapsed() - report.start_ramp_s
             else:
                 report.ended = f"{stop_reason(stop)} during the start ramp"
     finally:
@@ -102,34 +108,38 @@ def command_schedule(trajectory: JointTrajectory, frames: np.ndarray, key_times_
     return ((float(trajectory.times_s[k]), frames[k]) for k in range(len(frames)))
 
 
-def _stream(show: Show, trajectory: JointTrajectory, schedule: Iterable[tuple[float, Any]], options: PerformOptions,
-            music: MidiPlayer | None, progress: Callable[[float, PerformanceReport], None] | None,
-            clock: DeadlineClock, latency_s: float) -> None:
-    """The show itself: every frame (or profiled command) at its deadline (trajectory time after the
-    start ramp, `latency_s` early), telemetry and health reads between."""
-    report, stop = show.report, show.stop
-    dt = 1.0 / show.bus.rig.control_hz
-    offset = report.start_ramp_s
-    if music is not None:
-        music.clock = DeadlineClock(clock.start, clock.now)
-        music.offset_s = offset + options.audio_offset_s - music.latency_s  # heard on time
-        music.start()
-    clock.lateness.clear()
-    profiled = options.streaming == "profiled"
-    for n, (t, item) in enumerate(schedule):
-        if stop.is_set():
-            report.ended = stop_reason(stop)
-            return
-        clock.wait_until(t + offset - latency_s)
-        if profiled:
-            show.write(item.goal_ticks, profile=(item.accel_ms, item.move_ms))
-        else:
-            show.write(item)
-        report.frames = n + 1
-        report.duration_s = t
-        show.telemetry(int(round(t / dt)), clock, offset, every_command=profiled)
-        if progress is not None:
-            progress(t, report)
-    if profiled and not stop.is_set():
-        clock.wait_until(offset + float(trajectory.times_s[-1]))
-    report.duration_s = clock.elapsed() - offset
+class SongOnClock:
+    """The frame source (robot/safety/loop.py) of a song on the machine's clock: each scheduled item — a
+    dense frame, or a profiled command — at its deadline (trajectory time after the start ramp,
+    `latency_s` early); after the last profiled command, its profile runs out before the song ends."""
+
+    def __init__(self, rig: Rig, report: PerformanceReport, schedule: Iterable[tuple[float, Any]],
+                 clock: DeadlineClock, latency_s: float, profiled: bool, end_s: float) -> None:
+        self.items, self.clock, self.latency_s = iter(schedule), clock, latency_s
+        self.profiled, self.end_s = profiled, end_s
+        self.dt = 1.0 / rig.control_hz
+        self.offset_s = report.start_ramp_s  # trajectory time 0 on the clock
+
+    def start(self, music: MidiPlayer | None, audio_offset_s: float) -> None:
+        """The robot is at the first frame: the music starts, heard on time."""
+        if music is not None:
+            music.clock = DeadlineClock(self.clock.start, self.clock.now)
+            music.offset_s = self.offset_s + audio_offset_s - music.latency_s
+            music.start()
+        self.clock.lateness.clear()
+
+    def next_frame(self, k: int) -> Frame | str:
+        item = next(self.items, None)
+        if item is None:
+            if self.profiled:  # the last command's profile runs to the song's end
+                self.clock.wait_until(self.offset_s + self.end_s)
+            return END_OF_SONG
+        t, what = item
+        self.clock.wait_until(t + self.offset_s - self.latency_s)
+        grid = int(round(t / self.dt))
+        if self.profiled:
+            return Frame(what.goal_ticks, grid, self.offset_s, t, (what.accel_ms, what.move_ms))
+        return Frame(what, grid, self.offset_s, t)
+
+    def written(self, frame: Frame) -> None:
+        pass

@@ -1,11 +1,13 @@
 """The safety room both shows use (`perform` of a song, `live`): how a show starts, runs and stops safely
 on the servo bus. `safe_show` is the one way in: verify and configure, refuse a servo outside its
-limits, hold the present pose, torque on, arm the Bus Watchdog; then the show's own loop writes through
-`Show` (limit-checked goals, telemetry and health reads at the options' cadence); every exit — the end,
+limits, hold the present pose, torque on, arm the Bus Watchdog; then the one loop (`run_frames`) drives
+the show's frame source and writes through the `Guard` (limit-checked goals, telemetry and health reads
+at the options' cadence); every exit — the end,
 Ctrl-C / SIGTERM, a safety stop, an error — ramps to rest and turns torque off, or turns it off at once.
 """
 
-from .show import PerformanceReport, SafetyOptions, Show, ramp_frames, record_timing, safe_show
+from .guard import Guard, PerformanceReport, SafetyOptions, ramp_frames, record_timing, safe_show
+from .loop import Frame, FrameSource, run_frames
 from .stops import (
     END_OF_INPUT,
     END_OF_SONG,
@@ -22,6 +24,5 @@ from .stops import (
 )
 
 __all__ = ["END_OF_INPUT", "END_OF_SONG", "INPUT_GONE", "SAFETY_STOP", "STOPPED", "STOPPED_IN_START_RAMP", "TIME_UP",
-           "PerformanceReport", "PerformanceStopped", "SafetyOptions", "Show", "StopRequest", "WatchdogTripped",
-           "ramp_frames", "record_timing", "safe_show", "stop_count",
-           "stop_reason"]
+           "Frame", "FrameSource", "Guard", "PerformanceReport", "PerformanceStopped", "SafetyOptions", "StopRequest",
+           "WatchdogTripped", "ramp_frames", "record_timing", "run_frames", "safe_show", "stop_count", "stop_reason"]

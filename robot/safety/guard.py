@@ -127,9 +127,10 @@ def record_timing(report: PerformanceReport, clock: DeadlineClock) -> None:
 
 
 @dataclass
-class Show:
-    """A show in progress: it started at `start_ticks`; `position` is the goal last written, where the
-    ramp to rest starts. Its loop writes through `write` and reads through `telemetry`."""
+class Guard:
+    """A show in progress, guarded: every write limit- and speed-checked, every read watched. It started
+    at `start_ticks`; `position` is the goal last written, where the ramp to rest starts. The loop
+    (robot/safety/loop.py) writes through `write` and reads through `telemetry`."""
 
     bus: DynamixelBus
     options: SafetyOptions
@@ -185,34 +186,34 @@ def following_watch(rig: Rig, options: SafetyOptions) -> FollowingWatch:
 @contextlib.contextmanager
 def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptions = SafetyOptions(),
               stop: threading.Event | None = None, music: Music | None = None, profiled: bool = False,
-              watchdog_20ms: int | None = None, now: Callable[[], float] = time.monotonic) -> Iterator[Show]:
+              watchdog_20ms: int | None = None, now: Callable[[], float] = time.monotonic) -> Iterator[Guard]:
     """The one way a show runs on the bus. Before: verify, configure (`profiled`: the servos' own
     profiles), refuse a servo outside its limits, hold the present pose, torque on, arm the watchdog
-    (`watchdog_20ms`, or the options'). After the body: from `Show.position` ramp to rest, verify the
+    (`watchdog_20ms`, or the options'). After the body: from `Guard.position` ramp to rest, verify the
     robot is there, torque off (or hold), music off. On an exception in the body: `stopping_safely`."""
     stop = stop if stop is not None else StopRequest()
     present = start_safely(bus, profiled=profiled, stop=stop)
     watchdog = watchdog_20ms or options.watchdog_20ms
     bus.arm_watchdog(watchdog)
     with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
-        show = Show(bus, options, report, stop, present, present.copy(), now=now)
-        yield show
+        guard = Guard(bus, options, report, stop, present, present.copy(), now=now)
+        yield guard
         report.speed_guarded_writes = bus.speed_guarded_writes
-        report.worst_following_deg = round(show.watch.worst_deg, 1)
-        if not show.moved:  # stopped before the robot moved: it stays where it stands, limp
+        report.worst_following_deg = round(guard.watch.worst_deg, 1)
+        if not guard.moved:  # stopped before the robot moved: it stays where it stands, limp
             report.ended = f"{stop_reason(stop)} before the robot moved"
             bus.torque_off_confirmed()
             if music is not None:
                 music.stop()
             _bus_figures(report, bus, bus.longest_silence_s)
             return
-        position = show.position
+        position = guard.position
         if profiled:  # the ramp to rest streams dense frames: the servos' own profiles off first
             position = bus.present_ticks()
             bus.configure(profiled=False)
             bus.write_goals(position, hold=True)
             bus.torque(True)
-        stop_at_rest(bus, np.asarray(position), options.hold, stop, now, show.watch)
+        stop_at_rest(bus, np.asarray(position), options.hold, stop, now, guard.watch)
         if music is not None:  # after the ramp: the song's last messages are out by then
             music.stop()
         _bus_figures(report, bus, bus.longest_silence_s)
