@@ -22,6 +22,7 @@ Angles in radians, times in seconds.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,25 +36,53 @@ FRICTION_SPEED_RAD_S = 0.05  # the friction's sign is smoothed over this speed (
 FRICTION_FADE_DPS = 2.0  # `lag`: the friction offset fades in over this speed (deg/s): none at rest
 
 
-def compensated_frames(rig: Rig, trajectory, profiled: bool, compensate: bool = True) -> tuple[np.ndarray, str]:
-    """The frames (ticks, k × J) a performance sends for `trajectory`, and how they were compensated:
-    the rig's `compensation` (`model` falls back to `lag` where MuJoCo is not installed), or none."""
-    frames = trajectory.to_ticks(rig)
-    if not compensate:
-        return frames, "none"
-    if rig.compensation == "model":
-        from .rig_model import PhysicsError
+@dataclass(frozen=True)
+class Compensation:
+    """How a show's goals make up for the servos' tracking, for perform and live alike: `kind` "none",
+    "lag" or "model" (`model` only where MuJoCo is installed: else `lag`); `name` as a report says it;
+    `leads_s` how far ahead (s of the trajectory) each joint's goals are taken; `friction_deg` each joint's
+    friction offset (`lag` only)."""
 
+    kind: str
+    name: str
+    leads_s: np.ndarray
+    friction_deg: np.ndarray
+
+    def friction_offsets_deg(self, speed_dps: np.ndarray) -> np.ndarray:
+        """Each joint's friction offset (deg, in its own sense) the way it moves at `speed_dps`, fading in
+        over the slowest FRICTION_FADE_DPS: at rest nothing is added."""
+        return self.friction_deg * np.clip(np.asarray(speed_dps) / FRICTION_FADE_DPS, -1.0, 1.0)
+
+
+def compensation_for(rig: Rig, compensate: bool = True, profiled: bool = False) -> Compensation:
+    """The rig's `compensation` (or none, when `compensate` is off) for dense or `profiled` goals. Dense
+    goals each carry a profile one control period long (DynamixelBus.configure): the servo's own
+    trajectory reaches a goal one period after it is written, so every goal goes that much ahead too."""
+    joints = len(rig.joints)
+    kind = rig.compensation if compensate else "none"
+    if kind == "model" and not model_available():
+        kind = "lag"  # no MuJoCo: the measured lags still help
+    profile_s = 0.0 if profiled else 1.0 / rig.control_hz
+    if kind == "none":
+        return Compensation("none", "none", np.zeros(joints), np.zeros(joints))
+    if kind == "model":
+        return Compensation("model", "model", np.full(joints, profile_s), np.zeros(joints))
+    leads = np.array([j.tracking_lag_ms / 1000.0 + profile_s for j in rig.joints])
+    return Compensation("lag", lag_name(rig), leads, np.array([j.friction_offset_deg for j in rig.joints]))
+
+
+def compensated_frames(rig: Rig, trajectory, profiled: bool,
+                       compensate: bool = True) -> tuple[np.ndarray, Compensation]:
+    """The frames (ticks, k × J) a performance sends for `trajectory`, and how they were compensated."""
+    frames = trajectory.to_ticks(rig)
+    how = compensation_for(rig, compensate, profiled)
+    if how.kind == "model":
         angles = np.stack([trajectory.column(j.name) for j in rig.joints], axis=1)
-        try:
-            return model_frames(rig, trajectory.times_s, angles, 0.0 if profiled else 1.0 / rig.control_hz), "model"
-        except PhysicsError:
-            pass  # no MuJoCo: the measured lags still help
-    # Dense goals each carry a profile one period long (DynamixelBus.configure): the servo's own trajectory
-    # reaches a goal one period after it is written, so every goal goes that much ahead as well.
-    leads = list(lag_leads_s(rig, profiled))
-    led = friction_frames(rig, trajectory, lag_frames(trajectory.times_s, frames, leads), leads)
-    return led, lag_name(rig)
+        return model_frames(rig, trajectory.times_s, angles, float(how.leads_s[0])), how
+    if how.kind == "lag":
+        led = lag_frames(trajectory.times_s, frames, list(how.leads_s))
+        return friction_frames(rig, trajectory, led, how), how
+    return frames, how
 
 
 def lag_name(rig: Rig) -> str:
@@ -75,40 +104,19 @@ def model_available() -> bool:
     return True
 
 
-def lag_leads_s(rig: Rig, profiled: bool) -> np.ndarray:
-    """How far ahead (s of the trajectory) `lag` compensation sends each joint's goals: its tracking lag,
-    and for dense streaming one control period (each goal's profile)."""
-    profile = 0.0 if profiled else 1.0 / rig.control_hz
-    return np.array([j.tracking_lag_ms / 1000.0 + profile for j in rig.joints])
-
-
-def frame_leads_s(rig: Rig, compensation: str, profiled: bool) -> np.ndarray:
-    """How far ahead (s of the trajectory) frames compensated as `compensation` (compensated_frames'
-    answer) send each joint: a timeline that runs the song faster or slower keeps these leads in wall
-    time (robot/perform/following.py)."""
-    if compensation == "none":
-        return np.zeros(len(rig.joints))
-    if compensation == "model":
-        return np.full(len(rig.joints), 0.0 if profiled else 1.0 / rig.control_hz)
-    return lag_leads_s(rig, profiled)
-
-
-def friction_frames(rig: Rig, trajectory, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:
-    """Each joint's frames (ticks; its trajectory `leads_s` ahead) moved by its `friction_offset_deg` the way
-    it moves there (fading in over the slowest FRICTION_FADE_DPS: at rest nothing is added), inside its
-    calibrated limits: the error its P control needs against friction, given ahead. Unchanged where no
-    joint has one."""
-    if not any(j.friction_offset_deg for j in rig.joints):
+def friction_frames(rig: Rig, trajectory, frames: np.ndarray, how: Compensation) -> np.ndarray:
+    """Each joint's frames (ticks; its trajectory `how.leads_s` ahead) moved by its friction offset the
+    way it moves there (`Compensation.friction_offsets_deg`), inside its calibrated limits: the error its
+    P control needs against friction, given ahead. Unchanged where no joint has one."""
+    if not how.friction_deg.any():
         return frames
-    out, t = frames.copy(), trajectory.times_s
-    for k, joint in enumerate(rig.joints):
-        if joint.friction_offset_deg:
-            speed_dps = np.interp(t + leads_s[k], t, np.degrees(np.gradient(trajectory.column(joint.name), t)))
-            offset_deg = joint.friction_offset_deg * np.clip(speed_dps / FRICTION_FADE_DPS, -1.0, 1.0)
-            low, high = joint.tick_limits()
-            moved = frames[:, k] + joint.direction * degrees_to_ticks(offset_deg)
-            out[:, k] = np.clip(np.rint(moved), low, high)
-    return out
+    t = trajectory.times_s
+    speed_dps = np.degrees(np.gradient(np.stack([trajectory.column(j.name) for j in rig.joints], axis=1), t, axis=0))
+    ahead_dps = np.stack([np.interp(t + lead, t, speed_dps[:, k]) for k, lead in enumerate(how.leads_s)], axis=1)
+    direction = np.array([j.direction for j in rig.joints])
+    low, high = np.array([j.tick_limits() for j in rig.joints]).T
+    moved = frames + direction * degrees_to_ticks(how.friction_offsets_deg(ahead_dps))
+    return np.clip(np.rint(moved), low, high).astype(frames.dtype)
 
 
 def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) -> np.ndarray:

@@ -10,7 +10,13 @@ import pytest
 from midi_dancer.planner.motion import plan_song
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
-from midi_dancer.robot.feedforward import MAX_OFFSET_DEG, compensated_frames, lag_frames, model_offsets_rad
+from midi_dancer.robot.feedforward import (
+    MAX_OFFSET_DEG,
+    compensated_frames,
+    compensation_for,
+    lag_frames,
+    model_offsets_rad,
+)
 from midi_dancer.robot.perform.analysis import beat_arrival
 from midi_dancer.robot.retarget import retarget
 from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
@@ -40,10 +46,10 @@ def replayed(rig, plan, trajectory, frames, physics):
 def test_model_compensation_brings_the_twin_onto_the_beat(demo):
     rig, plan, trajectory = demo
     plain, how = compensated_frames(rig, trajectory, profiled=False, compensate=False)
-    assert how == "none"
+    assert how.name == "none"
     before = replayed(rig, plan, trajectory, plain, physics=True)
     model, how = compensated_frames(dataclasses.replace(rig, compensation="model"), trajectory, profiled=False)
-    assert how == "model"
+    assert how.name == "model"
     after = replayed(rig, plan, trajectory, model, physics=True)
     assert before["fidelity_worst_deg"] > 1.5 and before["arrival_late_median_ms"] > 50  # P control trails
     assert after["fidelity_worst_deg"] < 1.0
@@ -55,7 +61,7 @@ def test_lag_compensation_puts_the_ideal_servos_on_the_plan(demo):
     # 27 ms measured (2 ms dead time, the 6 ms lag, the 20 ms per-frame profile): 7 ms beyond the profile
     lagged = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=7.0) for j in rig.joints))
     frames, how = compensated_frames(lagged, trajectory, profiled=False)
-    assert how == "lag"
+    assert how.name == "lag"
     figures = replayed(rig, plan, trajectory, frames, physics=False)
     assert figures["fidelity_worst_deg"] < 0.3 and figures["arrival_error_p95_ms"] <= 10.0
 
@@ -71,9 +77,9 @@ def test_friction_offsets_bring_lag_compensation_near_the_model_on_the_twin(demo
         return dataclasses.replace(rig, joints=joints)
 
     lag_only, how = compensated_frames(with_lag(0.0), trajectory, profiled=False)
-    assert how == "lag"
+    assert how.name == "lag"
     with_friction, how = compensated_frames(with_lag(1.4), trajectory, profiled=False)
-    assert how == "lag and friction"
+    assert how.name == "lag and friction"
     before = replayed(rig, plan, trajectory, lag_only, physics=True)
     after = replayed(rig, plan, trajectory, with_friction, physics=True)
     assert after["fidelity_mean_deg"] < 0.6 * before["fidelity_mean_deg"]
@@ -160,7 +166,9 @@ def live_on_the_twin(rig, compensation: str, seconds: float = 10.0) -> float:
 
     engine = LiveEngine(rig, options=LiveOptions(delay_s=1.0))
     engine.start(engine.rest)
-    assert engine.compensate(compensation) == {"lag": "lag and friction"}.get(compensation, compensation)
+    how = compensation_for(dataclasses.replace(rig, compensation="lag" if compensation == "none" else compensation),
+                           compensate=compensation != "none")
+    assert engine.compensate(how) == {"lag": "lag and friction"}.get(compensation, compensation)
     times, planned, goals = drive(engine, demo_schedule(seconds), seconds)
     t, true = replay_dense(rig, times, goals, physics=True)
     shaft = np.stack([np.interp(times, t, true[:, k]) for k in range(true.shape[1])], axis=1)

@@ -14,6 +14,7 @@ import pytest
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.bus.driver import DynamixelBus
+from midi_dancer.robot.feedforward import Compensation
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
 from midi_dancer.robot.live.planner import MAX_WINDOW_NOTES
 from midi_dancer.robot.live.runner import run_live
@@ -441,7 +442,7 @@ def only(k: int, value: float) -> np.ndarray:
 
 def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
     roll, before, plain_goals, goals = one_joint_shaped(
-        lambda engine, k: setattr(engine, "friction_rad", np.radians(only(k, 1.5))))
+        lambda engine, k: engine.compensate(Compensation("lag", "friction", np.zeros(len(RIG.joints)), only(k, 1.5))))
     joint = RIG.joints[roll]
     speed = np.degrees(np.gradient(joint.from_ticks(plain_goals[:, roll]), 1 / RIG.control_hz))
     moved = (goals[:, roll] - plain_goals[:, roll]) * joint.direction * 360 / 4096  # degrees
@@ -456,7 +457,8 @@ def test_a_joints_goals_go_its_friction_offset_further_the_way_it_moves():
 def test_each_joints_goals_lead_by_its_tracking_lag():
     """With a lead, a joint's goals follow its own plan that much ahead (within every limit); the plan
     itself, and every other joint, are as without it."""
-    roll, _, plain_goals, goals = one_joint_shaped(lambda engine, k: setattr(engine, "leads_s", only(k, 0.06)))
+    roll, _, plain_goals, goals = one_joint_shaped(
+        lambda engine, k: engine.compensate(Compensation("lag", "lag", only(k, 0.06), np.zeros(len(RIG.joints)))))
     moving = np.abs(np.diff(plain_goals[:, roll])) > 0
     assert moving.sum() > 50
     error = [np.abs(goals[: len(goals) - n, roll] - plain_goals[n:, roll]).mean() for n in range(8)]

@@ -29,7 +29,7 @@ import numpy as np
 from midi_dancer.planner.style import Style
 
 from ..feasibility import limited_step, make_feasible, within_limits
-from ..feedforward import FRICTION_FADE_DPS, frame_leads_s, lag_name, model_available, model_offsets_rad
+from ..feedforward import Compensation, compensation_for, model_offsets_rad
 from ..retarget import joint_limits, plan_angles
 from ..rig import Rig, angle_to_ticks
 from .beats import LiveBeats, OnsetTempo
@@ -99,33 +99,28 @@ class LiveEngine:
         self._planned: list[float] = []  # ... in a plan, not yet in a frame
         self.reflected: list[float] = []  # arrivals of the notes the last frame was the first to reflect
         self._idle = True
-        # Each joint's goals this far ahead along its plan (`compensate`). They are followed by a limiter of
-        # their own: the planning state (`position`, `step`) stays on the plan.
-        self.leads_s = np.zeros(len(self.joints))
-        # ... and moved by each joint's friction offset (rad) the way it moves (robot/feedforward.py),
-        self.friction_rad = np.zeros(len(self.joints))
-        # ... or by the rig model's offsets (rad, joints × the buffer's samples), with `model` compensation.
-        self._model = False
+        # How the goals make up for the servos' tracking (`compensate`): each joint's goals its lead ahead
+        # along its plan, followed by a limiter of their own (the planning state, `position` and `step`,
+        # stays on the plan), moved by its friction offset the way it moves, or by the rig model's offsets
+        # (rad, joints × the buffer's samples, worked out again with every replan).
+        self.compensation = compensation_for(rig, compensate=False)
         self._offsets = np.zeros((len(self.joints), 1))
 
-    def compensate(self, compensation: str) -> str:
-        """How the goals make up for the servos' tracking (robot/feedforward.py, as perform's do): "none";
-        "lag" — each joint its `tracking_lag_ms` and one control period ahead (live frames carry dense
-        streaming's per-frame profile), moved by its `friction_offset_deg`; "model" — one period ahead plus
-        the rig model's offsets, worked out again with every replan (`lag` where MuJoCo is not installed).
-        Returns what the goals get, as the report names it."""
-        self._model = compensation == "model" and model_available()
-        if compensation == "model" and not self._model:
-            compensation = "lag"
-        self.leads_s = frame_leads_s(self.rig, "model" if self._model else compensation, profiled=False)
-        lag = compensation == "lag"
-        self.friction_rad = np.radians([j.friction_offset_deg if lag else 0.0 for j in self.joints])
+    def compensate(self, compensation: Compensation) -> str:
+        """Goals compensated as `compensation` (robot/feedforward.py `compensation_for(rig)`, as perform's
+        are; live frames carry dense streaming's per-frame profile). Returns its name, as a report says it."""
+        self.compensation = compensation
         self._update_offsets()
-        return "model" if self._model else lag_name(self.rig) if lag else "none"
+        return compensation.name
+
+    @property
+    def leads_s(self) -> np.ndarray:
+        """How far ahead along its plan each joint's goals are taken (s)."""
+        return self.compensation.leads_s
 
     def _update_offsets(self) -> None:
         """The model's offsets for the buffer (nothing to do without `model` compensation: none are used)."""
-        if not self._model:
+        if self.compensation.kind != "model":
             return
         if self._buffer.shape[1] >= 2:
             times = self._buffer_t0 + self.dt * np.arange(self._buffer.shape[1])
@@ -188,11 +183,11 @@ class LiveEngine:
             led = self._buffer[np.arange(len(ahead)), ahead]
             self._out_step = limited_step(self._out_position, self._out_step, led, self.limits, self.dt)
             self._out_position = out = np.clip(self._out_position + self._out_step, self.limits.low, self.limits.high)
-            if self._model:  # (the tick clip below keeps every goal inside the limits)
+            if self.compensation.kind == "model":  # (the tick clip below keeps every goal inside the limits)
                 out = out + self._offsets[np.arange(len(ahead)), np.minimum(ahead, self._offsets.shape[1] - 1)]
-        if self.friction_rad.any():  # (the tick clip below keeps every goal inside the limits)
+        if self.compensation.friction_deg.any():  # (the tick clip below keeps every goal inside the limits)
             speed_dps = np.degrees((self._out_step if self.leads_s.any() else self.step) / self.dt)
-            out = out + self.friction_rad * np.clip(speed_dps / FRICTION_FADE_DPS, -1.0, 1.0)
+            out = out + np.radians(self.compensation.friction_offsets_deg(speed_dps))
         ticks = angle_to_ticks(self._zero, self._direction, out)  # Joint.to_ticks, for all at once
         return np.clip(ticks, self._tick_limits[0], self._tick_limits[1])
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..bus.driver import DynamixelBus
 from ..deadlines import DeadlineClock
+from ..feedforward import compensation_for
 from ..midi.inbox import Inbox
 from ..safety import (
     END_OF_INPUT,
@@ -148,7 +149,7 @@ def _run_session(guard: Guard, engine: LiveEngine, inbox: Inbox, latency_compens
     """From the ramp to rest to the end of the loop (safe_show ramps back to rest after it)."""
     rig, perf = guard.bus.rig, report.performance
     latency = rig.latency_ms / 1000.0 if latency_compensation else 0.0
-    perf.compensation = engine.compensate(rig.compensation if latency_compensation else "none")
+    perf.compensation = engine.compensate(compensation_for(rig, latency_compensation))
     guard.ramp_to(rig.rest_ticks(), DeadlineClock(now(), now))  # stopped early: the loop ends at once
     start = now()
     engine.start(engine.rest, 0.0)

@@ -28,7 +28,7 @@ class TimelineFollower:
     time `from_s`) until the timeline's song starts there, then one frame a period at the timeline's song
     time until the song's end or the timeline ending it (a Link session stopped). `frames` (ticks, k × J)
     at `times_s`; `leads_s`: how far ahead in song time each joint's frames were compensated
-    (robot/feedforward.py `frame_leads_s`), kept in wall time when the song runs faster or slower than
+    (robot/feedforward.py `Compensation.leads_s`), kept in wall time when the song runs faster or slower than
     written — each joint is sampled (rate − 1) × its lead further on."""
 
     def __init__(self, rig: Rig, report: PerformanceReport, times_s: np.ndarray, frames: np.ndarray,

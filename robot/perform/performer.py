@@ -16,7 +16,7 @@ import numpy as np
 from ..bus.driver import BusError, DynamixelBus
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
-from ..feedforward import compensated_frames, frame_leads_s
+from ..feedforward import compensated_frames
 from ..midi.player import MidiPlayer
 from ..rig import Rig
 from ..safety import (
@@ -72,7 +72,8 @@ def perform(
     profiled = options.streaming == "profiled"
     if timeline is not None and profiled:
         raise BusError("a song on a shared timeline streams dense frames (profiles are timed at the song's tempo)")
-    frames, report.compensation = compensated_frames(rig, trajectory, profiled, options.latency_compensation)
+    frames, compensation = compensated_frames(rig, trajectory, profiled, options.latency_compensation)
+    report.compensation = compensation.name
     schedule = command_schedule(trajectory, frames, key_times_s, profiled)
     watchdog = None
     if profiled:  # commands come at most MAX_PIECE_S apart
@@ -87,7 +88,7 @@ def perform(
                     source = SongOnClock(rig, report, schedule, clock, latency, profiled, float(trajectory.times_s[-1]))
                 else:
                     source = TimelineFollower(rig, report, trajectory.times_s, frames, timeline, clock, latency, from_s,
-                                              frame_leads_s(rig, report.compensation, profiled))
+                                              compensation.leads_s)
                 source.start(music, options.audio_offset_s)
                 run_frames(guard, source, clock, progress)
                 if timeline is None and report.ended == END_OF_SONG:
