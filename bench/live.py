@@ -32,9 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from midi_dancer.planner.motion import plan_motion  # noqa: E402
 from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.demo import demo_midi  # noqa: E402
+from midi_dancer.planner.music.live_notes import Split  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions  # noqa: E402
-from midi_dancer.robot.live.notes import Split  # noqa: E402
 from midi_dancer.robot.live.runner import run_live  # noqa: E402
 from midi_dancer.robot.midi.inbox import ScriptedInbox  # noqa: E402
 from midi_dancer.robot.midi.schedule import schedule_with_clock  # noqa: E402

@@ -11,12 +11,12 @@ import time
 import mido
 import numpy as np
 import pytest
+from midi_dancer.planner.motion.online import MAX_WINDOW_NOTES
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.bus.driver import DynamixelBus
 from midi_dancer.robot.feedforward import Compensation
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
-from midi_dancer.robot.live.planner import MAX_WINDOW_NOTES
 from midi_dancer.robot.live.runner import run_live
 from midi_dancer.robot.midi.inbox import ScriptedInbox
 from midi_dancer.robot.midi.schedule import midi_schedule, schedule_with_clock

@@ -3,7 +3,7 @@
 import mido
 import numpy as np
 import pytest
-from midi_dancer.robot.live.notes import NoteTracker, Split
+from midi_dancer.planner.music.live_notes import NoteTracker, Split
 from midi_dancer.robot.midi.clock import CLOCKS_PER_QUARTER, ClockTracker
 
 

@@ -144,9 +144,7 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
     side = body.lean_side(texture, melody.onset_s, sides) if style.body_rhythm == "meter" else None
     keys = plan_right_hand(melody, segmentation, style, size=size, side=side, phrase_end=ends, passages=passages)
     duration = float(max(melody.onset_s[-1] + melody.sound_s[-1], texture.duration_s))
-    right = right_hand_curves(keys, style, duration, texture.period_s[texture.beat_at(keys.times_s)])
-    accented = accented_beats(texture, style.min_accent_s)
-    beat_size = size_at(texture, texture.start_s, style)
+    accented, beat_size = beat_accents(texture, style)
     if style.body_rhythm == "meter":
         calm = settling_beats(melody, ends, texture) if style.settle > 0 else None
         waist, head = body.meter_body_keys(texture, accented, beat_size, style, sides, calm)
@@ -154,8 +152,41 @@ def plan_motion(melody: Melody, style: Style | None = None, segmentation: Segmen
         waist, head = body.paper_body_keys(melody, style)
     left = with_pulse(left_hand_keys(melody, style, size, ends), texture, accented, beat_size, style)
     breath = keyframe_curves(*breath_keys(texture, style), EasingSet([easing(EASE_IN_OUT)]))
-    return MotionPlan(right, left_hand_curves(*left, style), body_curves(*waist, style), body_curves(*head, style),
-                      breath, keys, segmentation, style, duration, melody)
+    channels = ChannelKeys(keys, left, waist, head, breath)
+    return plan_from_keys(melody, segmentation, style, channels, duration,
+                          texture.period_s[texture.beat_at(keys.times_s)])
+
+
+KeyTrack = tuple[np.ndarray, np.ndarray, np.ndarray]  # (times s, positions or angles, kinds) of one channel
+
+
+@dataclass(frozen=True)
+class ChannelKeys:
+    """Every channel's keys before they become curves: the right hand's; the left hand's (mm), the
+    waist's and the head's (degrees) as KeyTracks; the breath's curve (None: still from the first note)."""
+
+    right: RightHandKeys
+    left: KeyTrack
+    waist: KeyTrack
+    head: KeyTrack
+    breath: Curves | None = None
+
+
+def beat_accents(texture: Texture, style: Style) -> tuple[np.ndarray, np.ndarray]:
+    """The texture's accented beats (a mask, at the style's metrical level) and the motion's size on
+    every beat: what the left hand's pulse and the body's meter both follow."""
+    return accented_beats(texture, style.min_accent_s), size_at(texture, texture.start_s, style)
+
+
+def plan_from_keys(melody: Melody, segmentation: Segmentation, style: Style, keys: ChannelKeys,
+                   duration_s: float, beat_s: np.ndarray | float) -> MotionPlan:
+    """The one assembly of a plan, offline (`plan_motion`) and live (`online.LivePlanner`): every
+    channel's keys as its curves with the style's speed functions (`beat_s`: the beat's length at each
+    right-hand key, or one for all: its beat holds)."""
+    right = right_hand_curves(keys.right, style, duration_s, beat_s)
+    breath = keys.breath if keys.breath is not None else still_curve(float(melody.onset_s[0]))
+    return MotionPlan(right, left_hand_curves(*keys.left, style), body_curves(*keys.waist, style),
+                      body_curves(*keys.head, style), breath, keys.right, segmentation, style, duration_s, melody)
 
 
 def settling_beats(melody: Melody, ends: np.ndarray, texture: Texture) -> np.ndarray:

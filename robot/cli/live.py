@@ -8,13 +8,13 @@ import sys
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music.demo import demo_midi
+from midi_dancer.planner.music.live_notes import Split
 from midi_dancer.planner.music.pitch import note_number
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS, read_midi
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
 from ..live.beats import LinkBeats
 from ..live.engine import LiveEngine, LiveOptions
-from ..live.notes import Split
 from ..live.runner import LiveReport, run_live
 from ..midi.inbox import DelayedThru, Inbox, PortInbox, ScriptedInbox
 from ..midi.ports import MidiPortError, input_names, open_output

@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from midi_dancer.planner.music.beat_map import BeatMap
 
 from ..midi.clock import CLOCKS_PER_QUARTER, ClockTracker
 
@@ -22,31 +23,6 @@ FOLD_BPM = (80.0, 160.0)  # an estimated tempo is doubled or halved into this ra
 MIN_IOI_S = 0.08  # onsets closer than this are one onset (a chord, a flam)
 PHASE_GAIN = 0.3  # an onset near a predicted beat pulls the phase this much of the way toward it
 PHASE_WINDOW_BEATS = 0.15  # only onsets this near a predicted beat correct the phase
-
-
-@dataclass(frozen=True)
-class BeatMap:
-    """beat(t) = (t − origin_s) / period_s: seconds ↔ beats, vectorised."""
-
-    origin_s: float  # the time of beat 0
-    period_s: float  # seconds per beat (quarter note)
-    source: str  # "clock", "bpm" or "onsets"
-
-    @property
-    def bpm(self) -> float:
-        return 60.0 / self.period_s
-
-    def beat_at(self, t_s: np.ndarray | float) -> np.ndarray:
-        return (np.asarray(t_s, dtype=np.float64) - self.origin_s) / self.period_s
-
-    def seconds_at(self, beats: np.ndarray | float) -> np.ndarray:
-        return self.origin_s + np.asarray(beats, dtype=np.float64) * self.period_s
-
-    def beats_between(self, start_s: float, end_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """(beat numbers, times s) of the whole beats in [start_s, end_s]."""
-        first, last = int(np.ceil(self.beat_at(start_s) - 1e-9)), int(np.floor(self.beat_at(end_s) + 1e-9))
-        numbers = np.arange(first, last + 1)
-        return numbers, self.seconds_at(numbers)
 
 
 @dataclass

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import mido
 import numpy as np
+from midi_dancer.planner.motion.online import LivePlanner
+from midi_dancer.planner.music.live_notes import NoteTracker, Split
 from midi_dancer.planner.style import Style
 
 from ..feasibility import limited_step, make_feasible, within_limits
@@ -33,8 +35,6 @@ from ..feedforward import Compensation, compensation_for, model_offsets_rad
 from ..retarget import joint_limits, plan_angles
 from ..rig import Rig, angle_to_ticks
 from .beats import LiveBeats, OnsetTempo
-from .notes import NoteTracker, Split
-from .planner import LivePlanner
 
 CLOCK_MESSAGES = ("clock", "start", "stop", "continue", "songpos")
 REST_BLEND_S = 1.5  # going back to rest (silence) blends in this slowly

@@ -1,4 +1,4 @@
-"""Online planning: the melody grows note by note; each update plans the window still being drawn.
+"""Online planning (live mode): the melody grows note by note; each update plans the window still being drawn.
 
 `LivePlanner.plan(now)` returns a MotionPlan in *music time* (the session clock at which a note arrived)
 for a window of the melody: from the first entry of the oldest segment still being drawn to the newest
@@ -20,24 +20,23 @@ note. The offline pieces do the work, with live state carried between windows:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-from midi_dancer.planner.motion import MotionPlan
-from midi_dancer.planner.motion.body import RETURN, SWING, body_from_unit, meter_body_keys
-from midi_dancer.planner.motion.dynamics import motion_size, size_at
-from midi_dancer.planner.motion.left_hand import left_hand_keys, with_pulse
-from midi_dancer.planner.motion.meter import accented_beats, thin_accents
-from midi_dancer.planner.motion.plan import body_curves, left_hand_curves, right_hand_curves, still_curve
-from midi_dancer.planner.motion.right_hand import plan_right_hand
-from midi_dancer.planner.music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
-from midi_dancer.planner.music.texture import Texture
-from midi_dancer.planner.segment import Objective, SegmentLimits, segmentation_from_bounds
-from midi_dancer.planner.segment.online import OnlineSegmenter
-from midi_dancer.planner.style import Style
 
-from .beats import BeatMap, LiveBeats
-from .notes import LiveNote, NoteTracker
+from ..music.beat_map import BeatMap, BeatSource
+from ..music.live_notes import LiveNote, NoteTracker
+from ..music.melody import INTENSITY_MAX, Melody, RhythmSource, melody_from_notes
+from ..music.texture import Texture
+from ..segment import Objective, SegmentLimits, segmentation_from_bounds
+from ..segment.online import OnlineSegmenter
+from ..style import Style
+from .body import RETURN, SWING, body_from_unit, meter_body_keys
+from .dynamics import motion_size
+from .left_hand import left_hand_keys, with_pulse
+from .meter import thin_accents
+from .plan import ChannelKeys, MotionPlan, beat_accents, plan_from_keys
+from .right_hand import plan_right_hand
 
 FREEZE_S = 0.05  # keys this close to the plan time being drawn are not moved any more
 MAX_WINDOW_NOTES = 256  # a flood of notes never makes a window (and a replan) longer than this
@@ -49,9 +48,12 @@ BEATS_PER_BAR = 4  # live mode does not know the meter: 4/4 from beat 0
 
 @dataclass
 class LivePlanner:
-    style: Style = field(default_factory=Style)
-    notes: NoteTracker = field(default_factory=NoteTracker)
-    beats: LiveBeats = field(default_factory=LiveBeats)
+    """The planner of a live session: `notes` as they arrive (session seconds), the beat grid as
+    `beats` knows it (robot/live/beats.py), planned with `style`."""
+
+    style: Style
+    notes: NoteTracker
+    beats: BeatSource
     body_shift_s: float = 0.0  # sway keys at beat time + this (music heard later: +delay; drawn later: −lag)
 
     def __post_init__(self) -> None:
@@ -107,18 +109,15 @@ class LivePlanner:
             if melody.onset_s[i] <= drawn_s + FREEZE_S:
                 self._fixed.setdefault(key, keys.positions[i].copy())
         duration = float(melody.onset_s[-1] + melody.sound_s[-1])
-        right = right_hand_curves(keys, self.style, duration, beat_map.period_s)
-        accented = accented_beats(texture, self.style.min_accent_s)
-        beat_size = size_at(texture, texture.start_s, self.style)
+        accented, beat_size = beat_accents(texture, self.style)
         left = with_pulse(left_hand_keys(melody, self.style, size), texture, accented, beat_size, self.style)
-        left = left_hand_curves(*left, self.style)
         if self.style.body_rhythm == "meter":
             waist, head = meter_body_keys(texture, accented, beat_size, self.style)
             waist, head = [(t + self.body_shift_s, v, k) for t, v, k in (waist, head)]
         else:
             waist, head = body_from_unit(*self._sway_keys(melody, now_s, beat_map, sounding), self.style)
-        plan = MotionPlan(right, left, body_curves(*waist, self.style), body_curves(*head, self.style),
-                          still_curve(float(melody.onset_s[0])), keys, segmentation, self.style, duration, melody)
+        plan = plan_from_keys(melody, segmentation, self.style, ChannelKeys(keys, left, waist, head), duration,
+                              beat_map.period_s)
         self._move_window(melody, drawn_s)
         return plan
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import mido
-from midi_dancer.planner.music.song import BEAT_CARRYING_DRUMS
+
+from .song import BEAT_CARRYING_DRUMS
 
 DRUM_CHANNEL = 9
 SUSTAIN, ALL_SOUND_OFF, ALL_NOTES_OFF = 64, 120, 123
