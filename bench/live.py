@@ -40,8 +40,8 @@ from midi_dancer.robot.midi.inbox import ScriptedInbox  # noqa: E402
 from midi_dancer.robot.midi.schedule import schedule_with_clock  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions, perform  # noqa: E402
 from midi_dancer.robot.perform.analysis import beat_alignment, kinematic_beats, true_angles, wrist_speed  # noqa: E402
-from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.rig.retarget import retarget  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from midi_dancer.robot.sim.servo import DEAD_TIME_S  # noqa: E402
 from songs import available_songs  # noqa: E402

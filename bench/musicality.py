@@ -26,8 +26,8 @@ from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.planner.music import load_song, song_from_midi  # noqa: E402
 from midi_dancer.planner.music.texture import song_texture  # noqa: E402
 from midi_dancer.planner.style import preset  # noqa: E402
-from midi_dancer.robot.retarget import plan_angles, style_for_rig  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.rig.retarget import plan_angles, style_for_rig  # noqa: E402
 
 from devtools.musicality import dynamics_midi, musicality  # noqa: E402
 from devtools.track_truth import available_songs  # noqa: E402

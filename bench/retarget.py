@@ -18,8 +18,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.planner.music import load_song  # noqa: E402
-from midi_dancer.robot.retarget import accent_offsets, retarget  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
+from midi_dancer.robot.rig.retarget import accent_offsets, retarget  # noqa: E402
 from songs import available_songs  # noqa: E402
 
 RIGS = ("upper-body-8", "arm-torso-4")

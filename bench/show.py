@@ -33,7 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from midi_dancer.robot.stage.control import encode  # noqa: E402
+from midi_dancer.robot.show.desk_osc import encode  # noqa: E402
 from pythonosc.osc_packet import OscPacket  # noqa: E402
 
 from tests.link_show import in_private_network, private_network_unavailable  # noqa: E402

@@ -203,7 +203,7 @@ def rig_as_report(env, tmp) -> dict:
 
 def desk(env, tmp) -> dict:
     """A stage on loopback: a 500-character style name; a long /load and /status meanwhile; 2000 junk packets."""
-    from midi_dancer.robot.stage.control import encode
+    from midi_dancer.robot.show.desk_osc import encode
     from pythonosc.osc_packet import OscPacket
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:

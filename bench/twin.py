@@ -2,7 +2,7 @@
 
 For the two shortest real songs of at least 20 s (or the demo song): `perform` on upper-body-8, dense and
 profiled streaming, on the ideal servos and on the physical twin (`--sim --physics`), with the three
-compensations (robot/feedforward.py): none; `lag` — the rig's latency and each joint's tracking lag
+compensations (robot/rig/feedforward.py): none; `lag` — the rig's latency and each joint's tracking lag
 measured on that same simulator, as `calibrate --latency` measures them; `model` (twin only: the ideal
 servos are not the model) — the rig's physics through the servos' P and D gains. Per run: beat arrival
 (robot/perform/analysis.py `beat_arrival`: when the true wrist comes within 3 mm of each beat's planned
@@ -38,9 +38,9 @@ from midi_dancer.robot.bus.latency import (  # noqa: E402
 )
 from midi_dancer.robot.dynamixel.motor import DRIVES  # noqa: E402
 from midi_dancer.robot.perform import PerformOptions  # noqa: E402
-from midi_dancer.robot.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig import Rig, load_rig  # noqa: E402
-from midi_dancer.robot.rig_model import torque_demand_nm  # noqa: E402
+from midi_dancer.robot.rig.retarget import retarget  # noqa: E402
+from midi_dancer.robot.rig.rig_model import torque_demand_nm  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 from midi_dancer.robot.sim.server import simulated_rig  # noqa: E402
 from perform import run, songs  # noqa: E402

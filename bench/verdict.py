@@ -1,4 +1,4 @@
-"""The feasibility verdict on every real song (robot/verdict.py), as `perform` gives it before a show:
+"""The feasibility verdict on every real song (robot/rig/verdict.py), as `perform` gives it before a show:
 how much of each song the default rig's servos cut down by more than 3°, in the `default` and the `calm`
 style, and the verdict's level. Prints JSON (docs/benchmarks.md, "The feasibility verdict").
 

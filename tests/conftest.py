@@ -13,7 +13,7 @@ import mido
 import pytest
 
 # MuJoCo reads its OpenGL choice when it loads; the tests that import it first get offscreen EGL too, as
-# every command does (robot/rig_model.py `require_physics`).
+# every command does (robot/rig/rig_model.py `require_physics`).
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 

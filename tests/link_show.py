@@ -148,7 +148,7 @@ def arrival(t: np.ndarray, path: np.ndarray, pose: np.ndarray, begin: float, end
 def on_daw_timeline(song_s: np.ndarray, song, report: dict, daw: np.ndarray) -> np.ndarray:
     """When (monotonic s) song times came on the DAW's timeline as it ran: the song's first bar on the
     DAW bar line the robot started on, a quarter note of the song a beat of the DAW (NaN outside it)."""
-    from midi_dancer.robot.stage.timeline import SongBeats
+    from midi_dancer.robot.timing.timeline import SongBeats
 
     times, beats = daw[:, 0], daw[:, 1]
     song_beats = SongBeats.of(song)
@@ -192,7 +192,7 @@ def main() -> int:
 def rehearse(args: argparse.Namespace, out: Path, names: list[str]) -> None:
     """The show: the DAW's session, the robots, play, the tempo change, stop; the DAW's timeline and its
     moments into OUT (daw.npy, daw.json), each robot's record and report."""
-    from midi_dancer.robot.stage.link import LinkSession
+    from midi_dancer.robot.timing.link import LinkSession
 
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     with LinkSession(args.tempo, 4.0) as daw:

@@ -23,20 +23,24 @@ ROOMS: dict[str, set[str]] = {
     "planner.motion": {"planner.base", "planner.music", "planner.segment", "planner.style"},
     "planner.character": {"planner.base", "planner.music", "planner.segment", "planner.style", "planner.motion"},
     "robot.dynamixel": set(),  # the Dynamixel vocabulary: the ground floor of robot/
-    "robot.core": {"planner", "robot.dynamixel"},  # rig, kinematics, retargeting, trajectories, files, plots
-    "robot.bus": {"planner", "robot.dynamixel", "robot.core"},
-    "robot.sim": {"planner", "robot.dynamixel", "robot.core"},  # beside the bus: neither imports the other
-    "robot.midi": {"planner", "robot.core"},  # ports, schedules, player, inboxes, MIDI clock
-    "robot.safety": {"planner", "robot.dynamixel", "robot.core", "robot.bus"},  # how every show starts and stops
-    "robot.stage": {"planner", "robot.core", "robot.safety"},  # Link, timelines, several rigs, OSC control
-    "robot.perform": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi",
-                      "robot.stage"},
-    "robot.live": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.safety", "robot.midi"},
-    # the show as a library: requests, parts, the session every show shares, the desk's state machine
-    "robot.show": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
-                   "robot.perform", "robot.live", "robot.stage"},
-    "robot.cli": {"planner", "robot.dynamixel", "robot.core", "robot.bus", "robot.sim", "robot.midi", "robot.safety",
-                  "robot.perform", "robot.live", "robot.stage", "robot.show"},
+    "robot.base": {"planner", "robot.dynamixel"},  # the process's base: deadlines, stop signals, output files
+    "robot.rig": {"planner", "robot.dynamixel", "robot.base"},  # rig files, kinematics, retargeting, trajectories
+    "robot.media": {"planner", "robot.dynamixel", "robot.base", "robot.rig"},  # plots, the render, sound files
+    "robot.timing": {"planner", "robot.base"},  # shared time: timelines, the Link session
+    "robot.bus": {"planner", "robot.dynamixel", "robot.base", "robot.rig"},
+    "robot.sim": {"planner", "robot.dynamixel", "robot.base", "robot.rig"},  # beside the bus: neither imports the other
+    "robot.midi": {"planner", "robot.base", "robot.rig", "robot.media"},  # ports, schedules, player, inboxes, MIDI clock
+    "robot.safety": {"planner", "robot.dynamixel", "robot.base", "robot.rig", "robot.bus"},  # how every show starts,
+    # runs (the one loop) and stops
+    "robot.perform": {"planner", "robot.dynamixel", "robot.base", "robot.rig", "robot.bus", "robot.safety",
+                      "robot.midi", "robot.timing"},
+    "robot.live": {"planner", "robot.dynamixel", "robot.base", "robot.rig", "robot.bus", "robot.safety", "robot.midi",
+                   "robot.timing"},
+    # the show as a library: requests, parts, the session every show shares, several rigs together, the desk
+    "robot.show": {"planner", "robot.dynamixel", "robot.base", "robot.rig", "robot.media", "robot.timing", "robot.bus",
+                   "robot.sim", "robot.midi", "robot.safety", "robot.perform", "robot.live"},
+    "robot.cli": {"planner", "robot.dynamixel", "robot.base", "robot.rig", "robot.media", "robot.timing", "robot.bus",
+                  "robot.sim", "robot.midi", "robot.safety", "robot.perform", "robot.live", "robot.show"},
 }
 PLANNER_BASE = {"planner", "planner.errors", "planner.inputs"}
 
@@ -52,7 +56,7 @@ def room_of(module: str) -> str:
         return "planner.base" if module in PLANNER_BASE else ".".join(parts[:2])
     if len(parts) > 1 and (ROOT / "robot" / parts[1]).is_dir():
         return ".".join(parts[:2])
-    return "robot.core"
+    return "robot.base"
 
 
 def modules() -> dict[str, Path]:

@@ -1,4 +1,4 @@
-"""The song's sound (robot/audio.py, `--audio`): FluidSynth renders every note at its time."""
+"""The song's sound (robot/media/audio.py, `--audio`): FluidSynth renders every note at its time."""
 
 import shutil
 import wave
@@ -6,8 +6,8 @@ import wave
 import mido
 import numpy as np
 import pytest
-from midi_dancer.robot.audio import AudioError, find_soundfont, render_audio
 from midi_dancer.robot.cli import main
+from midi_dancer.robot.media.audio import AudioError, find_soundfont, render_audio
 
 
 def _soundfont_or_skip():

@@ -319,7 +319,7 @@ def test_the_long_loops_report_their_progress():
     from midi_dancer.planner.music import melody_of, song_from_midi
     from midi_dancer.planner.music.demo import demo_midi
     from midi_dancer.planner.segment import SegmentLimits, segment_melody
-    from midi_dancer.robot.feasibility import Limits, make_feasible
+    from midi_dancer.robot.rig.feasibility import Limits, make_feasible
 
     melody = melody_of(song_from_midi(demo_midi(), "demo"))
     seen: list[float] = []

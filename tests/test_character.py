@@ -167,7 +167,7 @@ def test_animate_command_writes_bvh_and_preview(tmp_path, capsys):
 
 @pytest.mark.parametrize("fps", [15.0, 12.0, 25.0])
 def test_a_gif_preview_lasts_as_long_as_what_it_shows(tmp_path, fps):
-    from midi_dancer.robot.plots import preview_animation
+    from midi_dancer.robot.media.plots import preview_animation
     from PIL import Image
 
     plan = plan_motion(DEMO)

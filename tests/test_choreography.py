@@ -248,8 +248,8 @@ def test_real_songs_are_danced_from_start_to_end(path):
 def test_a_rig_with_slow_arms_gets_fewer_accents():
     import dataclasses
 
-    from midi_dancer.robot.retarget import accent_interval_s, style_for_rig
     from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.rig.retarget import accent_interval_s, style_for_rig
 
     rig = load_rig("upper-body-8")
     quick = accent_interval_s(rig, Style())

@@ -15,8 +15,8 @@ import time
 import pytest
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.stage.control import COMMANDS, LOG_BURST, PREFIX, REPLY_ADDRESS, StageControl, encode
-from midi_dancer.robot.stage.cues import MAX_SKEW_S, sign
+from midi_dancer.robot.show.cues import MAX_SKEW_S, sign
+from midi_dancer.robot.show.desk_osc import COMMANDS, LOG_BURST, PREFIX, REPLY_ADDRESS, StageControl, encode
 from pythonosc.osc_packet import OscPacket
 
 from tests.helpers import SCALE, conductor, make_midi, note_track

@@ -1,4 +1,4 @@
-"""Tracking compensation (robot/feedforward.py): on the physical twin the servos arrive on the beat."""
+"""Tracking compensation (robot/rig/feedforward.py): on the physical twin the servos arrive on the beat."""
 
 import dataclasses
 import math
@@ -10,17 +10,17 @@ import pytest
 from midi_dancer.planner.motion import plan_song
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
-from midi_dancer.robot.feedforward import (
+from midi_dancer.robot.perform.analysis import beat_arrival
+from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
+from midi_dancer.robot.rig.feedforward import (
     MAX_OFFSET_DEG,
     compensated_frames,
     compensation_for,
     lag_frames,
     model_offsets_rad,
 )
-from midi_dancer.robot.perform.analysis import beat_arrival
-from midi_dancer.robot.retarget import retarget
-from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
-from midi_dancer.robot.trajectory import JointTrajectory
+from midi_dancer.robot.rig.retarget import retarget
+from midi_dancer.robot.rig.trajectory import JointTrajectory
 
 from devtools.replay import replay_dense, tracking_figures
 

@@ -8,8 +8,8 @@ import json
 import pytest
 from midi_dancer.planner.style import preset
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.retarget import JointReport, RetargetReport
-from midi_dancer.robot.verdict import TOO_FAST_SHARE, feasibility_verdict
+from midi_dancer.robot.rig.retarget import JointReport, RetargetReport
+from midi_dancer.robot.rig.verdict import TOO_FAST_SHARE, feasibility_verdict
 
 from tests.helpers import SCALE, conductor, make_midi, note_track, short_song
 
@@ -114,7 +114,7 @@ def test_a_robot_render_without_mujoco_names_the_render_before_the_work(tmp_path
 
 
 def test_mujoco_warnings_are_the_programs_own_lines_and_no_log_file(tmp_path, capsys, monkeypatch):
-    from midi_dancer.robot.rig_model import require_physics
+    from midi_dancer.robot.rig.rig_model import require_physics
 
     monkeypatch.chdir(tmp_path)
     mujoco = require_physics()

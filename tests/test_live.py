@@ -15,12 +15,12 @@ from midi_dancer.planner.motion.online import MAX_WINDOW_NOTES
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.bus.driver import DynamixelBus
-from midi_dancer.robot.feedforward import Compensation
 from midi_dancer.robot.live.engine import LiveEngine, LiveOptions
 from midi_dancer.robot.live.runner import run_live
 from midi_dancer.robot.midi.inbox import ScriptedInbox
 from midi_dancer.robot.midi.schedule import midi_schedule, schedule_with_clock
 from midi_dancer.robot.rig import load_rig
+from midi_dancer.robot.rig.feedforward import Compensation
 from midi_dancer.robot.sim import PtyServer, Recorder, simulated_rig
 
 from tests.helpers import PolledJackInput, note_events, pty_only
@@ -93,10 +93,21 @@ def test_react_mode_starts_toward_each_note_within_one_period():
     assert reflect.max() <= engine.dt + 1e-9
 
 
+def live_frames(engine: LiveEngine, inbox, fake: dict, react: bool):
+    """The live loop's frame source on a fake clock (session time 0 at 100 s), a typical replan 10 ms."""
+    from midi_dancer.robot.deadlines import DeadlineClock
+    from midi_dancer.robot.live.runner import LiveFrames, LiveReport
+    from midi_dancer.robot.safety import PerformanceReport
+
+    frames = LiveFrames(engine, inbox, DeadlineClock(100.0, lambda: fake["now"]), 0.0, None,
+                        LiveReport(PerformanceReport("live")))
+    frames.react = react
+    return frames
+
+
 def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatch):
     # 18 ms before a frame whose periodic replan is due (no new notes), the loop replans at once; the
     # frame itself then plans nothing (before, every fifth frame replanned first and went out late).
-    from collections import deque
 
     from midi_dancer.robot.live import runner
 
@@ -112,7 +123,7 @@ def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatc
     inbox = ScriptedInbox([], now=lambda: fake["now"])
     inbox.begin(100.0)
     replans = len(engine.stats.replan_cpu_s)
-    early = runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], True)
+    early = live_frames(engine, inbox, fake, react=True)._wait_feeding(100.0 + t, t)
     assert len(engine.stats.replan_cpu_s) == replans + 1 and not engine.replan_due(t)
     assert not early and fake["now"] >= 100.0 + t - runner.SPIN_S  # no new note: the frame waits its deadline
     engine.frame(t)
@@ -122,7 +133,6 @@ def test_a_due_replan_is_done_between_frames_so_no_frame_waits_for_it(monkeypatc
 def wait_for_a_note(monkeypatch, t: float, note_before_s: float, react: bool):
     """The loop's wait for the frame at session time t (on a fake clock, started `note_before_s` before its
     deadline), with a melody note arriving at once: (engine, the fake clock, what the wait returned)."""
-    from collections import deque
 
     from midi_dancer.robot.live import runner
 
@@ -134,7 +144,7 @@ def wait_for_a_note(monkeypatch, t: float, note_before_s: float, react: bool):
     note = mido.Message("note_on", note=72, velocity=100)
     inbox = ScriptedInbox([(t - note_before_s, note)], now=lambda: fake["now"])
     inbox.begin(100.0)
-    early = runner._wait_feeding(engine, inbox, 100.0 + t, t, 100.0, deque([0.010]), lambda: fake["now"], react)
+    early = live_frames(engine, inbox, fake, react)._wait_feeding(100.0 + t, t)
     return engine, fake, early
 
 

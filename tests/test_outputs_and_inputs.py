@@ -204,7 +204,7 @@ def test_a_failed_rig_write_leaves_no_empty_backup(tmp_path, monkeypatch):
     def full(fd):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("midi_dancer.robot.rig_file.os.fsync", full)
+    monkeypatch.setattr("midi_dancer.robot.rig.rig_file.os.fsync", full)
     with pytest.raises(RigError, match="No space left on device"):
         write_latency(path, 7.0)
     assert path.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["mine.toml"]

@@ -22,8 +22,8 @@ from midi_dancer.robot.midi.player import MidiPlayer
 from midi_dancer.robot.midi.schedule import midi_schedule
 from midi_dancer.robot.perform import PerformanceStopped, PerformOptions, perform
 from midi_dancer.robot.perform.analysis import fidelity_deg, true_angles
-from midi_dancer.robot.retarget import retarget
 from midi_dancer.robot.rig import load_rig
+from midi_dancer.robot.rig.retarget import retarget
 from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
 
 from tests.helpers import PolledJackInput, conductor, make_midi, note_events, note_track

@@ -82,8 +82,8 @@ def test_plan_holds_its_properties_and_plots(path, tmp_path, capsys):
 @pytest.mark.parametrize("path", SONGS, ids=lambda p: p.name)
 def test_both_default_rigs_retarget_every_song(path):
     from midi_dancer.planner.motion import plan_motion
-    from midi_dancer.robot.retarget import retarget
     from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.rig.retarget import retarget
 
     from tests.test_retarget import check_within_limits
 

@@ -9,10 +9,10 @@ from midi_dancer.planner.music import melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.style import Style, preset
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.kinematics import forward, inverse
-from midi_dancer.robot.retarget import accent_offsets, retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
 from midi_dancer.robot.rig import load_rig
-from midi_dancer.robot.trajectory import TrajectoryError, load_trajectory
+from midi_dancer.robot.rig.kinematics import forward, inverse
+from midi_dancer.robot.rig.retarget import accent_offsets, retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
+from midi_dancer.robot.rig.trajectory import TrajectoryError, load_trajectory
 
 from devtools.melodies import random_melody
 
@@ -134,7 +134,7 @@ def test_a_lagging_stretch_is_reshaped_and_rerun_alone(monkeypatch):
     """Rerunning the exact pass over the reshaped stretches only (until it rejoins the last pass) gives the
     same trajectory, sample for sample (to rounding), as rerunning it over everything."""
     from midi_dancer.robot import feasibility
-    from midi_dancer.robot.feasibility import Limits, limit_path, make_feasible, rerun_stretches
+    from midi_dancer.robot.rig.feasibility import Limits, limit_path, make_feasible, rerun_stretches
 
     def whole(x, path, limits, dt, initial_step, stretches, reshaped):
         limit_path(x, limits, dt, initial_step, out=path)

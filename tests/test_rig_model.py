@@ -1,4 +1,4 @@
-"""The rig as MJCF and URDF (robot/rig_model.py, `midi-dancer rig export`): both describe the same robot."""
+"""The rig as MJCF and URDF (robot/rig/rig_model.py, `midi-dancer rig export`): both describe the same robot."""
 
 import math
 import xml.etree.ElementTree as ET
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.rig import load_rig, rig_from_toml
-from midi_dancer.robot.rig_model import rig_mjcf, rig_urdf
+from midi_dancer.robot.rig.rig_model import rig_mjcf, rig_urdf
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -78,7 +78,7 @@ def test_retarget_reports_the_torque_each_joint_asks(capsys):
     from midi_dancer.planner.music import song_from_midi
     from midi_dancer.planner.music.demo import demo_midi
     from midi_dancer.robot.cli.retarget import format_report
-    from midi_dancer.robot.retarget import retarget
+    from midi_dancer.robot.rig.retarget import retarget
 
     plan = plan_song(song_from_midi(demo_midi(), "demo"))
     rig = load_rig("upper-body-8")
@@ -93,7 +93,7 @@ def test_retarget_reports_the_torque_each_joint_asks(capsys):
 
 
 def _render_or_skip(rig, t, angles, out):
-    from midi_dancer.robot.render import RenderError, render_motion
+    from midi_dancer.robot.media.render import RenderError, render_motion
 
     try:
         return render_motion(rig, t, angles, out)

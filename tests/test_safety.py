@@ -136,8 +136,8 @@ def test_retarget_refuses_a_rig_whose_kinematics_give_nan():
 
     from midi_dancer.planner.motion import plan_motion
     from midi_dancer.planner.music import melody_of, song_from_midi
-    from midi_dancer.robot.retarget import RetargetError, retarget
     from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.rig.retarget import RetargetError, retarget
 
     from tests.test_perform import short_midi
 

@@ -1,5 +1,5 @@
 """A show with several robots and a DAW: several rigs in one process, the Link timeline, OSC stage control
-(robot/stage, `perform --rig A --rig B`, `perform --link`, `midi-dancer stage`, docs/show.md)."""
+(robot/timing, robot/show/ensemble.py, `perform --rig A --rig B`, `perform --link`, `midi-dancer stage`, docs/show.md)."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ import pytest
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.robot.cli import main
-from midi_dancer.robot.stage.control import REPLY_ADDRESS, STATUS_ADDRESS, StageControl, encode
-from midi_dancer.robot.stage.link import LinkState
-from midi_dancer.robot.stage.timeline import (
+from midi_dancer.robot.show.desk_osc import REPLY_ADDRESS, STATUS_ADDRESS, StageControl, encode
+from midi_dancer.robot.timing.link import LinkState
+from midi_dancer.robot.timing.timeline import (
     LINK_STOPPED,
     LinkTimeline,
     SharedStart,
@@ -398,7 +398,7 @@ def test_live_and_the_link_command_meet_in_a_private_network(tmp_path):
     require_private_network()
     cli = f"{sys.executable} -m midi_dancer.robot.cli"
     report = tmp_path / "live.json"
-    # (a newcomer's own tempo once took sessions over: robot/stage/link.py ENABLE_DELAY_S, docs/show.md)
+    # (a newcomer's own tempo once took sessions over: robot/timing/link.py ENABLE_DELAY_S, docs/show.md)
     script = (f"{cli} link --tempo 100 --for 120 > {tmp_path / 'link.out'} & conductor=$!; sleep 1.5; "
               f"{cli} link --for 1.5 > {tmp_path / 'peer.out'}; "
               f"{cli} live --sim --from-file --link --duration 4 --quiet --report {report}; "

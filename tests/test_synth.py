@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 import pytest
-from midi_dancer.robot.audio import AudioError, NoSoundCard
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.deadlines import DeadlineClock
+from midi_dancer.robot.media.audio import AudioError, NoSoundCard
 from midi_dancer.robot.midi.player import MidiPlayer
 from midi_dancer.robot.midi.schedule import midi_schedule
 from midi_dancer.robot.midi.synth import open_synth

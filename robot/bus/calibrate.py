@@ -1,5 +1,5 @@
 """Hand-guided calibration: with torque off the user moves each joint; zero, direction and limits are
-read from the servo and written back into the rig file (robot.rig_file: the rest of it and its comments kept).
+read from the servo and written back into the rig file (robot.rig.rig_file: the rest of it and its comments kept).
 
 For each joint: (1) hold it at its zero pose → zero_tick; (2) move it a little in the positive
 direction of its role (docs/rig-file.md) → direction; (3) to the end of its safe range on one side,
@@ -15,7 +15,7 @@ from pathlib import Path
 from ..dynamixel.control_table import PRESENT_POSITION
 from ..dynamixel.models import ticks_to_degrees
 from ..rig import Joint, Rig
-from ..rig_file import edit_rig_file, set_joint_values
+from ..rig.rig_file import edit_rig_file, set_joint_values
 from .driver import BusError, DynamixelBus
 
 MIN_DIRECTION_TICKS = 20  # the "a little in the positive direction" move must be at least this

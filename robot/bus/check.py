@@ -112,7 +112,7 @@ def latency_advice(rig) -> str:
     calibrate never writes one)."""
     from pathlib import Path
 
-    from ..rig_file import is_default_rig
+    from ..rig.rig_file import is_default_rig
 
     if is_default_rig(Path(rig.source)):
         return (f"a default rig: copy it (`cp {rig.source} my-rig.toml`), then run `midi-dancer calibrate "

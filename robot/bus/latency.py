@@ -29,7 +29,7 @@ from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from ..dynamixel.models import degrees_to_ticks
 from ..rig import RigError
-from ..rig_file import edit_rig_file, set_joint_values, set_values
+from ..rig.rig_file import edit_rig_file, set_joint_values, set_values
 from .driver import BusError, DynamixelBus
 
 STEP_DEG = 3.0
@@ -171,7 +171,7 @@ def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
 
 def write_latency(rig_path: Path, latency_ms: float, tracking_lags: dict[str, TrackingLag] | None = None) -> Path:
     """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
-    beyond latency and profile: `lag_beyond`) and `friction_offset_deg` (robot.rig_file: comments kept,
+    beyond latency and profile: `lag_beyond`) and `friction_offset_deg` (robot.rig.rig_file: comments kept,
     validated, atomic). A default rig is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:

@@ -139,7 +139,7 @@ def register_calibrate(sub: argparse._SubParsersAction) -> None:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     from ..rig import load_rig, resolve_rig_path
-    from ..rig_file import refuse_default_rig
+    from ..rig.rig_file import refuse_default_rig
 
     rig = load_rig(args.rig)
     path = resolve_rig_path(args.rig)

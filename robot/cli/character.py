@@ -47,7 +47,7 @@ def run_animate(args: argparse.Namespace) -> int:
     if args.output:
         write_bvh(plan, args.fps, Path(args.output), UNITS[args.units])
     if args.preview:
-        from ..plots import preview_animation
+        from ..media.plots import preview_animation
 
         times = frame_times(plan, args.fps)
         if args.seconds is not None:

@@ -11,8 +11,8 @@ import sys
 
 from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
 
-from ..stage.control import COMMANDS, PREFIX, STATUS_ADDRESS, encode
-from ..stage.cues import sign
+from ..show.cues import sign
+from ..show.desk_osc import COMMANDS, PREFIX, STATUS_ADDRESS, encode
 from .stage import DEFAULT_OSC_PORT, TOKEN_ENVIRONMENT
 
 REPLY_TIMEOUT_S = 3.0

@@ -58,7 +58,7 @@ def run_demo(args: argparse.Namespace) -> int:
         args.output_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise MidiDancerError(f"{args.output_dir}: cannot create ({exc.strerror or exc})") from exc
-    from ..plots import PlottingUnavailable, plot_plan
+    from ..media.plots import PlottingUnavailable, plot_plan
 
     try:
         picture = plot_plan(plan, args.output_dir / "plan.png", title=f"{TITLE} — style default")
@@ -94,7 +94,7 @@ def _dance_video(folder: Path) -> None:
     draws it — an MP4 with the song's sound where ffmpeg is, else a GIF; skipped without matplotlib."""
     import shutil
 
-    from ..plots import PlottingUnavailable, require_plotting
+    from ..media.plots import PlottingUnavailable, require_plotting
 
     try:
         require_plotting()
@@ -111,7 +111,7 @@ def _dance_video(folder: Path) -> None:
 
 def _report_picture(report: Path, out: Path) -> None:
     """The dry run's report as a picture (planned vs true motion of each joint), when matplotlib is there."""
-    from ..plots import PlottingUnavailable, plot_report
+    from ..media.plots import PlottingUnavailable, plot_report
     from .report import read_report
 
     try:

@@ -11,7 +11,7 @@ import time
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
 from ..show.session import stop_on_signals
-from ..stage.link import LinkSession
+from ..timing.link import LinkSession
 from .common import number
 from .show_options import DISCOVERY_S
 

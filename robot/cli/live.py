@@ -21,11 +21,11 @@ from ..midi.ports import MidiPortError, input_names, open_output
 from ..midi.schedule import schedule_with_clock
 from ..midi.synth import open_synth
 from ..perform.analysis import motion_record
-from ..retarget import style_for_rig
 from ..rig import load_rig
+from ..rig.retarget import style_for_rig
 from ..safety import INPUT_GONE, SafetyOptions
+from ..show.ensemble import attempt
 from ..show.session import (
-    attempt,
     bus_session,
     finish_show,
     outcome,

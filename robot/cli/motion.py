@@ -10,8 +10,8 @@ import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan, plan_song
 
-from ..retarget import style_for_rig
 from ..rig import Rig
+from ..rig.retarget import style_for_rig
 from .common import add_song_command, midi_from_args, number, song_from_args, style_from_args
 from .output import format_table, print_json
 from .paths import checked_output
@@ -97,7 +97,7 @@ PICTURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from ..plots import plot_plan
+    from ..media.plots import plot_plan
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
     if args.segments is not None and (args.start is not None or args.end is not None):

@@ -9,25 +9,21 @@ import sys
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..deadlines import DeadlineClock
-from ..feedforward import COMPENSATIONS
 from ..midi.player import MidiPlayer
 from ..midi.ports import input_names, output_names
 from ..midi.schedule import midi_schedule
 from ..rig import Rig, load_rig
+from ..rig.feedforward import COMPENSATIONS
+from ..show.ensemble import attempt, first_failure, run_together
 from ..show.parts import Part, part_result, part_show, prepare_part
 from ..show.request import ShowRequest
-from ..show.session import (
-    attempt,
-    finish_show,
-    stop_on_signals,
-)
-from ..stage.ensemble import first_failure, run_together
-from ..stage.timeline import LinkTimeline, SharedStart, SongBeats
+from ..show.session import finish_show, stop_on_signals
+from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
 from .common import add_song_command, midi_from_args, named_style
 from .progress import ProgressLine
 from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options
-from .show_options import add_link_options, check_rig_ports, check_show_options, link_session
+from .show_options import add_link_options, check_rig_ports, check_show_options, link_session, show_request
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
 
 
@@ -76,7 +72,8 @@ def run_perform(args: argparse.Namespace) -> int:
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance
     shared = len(rigs) > 1 or args.link  # on a timeline: several rigs started together, or Link's
-    request = show_request(args, len(rigs))
+    request = show_request(args, len(rigs), melody_track=args.melody_track, rhythm_track=args.rhythm_track,
+                           stream=args.stream)
     port = open_music(args)  # (a sound driver asked for that cannot start is an error before the planning)
     try:
         parts = prepare_parts(song, rigs, styles, request, shared)
@@ -101,16 +98,6 @@ def run_perform(args: argparse.Namespace) -> int:
         result = {"source": song.source, "exit_code": getattr(failure, "exit_code", 0),
                   "ended": results[0]["ended"] if failure is None else str(failure), "rigs": results}
     return finish_show(args.report, result, failure, [part.record_problem for part in parts])
-
-
-def show_request(args: argparse.Namespace, rigs: int) -> ShowRequest:
-    """The show the options of `perform` (or `stage`) ask for: the edge below which no namespace goes."""
-    return ShowRequest(port=args.port, sim=args.sim, physics=args.physics, faults=args.faults, record=args.record,
-                       rigs=rigs, melody_track=getattr(args, "melody_track", None),
-                       rhythm_track=getattr(args, "rhythm_track", None), stream=getattr(args, "stream", None),
-                       latency_compensation=not args.no_latency, audio_offset_s=args.audio_offset / 1000.0,
-                       hold=args.hold, link=args.link, link_start_on_play=args.link_start == "play",
-                       progress=not args.quiet)
 
 
 def prepare_parts(song, rigs: list[Rig], styles: list[tuple[str, object]], request: ShowRequest,

@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from ..plots import plot_report
+    from ..media.plots import plot_report
 
     checked_output(args, args.output, PICTURE_SUFFIXES)
     result = read_report(Path(args.report_file), args.rig)

@@ -6,9 +6,9 @@ import argparse
 
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
-from ..retarget import RetargetReport, retarget
 from ..rig import load_rig
-from ..verdict import feasibility_verdict
+from ..rig.retarget import RetargetReport, retarget
+from ..rig.verdict import feasibility_verdict
 from .common import add_option, add_song_command, number
 from .motion import midi_and_plan_from_args, plan_from_args
 from .output import format_table, print_json
@@ -70,7 +70,7 @@ def run_retarget(args: argparse.Namespace) -> int:
     checked_output(args, args.preview, (".gif", ".mp4"))
     rig = load_rig(args.rig)
     if args.preview:
-        from ..render import check_render
+        from ..media.render import check_render
 
         check_render(args.preview)  # before the planning and the retarget
     if args.preview:  # its sound needs the MIDI file; else it is let go before the planning (a long song's is large)
@@ -94,13 +94,13 @@ def run_retarget(args: argparse.Namespace) -> int:
     if written:
         print(f"wrote {written}")
     if args.plot:
-        from ..plots import plot_retarget
+        from ..media.plots import plot_retarget
 
         seconds = args.seconds or 8.0
         out = plot_retarget(plan, rig, trajectory, args.plot, seconds=seconds)
         print(f"wrote {out}: the right wrist and every joint against its limits, first {seconds:g} s")
     if args.preview:
-        from ..render import render_motion
+        from ..media.render import render_motion
 
         shown = trajectory.times_s <= (args.seconds or trajectory.times_s[-1])
         times = trajectory.times_s[shown]

@@ -36,7 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    from ..rig_model import rig_mjcf, rig_urdf
+    from ..rig.rig_model import rig_mjcf, rig_urdf
 
     checked_output(args, args.output, FORMATS[args.format])
     rig = load_rig(args.rig)
@@ -51,10 +51,10 @@ def run_export(args: argparse.Namespace) -> int:
 def run_render(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from ..media.render import check_render, render_motion
     from ..perform.analysis import true_angles
-    from ..render import check_render, render_motion
+    from ..rig.trajectory import load_trajectory
     from ..sim import load_recording
-    from ..trajectory import load_trajectory
     from .progress import ProgressLine
 
     checked_output(args, args.output, (".gif", ".mp4"))

@@ -1,5 +1,5 @@
-"""What a show of several robots, or on an Ableton Link session, asks of the command line (perform and
-live): --link, --link-start, one bus per rig, a --record file per rig."""
+"""What a show asks of the command line (perform, stage, and live's Link): the ShowRequest its options
+make, --link, --link-start, one bus per rig, a --record file per rig."""
 
 from __future__ import annotations
 
@@ -13,9 +13,19 @@ from pathlib import Path
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..rig import Rig
-from ..stage.link import LinkSession, link_available
+from ..show.request import ShowRequest
+from ..timing.link import LinkSession, link_available
 
 DISCOVERY_S = 1.0  # a peer joining waits this long for the session's other peers (a DAW answers in ~0.2 s)
+
+
+def show_request(args: argparse.Namespace, rigs: int, **song_options) -> ShowRequest:
+    """The show the options `perform` and `stage` share ask for — the edge below which no namespace goes;
+    `song_options`: perform's own (`melody_track`, `rhythm_track`, `stream`: ShowRequest's fields)."""
+    return ShowRequest(port=args.port, sim=args.sim, physics=args.physics, faults=args.faults, record=args.record,
+                       rigs=rigs, latency_compensation=not args.no_latency, audio_offset_s=args.audio_offset / 1000.0,
+                       hold=args.hold, link=args.link, link_start_on_play=args.link_start == "play",
+                       progress=not args.quiet, **song_options)
 
 
 def add_link_options(parser: argparse.ArgumentParser, song: bool = True) -> None:

@@ -45,7 +45,7 @@ def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.
     card, its latency made up for by the player); else the first MIDI output, with one line saying so;
     else nothing, with one short line saying why and what to do (`hear_it`, and `--no-music`). None with
     --no-music."""
-    from ..audio import AudioError, NoSoundCard
+    from ..media.audio import AudioError, NoSoundCard
     from ..midi.ports import open_output
     from ..midi.synth import open_synth
 
@@ -102,7 +102,7 @@ def _check_sound_driver(args: argparse.Namespace) -> None:
 
 def _check_soundfont(args: argparse.Namespace) -> None:
     if args.soundfont:
-        from ..audio import find_soundfont
+        from ..media.audio import find_soundfont
 
         find_soundfont(args.soundfont)
 
@@ -112,7 +112,7 @@ def sound_under_video(args: argparse.Namespace, video: str, midi: mido.MidiFile)
     one line on stderr says why (the video itself is written)."""
     if not str(video).endswith(".mp4"):
         return
-    from ..audio import AudioError, add_sound_to_video
+    from ..media.audio import AudioError, add_sound_to_video
 
     try:
         add_sound_to_video(video, midi, args.soundfont)
@@ -125,7 +125,7 @@ def write_audio(args: argparse.Namespace, midi: mido.MidiFile) -> None:
     """Render the song's sound to --audio, when given, and say so."""
     if not args.audio:
         return
-    from ..audio import find_soundfont, render_audio
+    from ..media.audio import find_soundfont, render_audio
 
     font = find_soundfont(args.soundfont)
     out = render_audio(midi, args.audio, font)

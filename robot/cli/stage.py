@@ -21,13 +21,12 @@ import time
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..show.desk import StageShow
+from ..show.desk_osc import StageControl, open_socket, serve_once
 from ..show.session import stop_on_signals
-from ..stage.control import StageControl, open_socket, serve_once
 from .common import add_style_option, number
-from .perform import show_request
 from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options
-from .show_options import add_link_options, check_rig_ports, link_session
+from .show_options import add_link_options, check_rig_ports, link_session, show_request
 from .sound import add_music_options, check_music_options, open_music
 
 DEFAULT_OSC_PORT = 9000

@@ -81,7 +81,7 @@ class OnsetTempo:
 
 
 class LinkBeats:
-    """The beat of an Ableton Link session (robot/stage/link.py `LinkSession`), in session seconds:
+    """The beat of an Ableton Link session (robot/timing/link.py `LinkSession`), in session seconds:
     `origin_monotonic_s` is the monotonic time of session second 0 (set when the session starts)."""
 
     def __init__(self, session) -> None:

@@ -13,7 +13,7 @@ sit on the predicted beats as heard.
 Each replan (a new melody note, else every `replan_s`) plans the current window (LivePlanner), turns it
 into joint angles at the control rate up to `horizon_s` ahead (the offline retargeting: workspace scale,
 IK, braking into beat stops), blends it in over `blend_s` from the motion already under way, and makes
-it feasible from the present commanded state (robot.feasibility, with the beat stops as anchors). Every
+it feasible from the present commanded state (robot.rig.feasibility, with the beat stops as anchors). Every
 frame then passes one more limiter step from the last commanded state, so nothing — a replan, a flood of
 notes, the input vanishing — can make a joint jump or leave its limits. Silence for `idle_s` (or no
 melody yet) returns the robot to its rest pose.
@@ -30,10 +30,10 @@ from midi_dancer.planner.motion.online import LivePlanner
 from midi_dancer.planner.music.live_notes import NoteTracker, Split
 from midi_dancer.planner.style import Style
 
-from ..feasibility import limited_step, make_feasible, within_limits
-from ..feedforward import Compensation, compensation_for, model_offsets_rad
-from ..retarget import joint_limits, plan_angles
 from ..rig import Rig, angle_to_ticks
+from ..rig.feasibility import limited_step, make_feasible, within_limits
+from ..rig.feedforward import Compensation, compensation_for, model_offsets_rad
+from ..rig.retarget import joint_limits, plan_angles
 from .beats import LiveBeats, OnsetTempo
 
 CLOCK_MESSAGES = ("clock", "start", "stop", "continue", "songpos")
@@ -107,7 +107,7 @@ class LiveEngine:
         self._offsets = np.zeros((len(self.joints), 1))
 
     def compensate(self, compensation: Compensation) -> str:
-        """Goals compensated as `compensation` (robot/feedforward.py `compensation_for(rig)`, as perform's
+        """Goals compensated as `compensation` (robot/rig/feedforward.py `compensation_for(rig)`, as perform's
         are; live frames carry dense streaming's per-frame profile). Returns its name, as a report says it."""
         self.compensation = compensation
         self._update_offsets()

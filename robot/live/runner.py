@@ -28,8 +28,8 @@ import numpy as np
 
 from ..bus.driver import DynamixelBus
 from ..deadlines import DeadlineClock
-from ..feedforward import compensation_for
 from ..midi.inbox import Inbox
+from ..rig.feedforward import compensation_for
 from ..safety import (
     END_OF_INPUT,
     INPUT_GONE,
@@ -57,38 +57,6 @@ def _feed(engine: LiveEngine, inbox: Inbox, start: float) -> None:
     """What the inbox holds, into the engine, with arrival times in session seconds (since `start`)."""
     for message, arrival in inbox.take():
         engine.feed(message, arrival - start)
-
-
-def _wait_feeding(engine: LiveEngine, inbox: Inbox, deadline: float, frame_t: float, start: float,
-                  budget: deque, now: Callable[[], float], write_early: bool) -> bool:
-    """Until the frame's deadline (monotonic s): take what arrives and, when there is time before the
-    deadline, replan at once for that frame — a note that came just before is reflected in it, and a
-    periodic replan is done early instead of delaying the frame's write. With `write_early` (react
-    mode) a new melody note is planned at once, however close the deadline, and the frame goes out as
-    soon as it is planned: True (a note waits for its replan, not for the next deadline too) — but never
-    more than one period before its deadline, so frames written early cannot run ahead of the clock (a
-    flood of notes would otherwise write them back to back: the motion faster than its limits)."""
-    while True:
-        remaining = deadline - now()
-        if remaining > SPIN_S or write_early:
-            _feed(engine, inbox, start)
-        if write_early and engine.waiting_arrivals:
-            _timed_replan(engine, frame_t, budget, now)
-            remaining = deadline - now()
-        if write_early and engine.notes_to_reflect and remaining <= engine.dt:
-            return True
-        if remaining <= SPIN_S:
-            return False
-        if engine.replan_due(frame_t) and remaining > statistics.median(budget) * BUDGET_MARGIN:
-            _timed_replan(engine, frame_t, budget, now)
-            continue
-        time.sleep(min(POLL_S, remaining - SPIN_S))
-
-
-def _timed_replan(engine: LiveEngine, frame_t: float, budget: deque, now: Callable[[], float]) -> None:
-    began = now()
-    engine.prepare(frame_t)
-    budget.append(now() - began)
 
 
 @dataclass
@@ -189,8 +157,7 @@ class LiveFrames:
             return TIME_UP
         if inbox.finished() and engine.idle and t > 1.0:
             return END_OF_INPUT
-        if not _wait_feeding(engine, inbox, clock.start + t, t + self.latency_s, clock.start, self.budget,
-                             clock.now, self.react):
+        if not self._wait_feeding(clock.start + t, t + self.latency_s):
             clock.wait_until(t)
             _feed(engine, inbox, clock.start)
         return Frame(engine.frame(t + self.latency_s), k, 0.0, t)
@@ -200,6 +167,37 @@ class LiveFrames:
             written = self.clock.now() - self.clock.start
             self.report.reflect_ms.extend((written - a) * 1000.0 for a in self.engine.reflected)
             self.report.reflected_at.extend((a, written) for a in self.engine.reflected)
+
+    def _wait_feeding(self, deadline: float, frame_t: float) -> bool:
+        """Until the frame's deadline (monotonic s): take what arrives and, when there is time before the
+        deadline, replan at once for that frame (session time `frame_t`) — a note that came just before
+        is reflected in it, and a periodic replan is done early instead of delaying the frame's write. In
+        react mode a new melody note is planned at once, however close the deadline, and the frame goes
+        out as soon as it is planned: True (a note waits for its replan, not for the next deadline too) —
+        but never more than one period before its deadline, so frames written early cannot run ahead of
+        the clock (a flood of notes would otherwise write them back to back: the motion faster than its
+        limits)."""
+        engine, inbox, now, start = self.engine, self.inbox, self.clock.now, self.clock.start
+        while True:
+            remaining = deadline - now()
+            if remaining > SPIN_S or self.react:
+                _feed(engine, inbox, start)
+            if self.react and engine.waiting_arrivals:
+                self._timed_replan(frame_t)
+                remaining = deadline - now()
+            if self.react and engine.notes_to_reflect and remaining <= engine.dt:
+                return True
+            if remaining <= SPIN_S:
+                return False
+            if engine.replan_due(frame_t) and remaining > statistics.median(self.budget) * BUDGET_MARGIN:
+                self._timed_replan(frame_t)
+                continue
+            time.sleep(min(POLL_S, remaining - SPIN_S))
+
+    def _timed_replan(self, frame_t: float) -> None:
+        began = self.clock.now()
+        self.engine.prepare(frame_t)
+        self.budget.append(self.clock.now() - began)
 
 
 def _summarise(report: LiveReport, engine: LiveEngine) -> None:

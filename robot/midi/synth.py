@@ -1,7 +1,7 @@
 """The built-in synth: the song's MIDI messages played by FluidSynth on the machine's sound card.
 
 `open_synth` starts a FluidSynth synthesiser (pyfluidsynth, on the system's libfluidsynth) with a General
-MIDI SoundFont (`robot.audio.find_soundfont`) on an audio driver — FluidSynth's default for the platform
+MIDI SoundFont (`robot.media.audio.find_soundfont`) on an audio driver — FluidSynth's default for the platform
 (ALSA on Linux, which reaches PulseAudio or PipeWire through ALSA's default device), or the one named
 (`jack`, `pulseaudio`, `coreaudio`, …). The result is a port like mido's output (`send`, `reset`,
 `close`), so `MidiPlayer` plays it exactly as it plays a MIDI port.
@@ -27,7 +27,7 @@ from typing import Any
 
 import mido
 
-from ..audio import AudioError, NoSoundCard, find_soundfont
+from ..media.audio import AudioError, NoSoundCard, find_soundfont
 from .ports import c_stderr_silenced
 
 GAIN = 0.5  # FluidSynth's output gain (0–10; its own default 0.2 is quiet for one song's voices)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import forward
 from ..rig import ARM_ROLES, Rig
-from ..trajectory import JointTrajectory
+from ..rig.kinematics import forward
+from ..rig.trajectory import JointTrajectory
 
 SPEED_WINDOW_S = 0.25  # kinematic beats are looked for within this of each music beat
 

@@ -1,4 +1,4 @@
-"""Streaming a song on a timeline that is not the machine's own (robot/stage/timeline.py): several rigs
+"""Streaming a song on a timeline that is not the machine's own (robot/timing/timeline.py): several rigs
 started together, or an Ableton Link session whose tempo may change mid-song.
 
 The loop runs on the control grid of the wall clock — one dense frame a period, whatever the tempo, so
@@ -18,7 +18,7 @@ from ..dynamixel.models import degrees_to_ticks
 from ..midi.player import MidiPlayer
 from ..rig import Rig
 from ..safety import END_OF_SONG, Frame, PerformanceReport
-from ..stage.timeline import Timeline, TimelineClock, interpolate_frame
+from ..timing.timeline import Timeline, TimelineClock, interpolate_frame
 
 RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
 
@@ -28,7 +28,7 @@ class TimelineFollower:
     time `from_s`) until the timeline's song starts there, then one frame a period at the timeline's song
     time until the song's end or the timeline ending it (a Link session stopped). `frames` (ticks, k × J)
     at `times_s`; `leads_s`: how far ahead in song time each joint's frames were compensated
-    (robot/feedforward.py `Compensation.leads_s`), kept in wall time when the song runs faster or slower than
+    (robot/rig/feedforward.py `Compensation.leads_s`), kept in wall time when the song runs faster or slower than
     written — each joint is sampled (rate − 1) × its lead further on."""
 
     def __init__(self, rig: Rig, report: PerformanceReport, times_s: np.ndarray, frames: np.ndarray,

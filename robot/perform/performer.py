@@ -16,9 +16,10 @@ import numpy as np
 from ..bus.driver import BusError, DynamixelBus
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
-from ..feedforward import compensated_frames
 from ..midi.player import MidiPlayer
 from ..rig import Rig
+from ..rig.feedforward import compensated_frames
+from ..rig.trajectory import JointTrajectory
 from ..safety import (
     END_OF_SONG,
     Frame,
@@ -30,8 +31,7 @@ from ..safety import (
     safe_show,
     stop_reason,
 )
-from ..stage.timeline import Timeline, interpolate_frame
-from ..trajectory import JointTrajectory
+from ..timing.timeline import Timeline, interpolate_frame
 from .following import TimelineFollower
 from .profiled import MAX_PIECE_S, profile_commands
 
@@ -60,7 +60,7 @@ def perform(
     from_s: float = 0.0,
 ) -> PerformanceReport:
     """Perform a trajectory on an open bus; returns the report (raises PerformanceStopped, with the
-    report of the part performed, on a safety stop). With a `timeline` (robot/stage/timeline.py: several
+    report of the part performed, on a safety stop). With a `timeline` (robot/timing/timeline.py: several
     rigs starting together, or an Ableton Link session) the song starts and runs on it — dense frames
     only — and the robot holds its start pose until then; `from_s`: the song time it starts at (a bar)."""
     rig = bus.rig

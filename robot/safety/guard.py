@@ -91,7 +91,7 @@ class PerformanceReport:
     telemetry_goal_ticks: list[list[int]] = field(default_factory=list)  # the goal last written before each read
     comm_error_t_s: list[float] = field(default_factory=list)  # when each comm error was (s of the performance)
     performance_start: float = 0.0  # monotonic time of trajectory time 0
-    compensation: str = "none"  # how the goals made up for the servos' tracking (robot/feedforward.py)
+    compensation: str = "none"  # how the goals made up for the servos' tracking (robot/rig/feedforward.py)
     speed_limited_frames: int = 0  # on a shared timeline: frames held to the speed limits (a faster tempo)
     speed_guarded_writes: int = 0  # goals the last write's guard held to a joint's speed limit (driver.py)
     worst_following_deg: float = 0.0  # the largest following error seen (supervision.py)

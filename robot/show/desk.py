@@ -1,4 +1,4 @@
-"""The desk's state machine: the show a show-control desk drives over OSC (robot/stage/control.py
+"""The desk's state machine: the show a show-control desk drives over OSC (robot/show/desk_osc.py
 `Stage`: load, style, start at a bar, stop, status) — a loaded song planned for every rig, one
 performance at a time on a thread of its own. Between songs no show runs: the robots are at rest with
 torque off. A song is loaded (read, planned, retargeted: seconds to minutes) on a thread of its own, so
@@ -21,8 +21,8 @@ from ..midi.player import MidiPlayer
 from ..midi.schedule import midi_schedule, schedule_from
 from ..rig import Rig
 from ..safety import StopRequest
-from ..stage.ensemble import first_failure, run_together
-from ..stage.timeline import LinkTimeline, SharedStart, SongBeats
+from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
+from .ensemble import first_failure, run_together
 from .parts import Part, part_result, part_show, prepare_part
 from .request import ShowRequest, named_style
 
@@ -50,7 +50,7 @@ class Loading:
 
 
 class StageShow:
-    """The show the desk drives (robot/stage/control.py `Stage`): a loaded song planned for every rig, one
+    """The show the desk drives (robot/show/desk_osc.py `Stage`): a loaded song planned for every rig, one
     performance at a time on a thread of its own."""
 
     def __init__(self, request: ShowRequest, rigs: list[Rig], music_port, link, style_name: str = "default",

@@ -16,12 +16,12 @@ from midi_dancer.planner.style import Style
 
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording, motion_record
-from ..retarget import RetargetReport, retarget, style_for_rig
 from ..rig import Rig
+from ..rig.retarget import RetargetReport, retarget, style_for_rig
+from ..rig.trajectory import JointTrajectory
+from ..rig.verdict import Verdict, feasibility_verdict
 from ..safety import SafetyOptions
 from ..sim import SimProcess
-from ..trajectory import JointTrajectory
-from ..verdict import Verdict, feasibility_verdict
 from .request import ShowRequest
 from .session import bus_session, outcome, print_busy_machine, save_record, stall_summary
 

@@ -7,7 +7,7 @@ import contextlib
 import json
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 from midi_dancer.planner.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
@@ -16,21 +16,10 @@ from midi_dancer.planner.inputs import printable
 from ..bus.driver import DynamixelBus
 from ..output_file import replacing
 from ..rig import Rig
-from ..rig_model import require_physics
-from ..safety import PerformanceStopped, StopRequest
+from ..rig.rig_model import require_physics
+from ..safety import StopRequest
 from ..sim import SimProcess, parse_faults, save_recording
 from ..stop_signals import ENDING_SIGNALS, describe, detach_terminal, die_with_parent
-
-
-def attempt(show: Callable[[], Any]) -> tuple[Any, MidiDancerError | None]:
-    """Run a show: (its report, None); after a safety stop (the report of the part performed, the
-    stop); after a failure before anything moved (None, the error)."""
-    try:
-        return show(), None
-    except PerformanceStopped as stopped:
-        return stopped.report, stopped
-    except MidiDancerError as error:
-        return None, error
 
 
 def outcome(report: Any, failure: MidiDancerError | None) -> dict:

@@ -1,6 +1,6 @@
 """The physical twin: the rig's links with mass and inertia under gravity, driven by its servos' motors (MuJoCo).
 
-The model is the rig's MJCF (robot/rig_model.py: links, masses, joints with rotor inertia and friction).
+The model is the rig's MJCF (robot/rig/rig_model.py: links, masses, joints with rotor inertia and friction).
 `PhysicalTwin` steps that model in lock-step with the simulated servos: every 1 ms the servos' firmware
 computes a PWM (robot/dynamixel/motor.py), the twin turns it into motor torque from the shaft's present speed,
 integrates `SUBSTEPS` physics steps, and writes the true shaft angle, speed and torque back into each servo.
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from ..dynamixel.models import TICKS_PER_REV
 from ..dynamixel.motor import DRIVES, Motor
 from ..rig import Joint, Rig
-from ..rig_model import PhysicsError, require_physics, rig_mjcf
+from ..rig.rig_model import PhysicsError, require_physics, rig_mjcf
 from .servo import STEP_S, SimServo
 
 SUBSTEPS = 2  # physics steps per 1 ms firmware period

@@ -20,7 +20,7 @@ import mido
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
-from .output_file import replacing
+from ..output_file import replacing
 
 SAMPLE_RATE = 44100
 SOUNDFONT_PLACES = (

@@ -16,15 +16,15 @@ import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 
-from .dynamixel.control_table import PORT_BAUDS
-from .dynamixel.models import MODELS, ServoModel, degrees_to_ticks, radians_to_ticks, ticks_to_radians
-from .dynamixel.protocol import MAX_ID, wire_time_s
+from ..dynamixel.control_table import PORT_BAUDS
+from ..dynamixel.models import MODELS, ServoModel, degrees_to_ticks, radians_to_ticks, ticks_to_radians
+from ..dynamixel.protocol import MAX_ID, wire_time_s
 
 ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")
 ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "waist_roll", "head_pitch")
 STREAMING = ("dense", "profiled")
-CALIBRATION_DIR = Path(__file__).resolve().parent / "default_rigs"  # the project's calibration/ folder
+CALIBRATION_DIR = Path(__file__).resolve().parent.parent / "default_rigs"  # the project's calibration/ folder
 MAX_NAME_CHARS = 64
 JOINT_NAME = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{MAX_NAME_CHARS - 1}}}")  # names CSV columns and log lines
 
@@ -148,7 +148,7 @@ class Rig:
     character_shoulder_mm: float
     workspace_scale: float  # 0: automatic
     load: RigLoad = RigLoad()
-    compensation: str = "lag"  # how goals make up for the servos' tracking (robot/feedforward.py)
+    compensation: str = "lag"  # how goals make up for the servos' tracking (robot/rig/feedforward.py)
 
     def joint(self, role: str) -> Joint | None:
         return next((j for j in self.joints if j.role == role), None)

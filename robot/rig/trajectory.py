@@ -11,8 +11,8 @@ import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import MAX_SAMPLES, archive_problem, csv_cell, input_file_problem
 
-from .output_file import replacing
-from .rig import Rig
+from ..output_file import replacing
+from .rigs import Rig
 
 MAX_TRAJECTORY_BYTES = 1 << 30  # a 6-hour trajectory of 8 joints at 100 Hz is ~230 MB as CSV, ~140 MB as NPZ
 

@@ -1,4 +1,4 @@
-"""Pictures of the robot itself: the rig's links (robot/rig_model.py) moved by a joint trajectory — a
+"""Pictures of the robot itself: the rig's links (robot/rig/rig_model.py) moved by a joint trajectory — a
 retargeted song, or a simulator's 1 kHz truth — rendered offscreen by MuJoCo into a GIF (Pillow) or an MP4
 (ffmpeg). The robot faces the camera, a little from its left; a light and a floor make the motion readable.
 Offscreen rendering needs OpenGL without a screen: EGL (the default here) or OSMesa (`MUJOCO_GL`).
@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
-from .output_file import check_video, replacing
-from .rig import Rig
-from .rig_model import require_physics, rig_mjcf
+from ..output_file import check_video, replacing
+from ..rig import Rig
+from ..rig.rig_model import require_physics, rig_mjcf
 
 GIF_FRAME_MS = 40  # GIF stores centiseconds: 40 ms (25 frames/s) is exact
 MP4_FPS = 30

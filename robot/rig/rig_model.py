@@ -1,10 +1,10 @@
 """The rig as a physical model: its links with mass and inertia, its joints, as MJCF (MuJoCo) or URDF (ROS).
 
 `rig_bodies(rig)` is the one description both formats are written from: the robot's body frame (x to its
-left, y up, z forward: robot/kinematics.py) turned so that y is the viewers' up axis z; the waist joints
+left, y up, z forward: robot/rig/kinematics.py) turned so that y is the viewers' up axis z; the waist joints
 `waist_to_shoulders_mm` below the shoulder line, a torso, each arm as shoulder pitch → shoulder roll →
 upper arm → elbow → forearm with a payload at the wrist, and the head on its pitch axis. Joint signs follow
-robot/kinematics.py, so a joint angle in either file is the rig's joint angle. Masses come from the rig
+robot/rig/kinematics.py, so a joint angle in either file is the rig's joint angle. Masses come from the rig
 file's `[physics]` table (`RigLoad`), defaulting to the servos' own masses and light brackets; each joint
 carries its servo's rotor inertia (`armature`) and gear friction (robot/dynamixel/motor.py).
 Units: metres, kilograms, radians.
@@ -23,8 +23,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 
-from .dynamixel.motor import DRIVES, Motor
-from .rig import SIDES, Joint, Rig
+from ..dynamixel.motor import DRIVES, Motor
+from .rigs import SIDES, Joint, Rig
 
 BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
 UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
@@ -63,7 +63,7 @@ def require_physics(what: str = "the physical twin (--physics)"):
     """The mujoco module, or a PhysicsError saying that `what` needs it and how to get it (checked before
     the work starts). MuJoCo's warnings become the program's own warning lines, once each (by default it
     writes them to MUJOCO_LOG.TXT in the working directory)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")  # pictures offscreen (robot/render.py): read when mujoco loads
+    os.environ.setdefault("MUJOCO_GL", "egl")  # pictures offscreen (robot/media/render.py): read when mujoco loads
     try:
         import mujoco
     except ImportError:

@@ -10,7 +10,7 @@ import numpy as np
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan
 
-from .output_file import replacing
+from ..output_file import replacing
 
 SAMPLE_HZ = 200.0
 
@@ -192,7 +192,7 @@ def plot_parameter_effects(
 def plot_retarget(plan: MotionPlan, rig, trajectory, path: str | Path, seconds: float = 8.0) -> Path:
     """Write a PNG: the rig's right wrist (forward kinematics of the trajectory) against the plan scaled
     into the rig's workspace, and every joint angle against time with its limits and the beats."""
-    from .retarget import rig_wrist_path, rig_wrist_targets, workspace_scale
+    from ..rig.retarget import rig_wrist_path, rig_wrist_targets, workspace_scale
 
     plt = _pyplot()
     times = trajectory.times_s

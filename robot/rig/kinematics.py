@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rig import Arm
+from .rigs import Arm
 
 REACH_MARGIN = 1e-6  # fraction of the reach kept off the singular fully-stretched pose
 

@@ -2,7 +2,7 @@
 docs/show.md, checked before anything happens.
 
 Every message is `/midi-dancer/<command>` with its arguments; with a shared-secret token, the first
-argument of every message authenticates it (robot/stage/cues.py: signed, or the bare token on
+argument of every message authenticates it (robot/show/cues.py: signed, or the bare token on
 loopback). A packet that does not parse, an unknown address, a failed authentication, or arguments of
 the wrong number or type get an error reply (and a line in the log, at most `LOG_BURST` of them every
 `LOG_WINDOW_S`: a flood of junk does not fill the disk) and change nothing.

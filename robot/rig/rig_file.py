@@ -18,8 +18,8 @@ import tomlkit
 from tomlkit.exceptions import TOMLKitError
 from tomlkit.items import Table
 
-from .output_file import replacing
-from .rig import CALIBRATION_DIR, Rig, RigError, rig_from_toml
+from ..output_file import replacing
+from .rigs import CALIBRATION_DIR, Rig, RigError, rig_from_toml
 
 
 def is_default_rig(path: Path) -> bool:

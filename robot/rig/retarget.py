@@ -5,12 +5,12 @@
    path keeps its shape): p_rig = shoulder_rig + k · (p − shoulder_character). k is the rig's
    `workspace_scale`, or by default the largest scale that puts the style's whole reach area within
    90 % of the arm's reach.
-3. Closed-form arm IK (robot.kinematics); the waist and head channels map directly (a rig without a
+3. Closed-form arm IK (robot.rig.kinematics); the waist and head channels map directly (a rig without a
    `waist_roll` joint turns its `waist_yaw` joint for the plan's lean as well as its twist).
 4. Beat accents: the plan stops dead on a beat; a servo cannot. The plan is sampled on a warped clock
-   near each beat (robot.feasibility.stop_warp) so the arm brakes at its acceleration limit along the
+   near each beat (robot.rig.feasibility.stop_warp) so the arm brakes at its acceleration limit along the
    same path and comes to rest exactly on the beat.
-5. Position limits clip (hard); then robot.feasibility makes speed and acceleration feasible by making
+5. Position limits clip (hard); then robot.rig.feasibility makes speed and acceleration feasible by making
    the motion smaller where it must, never later. A rig without a channel's joints does not perform it.
 """
 
@@ -29,7 +29,7 @@ from midi_dancer.planner.style import Style
 
 from .feasibility import Limits, make_feasible, stop_warp
 from .kinematics import forward, inverse
-from .rig import ARM_ROLES, Arm, Joint, Rig
+from .rigs import ARM_ROLES, Arm, Joint, Rig
 from .trajectory import JointTrajectory
 
 
@@ -41,7 +41,7 @@ REACH_FRACTION = 0.9  # the style's reach area is scaled into this fraction of t
 MAX_BRAKING_FRACTION = 1.0  # a beat's braking takes at most this share of the curve into it
 BRAKING_MARGIN = 1.25  # brake a little longer than the limit needs, so the exact pass never lags
 LIMITED_DEG = 0.05  # a sample moved more than this by the limits counts as limited
-VISIBLE_DEG = 3.0  # a joint this far (deg) off its plan is a visible change of the dance (robot/verdict.py)
+VISIBLE_DEG = 3.0  # a joint this far (deg) off its plan is a visible change of the dance (robot/rig/verdict.py)
 TORQUE_BUDGET = 0.8  # a joint may ask this share of its stall torque (the rest: the P control's error, the model's)
 
 
@@ -184,9 +184,9 @@ def _torque_check(rig: Rig, times: np.ndarray):
 
 def _with_torque(reports: tuple[JointReport, ...], rig: Rig, times: np.ndarray,
                  angles: np.ndarray) -> tuple[JointReport, ...]:
-    """The reports with each joint's peak torque demand over its stall torque (robot/rig_model.py; the rig's
+    """The reports with each joint's peak torque demand over its stall torque (robot/rig/rig_model.py; the rig's
     `[physics]` masses), when MuJoCo is installed."""
-    from .dynamixel.motor import DRIVES
+    from ..dynamixel.motor import DRIVES
     from .rig_model import PhysicsError, torque_demand_nm
 
     try:

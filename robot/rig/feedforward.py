@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dynamixel.control_table import TABLES
-from .dynamixel.models import degrees_to_ticks, ticks_to_radians
-from .rig import Rig
+from ..dynamixel.control_table import TABLES
+from ..dynamixel.models import degrees_to_ticks, ticks_to_radians
+from .rigs import Rig
 
 COMPENSATIONS = ("lag", "model")
 MAX_OFFSET_DEG = 15.0
@@ -134,7 +134,7 @@ def lag_frames(times_s: np.ndarray, frames: np.ndarray, leads_s: list[float]) ->
 def model_offsets_rad(rig: Rig, times_s: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
     """The position error (k, J) radians, in each joint's sense, at which each servo's P control gives the
     torque the trajectory `angles_rad` (k, J, rig joint order) needs at `times_s`."""
-    from .dynamixel.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
+    from ..dynamixel.motor import CONTROL_PERIOD_S, DRIVES, PWM_FULL, Motor
     from .rig_model import inverse_dynamics
 
     t = np.asarray(times_s, dtype=np.float64)

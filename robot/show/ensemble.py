@@ -15,6 +15,17 @@ from ..safety import PerformanceStopped, StopRequest
 Outcome = tuple[Any, MidiDancerError | None]  # (the show's report or None, how it failed or None)
 
 
+def attempt(show: Callable[[], Any]) -> Outcome:
+    """Run a show: (its report, None); after a safety stop (the report of the part performed, the
+    stop); after a failure before anything moved (None, the error)."""
+    try:
+        return show(), None
+    except PerformanceStopped as stopped:
+        return stopped.report, stopped
+    except MidiDancerError as error:
+        return None, error
+
+
 def run_together(shows: Sequence[Callable[[], Any]], stop: threading.Event,
                  names: Sequence[str] | None = None) -> list[Outcome]:
     """Run every show on a thread of its own; each returns its report or raises (PerformanceStopped with
@@ -34,15 +45,10 @@ def run_together(shows: Sequence[Callable[[], Any]], stop: threading.Event,
 
     def run(i: int, show: Callable[[], Any]) -> None:
         try:
-            outcomes[i] = (show(), None)
-        except PerformanceStopped as stopped:
-            outcomes[i] = (stopped.report, stopped)
-            stop_the_others(i)
-        except MidiDancerError as error:
-            outcomes[i] = (None, error)
-            stop_the_others(i)
+            outcomes[i] = attempt(show)
         except BaseException as exc:  # noqa: BLE001 - a bug in one rig's thread still stops the show
             outcomes[i] = (None, MidiDancerError(f"{type(exc).__name__}: {exc}"))
+        if outcomes[i][1] is not None:
             stop_the_others(i)
 
     threads = [threading.Thread(target=run, args=(i, show), name=f"rig-{i + 1}", daemon=True)
