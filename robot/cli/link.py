@@ -11,9 +11,8 @@ import time
 from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
 from ..show.session import stop_on_signals
-from ..timing.link import LinkSession
+from ..timing.link import DISCOVERY_S, LinkSession
 from .common import number
-from .show_options import DISCOVERY_S
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -16,14 +16,14 @@ from ..rig import Rig, load_rig
 from ..rig.feedforward import COMPENSATIONS
 from ..show.ensemble import attempt, first_failure, run_together
 from ..show.parts import Part, part_result, part_show, prepare_part
-from ..show.request import ShowRequest
+from ..show.request import ShowRequest, check_rigs
 from ..show.session import finish_show, stop_on_signals
 from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
 from .common import add_song_command, midi_from_args, named_style
 from .progress import ProgressLine
 from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options
-from .show_options import add_link_options, check_rig_ports, check_show_options, link_session, show_request
+from .show_options import add_link_options, check_show_options, link_session, show_request
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
 
 
@@ -67,7 +67,7 @@ def run_perform(args: argparse.Namespace) -> int:
     check_audio_options(args, synth=True)
     check_show_options(args)
     rigs = [_rig(path, args) for path in rig_paths(args)]
-    check_rig_ports(rigs, args)
+    check_rigs(rigs, args.sim)
     styles = _styles(args, len(rigs))
     midi, song = midi_from_args(args)
     write_audio(args, midi)  # before the show: the sound file of what the robot is about to dance

@@ -1,22 +1,17 @@
 """What a show asks of the command line (perform, stage, and live's Link): the ShowRequest its options
-make, --link, --link-start, one bus per rig, a --record file per rig."""
+make, --link and --link-start and their checks, the Link session joined (robot/timing/link.py)."""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
 import sys
-import time
 from collections.abc import Iterator
-from pathlib import Path
 
 from midi_dancer.planner.errors import MidiDancerError
 
-from ..rig import Rig
 from ..show.request import ShowRequest
-from ..timing.link import LinkSession, link_available
-
-DISCOVERY_S = 1.0  # a peer joining waits this long for the session's other peers (a DAW answers in ~0.2 s)
+from ..timing.link import LinkSession, joined_session, link_available
 
 
 def show_request(args: argparse.Namespace, rigs: int, **song_options) -> ShowRequest:
@@ -53,37 +48,13 @@ def check_show_options(args: argparse.Namespace) -> None:
                               "and --link stream dense frames")
 
 
-def check_rig_ports(rigs: list[Rig], args: argparse.Namespace) -> None:
-    """Two rigs on one serial port would be two controllers on one bus: refused (names differ too,
-    for their reports and records)."""
-    names = [rig.name for rig in rigs]
-    if len(set(names)) < len(names):
-        raise MidiDancerError(f"two rigs are named {_repeated(names)!r}: give each rig file its own name")
-    if args.sim:
-        return
-    ports = [str(Path(rig.port).resolve()) if rig.port.startswith("/") else rig.port for rig in rigs]
-    if len(set(ports)) < len(ports):
-        port = _repeated(ports)
-        both = [rig.name for rig, p in zip(rigs, ports, strict=True) if p == port]
-        raise MidiDancerError(f"rigs {' and '.join(both)} are both on {port}: one bus per rig (two controllers "
-                              "cannot share a port)")
-
-
-def _repeated(items: list[str]) -> str:
-    return next(item for item in items if items.count(item) > 1)
-
-
 @contextlib.contextmanager
 def link_session(args: argparse.Namespace, song=None) -> Iterator[LinkSession | None]:
     """The Link session with --link (None without), joined at the song's tempo when this peer is alone."""
     if not args.link:
         yield None
         return
-    bpm = float(song.tempo.bpm()[0]) if song is not None else 120.0
-    with LinkSession(bpm) as session:
-        deadline = time.monotonic() + DISCOVERY_S  # the session's peers first: their tempo, not ours
-        while session.state().peers == 0 and time.monotonic() < deadline:
-            time.sleep(0.05)
+    with joined_session(float(song.tempo.bpm()[0]) if song is not None else 120.0) as session:
         state = session.state()
         print(f"link: joined, {state.peers} other peer(s), {state.tempo_bpm:.1f} BPM", file=sys.stderr)
         yield session

@@ -22,11 +22,12 @@ from midi_dancer.planner.errors import MidiDancerError
 
 from ..show.desk import StageShow
 from ..show.desk_osc import StageControl, open_socket, serve_once
+from ..show.request import check_rigs
 from ..show.session import stop_on_signals
 from .common import add_style_option, number
 from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options
-from .show_options import add_link_options, check_rig_ports, link_session, show_request
+from .show_options import add_link_options, link_session, show_request
 from .sound import add_music_options, check_music_options, open_music
 
 DEFAULT_OSC_PORT = 9000
@@ -70,7 +71,7 @@ def run_stage(args: argparse.Namespace) -> int:
     from ..rig import load_rig
 
     rigs = [load_rig(path) for path in rig_paths(args)]
-    check_rig_ports(rigs, args)
+    check_rigs(rigs, args.sim)
     sock = open_socket(args.osc_host, args.osc_port)
     port = open_music(args, hear_it="`--midi-out NAME` for a synth")
     try:

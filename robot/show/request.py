@@ -7,6 +7,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.inputs import read_text_file
 from midi_dancer.planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 
@@ -55,3 +56,23 @@ def named_style(name: str) -> Style:
     if not path.exists():
         raise StyleError(f"{path}: no such style file (presets: {', '.join(PRESETS)})")
     return style_from_toml(read_text_file(path, StyleError), str(path))
+
+
+def check_rigs(rigs: list[Rig], sim: bool) -> None:
+    """Rigs that can share a show: each its own name (their reports and records) and, on real buses
+    (not `sim`), each its own serial port — two controllers cannot share a bus."""
+    names = [rig.name for rig in rigs]
+    if len(set(names)) < len(names):
+        raise MidiDancerError(f"two rigs are named {_repeated(names)!r}: give each rig file its own name")
+    if sim:
+        return
+    ports = [str(Path(rig.port).resolve()) if rig.port.startswith("/") else rig.port for rig in rigs]
+    if len(set(ports)) < len(ports):
+        port = _repeated(ports)
+        both = [rig.name for rig, p in zip(rigs, ports, strict=True) if p == port]
+        raise MidiDancerError(f"rigs {' and '.join(both)} are both on {port}: one bus per rig (two controllers "
+                              "cannot share a port)")
+
+
+def _repeated(items: list[str]) -> str:
+    return next(item for item in items if items.count(item) > 1)

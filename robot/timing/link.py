@@ -14,13 +14,16 @@ map is retaken fresh whenever it is needed, so the two clocks' rates never drift
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from midi_dancer.planner.errors import MidiDancerError
 
 JOIN_TIMEOUT_S = 5.0  # the Link thread must be up this soon
+DISCOVERY_S = 1.0  # a peer joining waits this long for the session's other peers (a DAW answers in ~0.2 s)
 ENABLE_DELAY_S = 0.5  # between making the peer and joining: without it a joining peer's own tempo could take
 # a running session over (aalink issue #7: 500 ms cures it, 200 ms does not)
 
@@ -152,3 +155,15 @@ class LinkSession:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextlib.contextmanager
+def joined_session(bpm: float, discovery_s: float = DISCOVERY_S) -> Iterator[LinkSession]:
+    """This process's peer, joined: it first waits up to `discovery_s` for the session's other peers, so a
+    running session's tempo is taken, not ours (`bpm` holds only while this peer is alone); left at the
+    end."""
+    with LinkSession(bpm) as session:
+        deadline = time.monotonic() + discovery_s
+        while session.state().peers == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        yield session
