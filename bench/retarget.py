@@ -14,13 +14,16 @@ from datetime import date
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository: devtools/
 
 import numpy as np  # noqa: E402
 from midi_dancer.planner.motion import plan_song  # noqa: E402
 from midi_dancer.planner.music import load_song  # noqa: E402
 from midi_dancer.robot.rig import load_rig  # noqa: E402
-from midi_dancer.robot.rig.retarget import accent_offsets, retarget  # noqa: E402
+from midi_dancer.robot.rig.retarget import retarget  # noqa: E402
 from songs import available_songs  # noqa: E402
+
+from devtools.accents import accent_offsets  # noqa: E402
 
 RIGS = ("upper-body-8", "arm-torso-4")
 

@@ -8,7 +8,7 @@ from midi_dancer.planner.motion import plan_motion
 from midi_dancer.planner.music import melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.style import preset
-from midi_dancer.robot.plots import plot_parameter_effects, plot_plan
+from midi_dancer.robot.media.plots import plot_parameter_effects, plot_plan
 
 IMAGES = Path(__file__).resolve().parent / "images"
 
@@ -32,8 +32,8 @@ def main() -> None:
 
 
 def retarget_picture() -> None:
-    from midi_dancer.robot.plots import plot_retarget
-    from midi_dancer.robot.retarget import retarget
+    from midi_dancer.robot.media.plots import plot_retarget
+    from midi_dancer.robot.rig.retarget import retarget
     from midi_dancer.robot.rig import load_rig
 
     plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
@@ -47,7 +47,7 @@ def character_picture() -> None:
     import tempfile
 
     from midi_dancer.planner.character import animate
-    from midi_dancer.robot.plots import preview_animation
+    from midi_dancer.robot.media.plots import preview_animation
     from PIL import Image
 
     plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))

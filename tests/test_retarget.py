@@ -11,9 +11,10 @@ from midi_dancer.planner.style import Style, preset
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.rig.kinematics import forward, inverse
-from midi_dancer.robot.rig.retarget import accent_offsets, retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
+from midi_dancer.robot.rig.retarget import retarget, rig_wrist_path, rig_wrist_targets, workspace_scale
 from midi_dancer.robot.rig.trajectory import TrajectoryError, load_trajectory
 
+from devtools.accents import accent_offsets
 from devtools.melodies import random_melody
 
 RIGS = {name: load_rig(name) for name in ("upper-body-8", "arm-torso-4")}
@@ -133,7 +134,7 @@ def test_retarget_command(tmp_path, capsys):
 def test_a_lagging_stretch_is_reshaped_and_rerun_alone(monkeypatch):
     """Rerunning the exact pass over the reshaped stretches only (until it rejoins the last pass) gives the
     same trajectory, sample for sample (to rounding), as rerunning it over everything."""
-    from midi_dancer.robot import feasibility
+    from midi_dancer.robot.rig import feasibility
     from midi_dancer.robot.rig.feasibility import Limits, limit_path, make_feasible, rerun_stretches
 
     def whole(x, path, limits, dt, initial_step, stretches, reshaped):

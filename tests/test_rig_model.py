@@ -113,7 +113,7 @@ def test_retarget_makes_a_motion_that_asks_too_much_torque_smaller_keeping_its_b
     from midi_dancer.planner.music import song_from_midi
     from midi_dancer.planner.music.demo import demo_midi
     from midi_dancer.planner.style import Style
-    from midi_dancer.robot import retarget as retargeting
+    from midi_dancer.robot.rig import retarget as retargeting
 
     rig = load_rig("upper-body-8")
     heavy = dataclasses.replace(rig, load=dataclasses.replace(rig.load, payload_kg=0.6))

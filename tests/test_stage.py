@@ -17,6 +17,7 @@ import pytest
 from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.robot.cli import main
+from midi_dancer.robot.rig.trajectory import interpolate_frame
 from midi_dancer.robot.show.desk_osc import REPLY_ADDRESS, STATUS_ADDRESS, StageControl, encode
 from midi_dancer.robot.timing.link import LinkState
 from midi_dancer.robot.timing.timeline import (
@@ -25,7 +26,6 @@ from midi_dancer.robot.timing.timeline import (
     SharedStart,
     SongBeats,
     TimelineClock,
-    interpolate_frame,
 )
 from pythonosc.osc_packet import OscPacket
 

@@ -57,7 +57,7 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
-    from .retarget import add_rig_option
+    from .common import add_rig_option
 
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()

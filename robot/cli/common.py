@@ -15,6 +15,7 @@ from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.music.song import read_midi
 from midi_dancer.planner.style import PRESETS, Style
 
+from ..rig import DEFAULT_RIG
 from ..show.request import named_style
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
@@ -143,3 +144,14 @@ def add_song_command(
         add_json_option(parser)
     parser.set_defaults(handler=handler)
     return parser
+
+
+def add_rig_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
+    """--rig; `several`: it may be repeated (a list, None when not given: use `rig_paths`)."""
+    add_option(parser, "--rig", DEFAULT_RIG, "RIG", "rig file, or the name of a default rig",
+               "repeat it to drive several robots, each on its own bus, from one song" if several else None)
+
+
+def rig_paths(args: argparse.Namespace) -> list[str]:
+    """The --rig values of a command that takes several (the default rig when none is given)."""
+    return list(args.rig or [DEFAULT_RIG])

@@ -12,16 +12,14 @@ from ..deadlines import DeadlineClock
 from ..midi.player import MidiPlayer
 from ..midi.ports import input_names, output_names
 from ..midi.schedule import midi_schedule
-from ..rig import Rig, load_rig
-from ..rig.feedforward import COMPENSATIONS
+from ..rig import COMPENSATIONS, STREAMING, Rig, load_rig
 from ..show.ensemble import attempt, first_failure, run_together
 from ..show.parts import Part, part_result, part_show, prepare_part
 from ..show.request import ShowRequest, check_rigs
 from ..show.session import finish_show, stop_on_signals
 from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
-from .common import add_song_command, midi_from_args, named_style
+from .common import add_song_command, midi_from_args, named_style, rig_paths
 from .progress import ProgressLine
-from .retarget import rig_paths
 from .session import add_bus_options, check_sim_options
 from .show_options import add_link_options, check_show_options, link_session, show_request
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
@@ -32,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                               run_perform, style=True, json=False, several_styles=True)
     add_bus_options(parser, sim_help="dry run: start the simulated bus and perform on it",
                     quiet_help="no progress line", several_rigs=True)
-    parser.add_argument("--stream", choices=("dense", "profiled"), help="streaming (default: the rig file's)")
+    parser.add_argument("--stream", choices=STREAMING, help="streaming (default: the rig file's)")
     parser.add_argument("--compensation", choices=COMPENSATIONS,
                         help="how goals make up for the servos' tracking: lag (measured lags) or model (the rig's "
                              "physics; docs/performing.md) (default: the rig file's)")

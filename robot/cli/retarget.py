@@ -9,25 +9,12 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 from ..rig import load_rig
 from ..rig.retarget import RetargetReport, retarget
 from ..rig.verdict import feasibility_verdict
-from .common import add_option, add_song_command, number
+from .common import add_rig_option, add_song_command, number
 from .motion import midi_and_plan_from_args, plan_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 from .progress import ProgressLine
 from .sound import sound_under_video
-
-DEFAULT_RIG = "upper-body-8"
-
-
-def add_rig_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
-    """--rig; `several`: it may be repeated (a list, None when not given: use `rig_paths`)."""
-    add_option(parser, "--rig", DEFAULT_RIG, "RIG", "rig file, or the name of a default rig",
-               "repeat it to drive several robots, each on its own bus, from one song" if several else None)
-
-
-def rig_paths(args: argparse.Namespace) -> list[str]:
-    """The --rig values of a command that takes several (the default rig when none is given)."""
-    return list(args.rig or [DEFAULT_RIG])
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -9,8 +9,8 @@ from midi_dancer.planner.errors import MidiDancerError
 
 from ..output_file import replacing
 from ..rig import load_rig
+from .common import add_rig_option
 from .paths import checked_output
-from .retarget import add_rig_option
 
 FORMATS = {"mjcf": (".xml", ".mjcf"), "urdf": (".urdf",)}
 

@@ -8,8 +8,8 @@ import argparse
 from midi_dancer.planner.errors import MidiDancerError
 
 from ..sim import parse_faults
+from .common import add_rig_option
 from .paths import checked_output
-from .retarget import add_rig_option
 
 
 def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: str,

@@ -11,9 +11,8 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 from ..rig import load_rig
 from ..show.session import stop_on_signals
 from ..sim import PtyServer, Recorder, parse_faults, simulated_rig
-from .common import number
+from .common import add_rig_option, number
 from .paths import checked_output
-from .retarget import add_rig_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -17,8 +17,9 @@ from ..deadlines import DeadlineClock
 from ..dynamixel.models import degrees_to_ticks
 from ..midi.player import MidiPlayer
 from ..rig import Rig
+from ..rig.trajectory import interpolate_frame
 from ..safety import END_OF_SONG, Frame, PerformanceReport
-from ..timing.timeline import Timeline, TimelineClock, interpolate_frame
+from ..timing.timeline import Timeline, TimelineClock
 
 RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
 

@@ -19,7 +19,7 @@ from ..dynamixel.control_table import WATCHDOG_MAX, WATCHDOG_UNIT_S
 from ..midi.player import MidiPlayer
 from ..rig import Rig
 from ..rig.feedforward import compensated_frames
-from ..rig.trajectory import JointTrajectory
+from ..rig.trajectory import JointTrajectory, interpolate_frame
 from ..safety import (
     END_OF_SONG,
     Frame,
@@ -31,7 +31,7 @@ from ..safety import (
     safe_show,
     stop_reason,
 )
-from ..timing.timeline import Timeline, interpolate_frame
+from ..timing.timeline import Timeline
 from .following import TimelineFollower
 from .profiled import MAX_PIECE_S, profile_commands
 

@@ -7,9 +7,12 @@ joint `trajectory`. The rig's own names are had from here: `from midi_dancer.rob
 from .rigs import (
     ARM_ROLES,
     CALIBRATION_DIR,
+    COMPENSATIONS,
+    DEFAULT_RIG,
     ROLES,
     SIDES,
     STREAMING,
+    WATCHDOG_S,
     Arm,
     Joint,
     Rig,
@@ -23,5 +26,6 @@ from .rigs import (
     rig_from_toml,
 )
 
-__all__ = ["ARM_ROLES", "CALIBRATION_DIR", "ROLES", "SIDES", "STREAMING", "Arm", "Joint", "Rig", "RigError", "RigLoad",
-           "angle_to_ticks", "frame_wire_s", "load_rig", "ramp_duration_s", "resolve_rig_path", "rig_from_toml"]
+__all__ = ["ARM_ROLES", "CALIBRATION_DIR", "COMPENSATIONS", "DEFAULT_RIG", "ROLES", "SIDES", "STREAMING", "WATCHDOG_S",
+           "Arm", "Joint", "Rig", "RigError", "RigLoad", "angle_to_ticks", "frame_wire_s", "load_rig",
+           "ramp_duration_s", "resolve_rig_path", "rig_from_toml"]

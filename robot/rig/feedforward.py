@@ -30,7 +30,6 @@ from ..dynamixel.control_table import TABLES
 from ..dynamixel.models import degrees_to_ticks, ticks_to_radians
 from .rigs import Rig
 
-COMPENSATIONS = ("lag", "model")
 MAX_OFFSET_DEG = 15.0
 FRICTION_SPEED_RAD_S = 0.05  # the friction's sign is smoothed over this speed (no jump at a reversal)
 FRICTION_FADE_DPS = 2.0  # `lag`: the friction offset fades in over this speed (deg/s): none at rest

@@ -24,12 +24,14 @@ ARM_ROLES = ("shoulder_pitch", "shoulder_roll", "elbow")
 SIDES = ("right", "left")
 ROLES = tuple(f"{side}_{part}" for side in SIDES for part in ARM_ROLES) + ("waist_yaw", "waist_roll", "head_pitch")
 STREAMING = ("dense", "profiled")
+COMPENSATIONS = ("lag", "model")  # how goals make up for the servos' tracking (robot/rig/feedforward.py)
+DEFAULT_RIG = "upper-body-8"  # the rig every command uses when none is named
 CALIBRATION_DIR = Path(__file__).resolve().parent.parent / "default_rigs"  # the project's calibration/ folder
 MAX_NAME_CHARS = 64
 JOINT_NAME = re.compile(rf"[A-Za-z0-9][A-Za-z0-9_.-]{{0,{MAX_NAME_CHARS - 1}}}")  # names CSV columns and log lines
 
 # What a performance needs of the bus (docs/rig-file.md, "What the bus can carry").
-WATCHDOG_S = 0.200  # the Bus Watchdog perform arms for dense streaming ...
+WATCHDOG_S = 0.200  # the Bus Watchdog every dense show arms (SafetyOptions.watchdog_20ms) ...
 MIN_CONTROL_HZ = 2 / WATCHDOG_S  # ... so frames come at least twice within it: 10 Hz
 MAX_WIRE_SHARE = 0.5  # a frame's wire time (goal write + position read) may fill half its period
 RAMP_SPEED_FRACTION = 0.3  # ramps move at most this share of each joint's speed limit ...
@@ -279,7 +281,7 @@ def _rig_from_mapping(data: dict[str, Any], source: str) -> Rig:
         control_hz=control_hz,
         latency_ms=bus.number("latency_ms", "ms", 0.0, low=0, high=500),
         streaming=bus.text("streaming", "dense", choices=STREAMING),
-        compensation=bus.text("compensation", "lag", choices=("lag", "model")),
+        compensation=bus.text("compensation", "lag", choices=COMPENSATIONS),
         joints=joints,
         arms=arms,
         character_shoulder_mm=retarget.number("character_shoulder_mm", "mm", 180.0, low=0, high=1000),

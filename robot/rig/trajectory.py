@@ -91,3 +91,15 @@ def load_trajectory(path: str | Path) -> JointTrajectory:
     times = values[:, 0]
     rate = 1.0 / float(np.median(np.diff(times)))
     return JointTrajectory(times, tuple(h[: -len("_rad")] for h in header[1:]), values[:, 1:], rate)
+
+
+def interpolate_frame(times_s: np.ndarray, frames: np.ndarray, t_s: float | np.ndarray) -> np.ndarray:
+    """The frame (ticks) at trajectory time `t_s` — or each joint at its own time (`t_s` per joint, (J,)) —
+    linear between the planned frames (held before the first and after the last)."""
+    t = np.broadcast_to(np.asarray(t_s, dtype=np.float64), frames.shape[1:])
+    k = np.clip((t - times_s[0]) / (times_s[1] - times_s[0]), 0.0, len(times_s) - 1)
+    lo = k.astype(np.int64)
+    hi = np.minimum(lo + 1, len(times_s) - 1)
+    columns = np.arange(frames.shape[1])
+    low, high = frames[lo, columns], frames[hi, columns]
+    return np.rint(low + (high - low) * (k - lo)).astype(np.int64)

@@ -29,9 +29,9 @@ from ..bus.driver import BusError, DynamixelBus
 from ..bus.errors import LinkLost
 from ..bus.reads import ServoState
 from ..deadlines import DeadlineClock, collector_kept_short
-from ..dynamixel.control_table import BUS_WATCHDOG, WATCHDOG_TRIPPED, describe_hardware_error
+from ..dynamixel.control_table import BUS_WATCHDOG, WATCHDOG_TRIPPED, WATCHDOG_UNIT_S, describe_hardware_error
 from ..dynamixel.models import degrees_to_ticks, ticks_to_degrees
-from ..rig import Rig, ramp_duration_s
+from ..rig import WATCHDOG_S, Rig, ramp_duration_s
 from .stops import (
     END_OF_SONG,
     SAFETY_STOP,
@@ -65,7 +65,8 @@ class SafetyOptions:
     telemetry_hz: float = 10.0  # position reads a second
     health_hz: float = 6.0  # errors, watchdog and temperature each get a third of these reads
     max_failures: int = 3  # telemetry reads failing in a row before it is a safety stop
-    watchdog_20ms: int = 10  # the Bus Watchdog: 200 ms (profiled streaming arms it for its longest gap)
+    watchdog_20ms: int = round(WATCHDOG_S / WATCHDOG_UNIT_S)  # the Bus Watchdog (profiled streaming arms it
+    # for its longest gap)
     following_bound_deg: float = 20.0  # a joint this far outside its recent goals ... (supervision.py)
     following_time_s: float = 0.5  # ... for this long in a row is a safety stop
 
@@ -364,7 +365,7 @@ def _raise_for_watchdog(bus: DynamixelBus, watchdog: dict[int, int]) -> None:
 
 @contextlib.contextmanager
 def stopping_safely(bus: DynamixelBus, music: Music | None = None, report: PerformanceReport | None = None,
-                    watchdog_20ms: int = 10):
+                    watchdog_20ms: int = SafetyOptions.watchdog_20ms):
     """On any exception inside: a watchdog trip is recovered (cleared, ramp to rest from where the servos
     stopped, torque off); anything else turns torque off at once (and music off). Then it is raised — a
     bus failure as PerformanceStopped (exit code 3) — with `report` (its `ended` says why) attached."""

@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-import numpy as np
 from midi_dancer.planner.music.song import Song
 from midi_dancer.planner.music.timing import TempoMap
 
@@ -209,15 +208,3 @@ class TimelineClock:
     def elapsed(self) -> float:
         t = self.timeline.song_time(self.now() + self.lead_s)
         return 0.0 if t is None else t
-
-
-def interpolate_frame(times_s: np.ndarray, frames: np.ndarray, t_s: float | np.ndarray) -> np.ndarray:
-    """The frame (ticks) at song time `t_s` — or each joint at its own time (`t_s` per joint, (J,)) —
-    linear between the planned frames (held before the first and after the last)."""
-    t = np.broadcast_to(np.asarray(t_s, dtype=np.float64), frames.shape[1:])
-    k = np.clip((t - times_s[0]) / (times_s[1] - times_s[0]), 0.0, len(times_s) - 1)
-    lo = k.astype(np.int64)
-    hi = np.minimum(lo + 1, len(times_s) - 1)
-    columns = np.arange(frames.shape[1])
-    low, high = frames[lo, columns], frames[hi, columns]
-    return np.rint(low + (high - low) * (k - lo)).astype(np.int64)
