@@ -13,8 +13,8 @@ import numpy as np
 from midi_dancer.robot.dynamixel.control_table import TIME_BASED_PROFILE
 from midi_dancer.robot.perform.analysis import beat_arrival, fidelity_deg, wrist_path
 from midi_dancer.robot.rig import Rig
-from midi_dancer.robot.sim.server import simulated_rig
 from midi_dancer.robot.rig.trajectory import JointTrajectory
+from midi_dancer.robot.sim.server import simulated_rig
 
 DRIVE_MODE, PROFILE_VELOCITY, TORQUE_ENABLE, GOAL_POSITION = 10, 112, 64, 116
 

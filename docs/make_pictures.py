@@ -33,8 +33,8 @@ def main() -> None:
 
 def retarget_picture() -> None:
     from midi_dancer.robot.media.plots import plot_retarget
-    from midi_dancer.robot.rig.retarget import retarget
     from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.rig.retarget import retarget
 
     plan = plan_motion(melody_of(song_from_midi(demo_midi(), "demo")), preset("default"))
     rig = load_rig("upper-body-8")

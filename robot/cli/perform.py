@@ -13,11 +13,10 @@ from ..midi.player import MidiPlayer
 from ..midi.ports import input_names, output_names
 from ..midi.schedule import midi_schedule
 from ..rig import COMPENSATIONS, STREAMING, Rig, load_rig
-from ..show.ensemble import attempt, first_failure, run_together
-from ..show.parts import Part, part_result, part_show, prepare_part
+from ..show.parts import Part, prepare_part
 from ..show.request import ShowRequest, check_rigs
+from ..show.run import run_show, song_timeline
 from ..show.session import finish_show, stop_on_signals
-from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
 from .common import add_song_command, midi_from_args, named_style, rig_paths
 from .progress import ProgressLine
 from .session import add_bus_options, check_sim_options
@@ -77,25 +76,13 @@ def run_perform(args: argparse.Namespace) -> int:
         parts = prepare_parts(song, rigs, styles, request, shared)
         music = MidiPlayer(port, midi_schedule(midi), DeadlineClock(0.0)) if port is not None else None
         with link_session(args, song) as link, stop_on_signals() as stop:
-            timeline = (LinkTimeline(link, SongBeats.of(song), len(rigs), args.link_start == "play",
-                                     announce=lambda text: print(text, file=sys.stderr)) if link
-                        else SharedStart(len(rigs)) if shared else None)
-            shows = [part_show(part, request, stop, music if i == 0 else None, timeline, first=i == 0)
-                     for i, part in enumerate(parts)]
-            outcomes = run_together(shows, stop, [rig.name for rig in rigs]) if len(shows) > 1 else [attempt(shows[0])]
-            link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
+            timeline = song_timeline(song, len(rigs), request, link, shared=shared,
+                                     announce=lambda text: print(text, file=sys.stderr))
+            result = run_show(parts, request, stop, music, timeline)
     finally:
         if port is not None:
             port.close()
-    results = [part_result(song, part, report, failure, request, link_figures)
-               for part, (report, failure) in zip(parts, outcomes, strict=True)]
-    failure = first_failure(outcomes)
-    if len(results) == 1:
-        result = results[0]
-    else:
-        result = {"source": song.source, "exit_code": getattr(failure, "exit_code", 0),
-                  "ended": results[0]["ended"] if failure is None else str(failure), "rigs": results}
-    return finish_show(args.report, result, failure, [part.record_problem for part in parts])
+    return finish_show(args.report, result.as_dict(), result.failure, [part.record_problem for part in parts])
 
 
 def prepare_parts(song, rigs: list[Rig], styles: list[tuple[str, object]], request: ShowRequest,

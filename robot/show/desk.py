@@ -21,10 +21,9 @@ from ..midi.player import MidiPlayer
 from ..midi.schedule import midi_schedule, schedule_from
 from ..rig import Rig
 from ..safety import StopRequest
-from ..timing.timeline import LinkTimeline, SharedStart, SongBeats
-from .ensemble import first_failure, run_together
-from .parts import Part, part_result, part_show, prepare_part
+from .parts import Part, prepare_part
 from .request import ShowRequest, named_style
+from .run import run_show, song_timeline
 
 DESK_STOPPED = "stopped by the desk (/midi-dancer/stop)"
 
@@ -146,29 +145,24 @@ class StageShow:
             raise MidiDancerError(f"bar {bar}: the song has bars 1–{self.bars}")
         from_s = float(self.song.grid.bar_seconds[bar - 1]) if bar > 1 else 0.0
         self.stop_request = StopRequest()
-        timeline = (LinkTimeline(self.link, SongBeats.of(self.song, from_s), len(self.parts),
-                                 self.request.link_start_on_play, announce=self.log)
-                    if self.link is not None else SharedStart(len(self.parts), from_s))
+        timeline = song_timeline(self.song, len(self.parts), self.request, self.link, from_s, shared=True,
+                                 announce=self.log)
         music = None
         if self.music_port is not None:
             music = MidiPlayer(self.music_port, schedule_from(midi_schedule(self.midi), from_s), DeadlineClock(0.0))
-        shows = [part_show(part, self.request, self.stop_request, music if i == 0 else None, timeline,
-                           first=i == 0, from_s=from_s) for i, part in enumerate(self.parts)]
         self.bar = bar
-        self.thread = threading.Thread(target=self._perform, args=(shows, timeline), name="stage-show", daemon=True)
+        self.thread = threading.Thread(target=self._perform, args=(music, timeline, from_s), name="stage-show",
+                                       daemon=True)
         self.thread.start()
         return f"starting {self.song.source} at bar {bar}"
 
-    def _perform(self, shows, timeline) -> None:
-        outcomes = run_together(shows, self.stop_request, [rig.name for rig in self.rigs])
-        link_figures = timeline.describe() if isinstance(timeline, LinkTimeline) else None
-        self.last = [part_result(self.song, part, report, failure, self.request, link_figures, self.bar == 1)
-                     for part, (report, failure) in zip(self.parts, outcomes, strict=True)]
-        failure = first_failure(outcomes)
-        if failure is not None:
-            self.log(f"stage: {failure}")
-            if failure.exit_code == EXIT_SAFETY_STOP:  # a safety stop ends the stage: look at the robot first
-                self.failure = failure
+    def _perform(self, music, timeline, from_s: float) -> None:
+        result = run_show(self.parts, self.request, self.stop_request, music, timeline, from_s)
+        self.last = result.rigs
+        if result.failure is not None:
+            self.log(f"stage: {result.failure}")
+            if result.failure.exit_code == EXIT_SAFETY_STOP:  # a safety stop ends the stage: look at the robot
+                self.failure = result.failure
 
     def stop(self) -> str:
         if self.loading:
