@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import tomlkit
+from midi_dancer.errors import MidiDancerError
 
-from .errors import MidiDancerError
 from .inputs import parse_toml, printable
 
 

@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Each room and the rooms it may import (besides itself). Lower rooms never import higher ones.
 ROOMS: dict[str, set[str]] = {
+    "top": set(),  # midi_dancer/errors.py: the base error and the exit codes, which every room may import
     "planner.base": set(),  # errors, inputs: what every planner room shares
     "planner.music": {"planner.base"},
     "planner.style": {"planner.base"},
@@ -52,6 +53,8 @@ def module_name(path: Path) -> str:
 
 def room_of(module: str) -> str:
     parts = module.split(".")
+    if module == "errors":
+        return "top"
     if parts[0] == "planner":
         return "planner.base" if module in PLANNER_BASE else ".".join(parts[:2])
     if len(parts) > 1 and (ROOT / "robot" / parts[1]).is_dir():
@@ -98,7 +101,7 @@ def test_no_room_imports_a_room_above_it():
     for module, targets in graph().items():
         room = room_of(module)
         assert room in ROOMS, f"{module} is in no room: add its room to ROOMS and docs/architecture.md"
-        allowed = ROOMS[room] | {room}
+        allowed = ROOMS[room] | {room, "top"}
         for target in targets:
             target_room = room_of(target)
             if target_room not in allowed and target.split(".")[0] not in allowed:

@@ -13,7 +13,7 @@ import sys
 import time
 
 import pytest
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.show.cues import MAX_SKEW_S, sign
 from midi_dancer.robot.show.desk_osc import COMMANDS, LOG_BURST, PREFIX, REPLY_ADDRESS, StageControl, encode

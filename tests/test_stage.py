@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.music import song_from_midi
 from midi_dancer.robot.cli import main
 from midi_dancer.robot.rig.trajectory import interpolate_frame

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from midi_dancer.errors import MidiDancerError
 
-from ..errors import MidiDancerError
 from ..inputs import check_sample_count
 from ..motion import MotionPlan
 from .ik import elbow_rotation, solve_arm

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
+from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 
 class BusError(MidiDancerError):

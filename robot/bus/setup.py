@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from dynamixel_sdk import COMM_SUCCESS
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..dynamixel.control_table import BAUD_RATE, FACTORY_BAUD, ID, INDEX_BY_BAUD, PORT_BAUDS, TORQUE_ENABLE
 from ..dynamixel.models import BY_NUMBER

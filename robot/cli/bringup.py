@@ -6,7 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 
-from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
+from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..bus.scan import ALL_BAUDS, scan
 from ..dynamixel.control_table import FACTORY_BAUD
@@ -72,7 +72,7 @@ def rig_bus(rig, args: argparse.Namespace):
     from ..show.session import bus_session
 
     if args.physics and not args.sim:
-        from midi_dancer.planner.errors import MidiDancerError
+        from midi_dancer.errors import MidiDancerError
 
         raise MidiDancerError("--physics needs --sim")
     with bus_session(rig, args.port, args.sim, physics=args.physics) as (bus, _):

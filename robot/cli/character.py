@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.character import animate, loa1_skeleton
 from midi_dancer.planner.character.animation import frame_times
 from midi_dancer.planner.character.bvh import UNITS, bvh_header, bvh_motion
-from midi_dancer.planner.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 

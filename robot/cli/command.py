@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from midi_dancer.planner.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
+from midi_dancer.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from ..stop_signals import exit_code

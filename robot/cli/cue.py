@@ -9,7 +9,7 @@ import os
 import socket
 import sys
 
-from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
+from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..show.cues import sign
 from ..show.desk_osc import COMMANDS, PREFIX, STATUS_ADDRESS, encode

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.motion import plan_song
 from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi
 from midi_dancer.planner.music.demo import TITLE, demo_midi

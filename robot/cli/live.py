@@ -6,7 +6,7 @@ import argparse
 import sys
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.planner.music.live_notes import Split
 from midi_dancer.planner.music.pitch import note_number

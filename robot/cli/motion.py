@@ -7,7 +7,7 @@ from typing import Any
 
 import mido
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan, plan_song
 
 from ..rig import Rig

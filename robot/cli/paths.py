@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 
 def check_output(path: str | None, suffixes: tuple[str, ...], inputs: tuple[str | None, ...] = ()) -> None:

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 import sys
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..deadlines import DeadlineClock
 from ..midi.player import MidiPlayer

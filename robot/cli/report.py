@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable, read_bounded
 
 from .motion import PICTURE_SUFFIXES

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..output_file import replacing
 from ..rig import load_rig

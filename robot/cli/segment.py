@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.music import Melody
 from midi_dancer.planner.music.pitch import note_name
 from midi_dancer.planner.segment import METHODS, Objective, Segmentation, SegmentLimits, segment_melody

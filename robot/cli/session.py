@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..sim import parse_faults
 from .common import add_rig_option

@@ -75,7 +75,7 @@ def open_music(args: argparse.Namespace, warn=lambda text: print(text, file=sys.
 def check_audio_options(args: argparse.Namespace, synth: bool = False) -> None:
     """The --audio path is writable with its extension, and --soundfont is not given alone (before any
     work) — it may be, for the built-in `synth`."""
-    from midi_dancer.planner.errors import MidiDancerError
+    from midi_dancer.errors import MidiDancerError
 
     alone = not args.audio and not str(getattr(args, "preview", "") or "").endswith(".mp4")
     if args.soundfont and alone and not synth:
@@ -94,7 +94,7 @@ def check_music_options(args: argparse.Namespace) -> None:
 
 
 def _check_sound_driver(args: argparse.Namespace) -> None:
-    from midi_dancer.planner.errors import MidiDancerError
+    from midi_dancer.errors import MidiDancerError
 
     if args.sound_driver and (args.no_music or args.midi_out):
         raise MidiDancerError("--sound-driver is for the built-in synth: not with --midi-out or --no-music")

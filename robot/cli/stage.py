@@ -18,7 +18,7 @@ import socket
 import sys
 import time
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..show.desk import StageShow
 from ..show.desk_osc import StageControl, open_socket, serve_once

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import mido
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..output_file import replacing
 

@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.motion import MotionPlan
 
 from ..output_file import replacing

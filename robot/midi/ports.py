@@ -7,7 +7,7 @@ import os
 import sys
 
 import mido
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 
 class MidiPortError(MidiDancerError):

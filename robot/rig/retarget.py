@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import check_sample_count
 from midi_dancer.planner.motion import MotionPlan
 from midi_dancer.planner.style import Style

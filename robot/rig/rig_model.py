@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 
 from ..dynamixel.motor import DRIVES, Motor
 from .rigs import SIDES, Joint, Rig

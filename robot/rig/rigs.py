@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 
 from ..dynamixel.control_table import PORT_BAUDS

@@ -6,7 +6,7 @@ from __future__ import annotations
 import threading
 from typing import Final
 
-from midi_dancer.planner.errors import EXIT_SAFETY_STOP, MidiDancerError
+from midi_dancer.errors import EXIT_SAFETY_STOP, MidiDancerError
 
 # How a show ended (the report's `ended`); a safety stop is "safety stop: <why>".
 END_OF_SONG: Final = "end of song"

@@ -11,7 +11,7 @@ import threading
 from collections.abc import Callable
 
 import mido
-from midi_dancer.planner.errors import EXIT_SAFETY_STOP, MidiDancerError
+from midi_dancer.errors import EXIT_SAFETY_STOP, MidiDancerError
 from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.music import Song
 from midi_dancer.planner.music.song import read_midi, song_from_midi

@@ -7,7 +7,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import read_text_file
 from midi_dancer.planner.style import PRESETS, Style, StyleError, preset, style_from_toml
 

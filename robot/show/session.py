@@ -10,7 +10,7 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
-from midi_dancer.planner.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
+from midi_dancer.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from ..bus.driver import DynamixelBus

@@ -17,7 +17,7 @@ import random
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from midi_dancer.planner.errors import MidiDancerError
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import parse_toml, printable, read_text_file
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 

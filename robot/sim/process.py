@@ -19,7 +19,7 @@ import multiprocessing
 from multiprocessing.connection import Connection
 
 import numpy as np
-from midi_dancer.planner.errors import EXIT_NOT_READY, MidiDancerError
+from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..rig import Rig
 from ..stop_signals import ignore_ending_signals, signals_held
