@@ -42,7 +42,7 @@ from midi_dancer.robot.rig import Rig, load_rig  # noqa: E402
 from midi_dancer.robot.rig.retarget import retarget  # noqa: E402
 from midi_dancer.robot.rig.rig_model import torque_demand_nm  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
-from midi_dancer.robot.sim.server import simulated_rig  # noqa: E402
+from midi_dancer.robot.sim.server import simulated_bus  # noqa: E402
 from perform import run, songs  # noqa: E402
 
 FIGURES = ("arrival_arrived", "arrival_late_median_ms", "arrival_error_median_ms", "arrival_error_p95_ms",
@@ -86,7 +86,7 @@ max_velocity_dps = 100.0
 max_acceleration_dps2 = 1000.0
 rest_deg = 90.0
 """, "<lever>")
-    sim = simulated_rig(rig, physics=True)
+    sim = simulated_bus(rig, physics=True)
     servo = sim.bus.servos[1]
     servo.write(64, bytes([1]))
     sim.advance(1.5)

@@ -14,7 +14,7 @@ from midi_dancer.robot.dynamixel.control_table import TIME_BASED_PROFILE
 from midi_dancer.robot.perform.analysis import beat_arrival, fidelity_deg, wrist_path
 from midi_dancer.robot.rig import Rig
 from midi_dancer.robot.rig.trajectory import JointTrajectory
-from midi_dancer.robot.sim.server import simulated_rig
+from midi_dancer.robot.sim.server import simulated_bus
 
 DRIVE_MODE, PROFILE_VELOCITY, TORQUE_ENABLE, GOAL_POSITION = 10, 112, 64, 116
 
@@ -22,7 +22,7 @@ DRIVE_MODE, PROFILE_VELOCITY, TORQUE_ENABLE, GOAL_POSITION = 10, 112, 64, 116
 def replay_dense(rig: Rig, times_s: np.ndarray, frames: np.ndarray, physics: bool,
                  tail_s: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
     """(times s, true angles rad (k, J)) at 1 kHz of the rig's servos given `frames` (ticks, len(times) × J)."""
-    sim = simulated_rig(rig, physics)
+    sim = simulated_bus(rig, physics)
     servos = [sim.bus.servos[j.servo_id] for j in rig.joints]
     period_ms = max(1, round(1000.0 / rig.control_hz))
     for k, servo in enumerate(servos):

@@ -69,10 +69,10 @@ def test_latency_measurement_recovers_the_simulated_dead_time(tmp_path):
     from midi_dancer.robot.bus.driver import DynamixelBus
     from midi_dancer.robot.bus.latency import measure_latency, rig_latency_ms, write_latency
     from midi_dancer.robot.rig import CALIBRATION_DIR, load_rig
-    from midi_dancer.robot.sim import simulated_rig
+    from midi_dancer.robot.sim import simulated_bus
 
     rig = load_rig("arm-torso-4")
-    sim = simulated_rig(rig)
+    sim = simulated_bus(rig)
     for servo in sim.bus.servos.values():
         servo.dead_time_s = 0.010
     with PtyServer(sim) as server:

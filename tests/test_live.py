@@ -21,7 +21,7 @@ from midi_dancer.robot.midi.inbox import ScriptedInbox
 from midi_dancer.robot.midi.schedule import midi_schedule, schedule_with_clock
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.rig.feedforward import Compensation
-from midi_dancer.robot.sim import PtyServer, Recorder, simulated_rig
+from midi_dancer.robot.sim import PtyServer, Recorder, simulated_bus
 
 from tests.helpers import PolledJackInput, note_events, pty_only
 from tests.test_perform import check_never_outside_limits
@@ -224,7 +224,7 @@ def test_silence_returns_to_rest_smoothly_and_stuck_notes_end():
 
 def simulated(rig=RIG):
     recorder = Recorder()
-    server = PtyServer(simulated_rig(rig, recorder=recorder)).start()
+    server = PtyServer(simulated_bus(rig, recorder=recorder)).start()
     return recorder, server, DynamixelBus.open(rig, port_name=server.path)
 
 

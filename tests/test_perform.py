@@ -24,7 +24,7 @@ from midi_dancer.robot.perform import PerformanceStopped, PerformOptions, perfor
 from midi_dancer.robot.perform.analysis import fidelity_deg, true_angles
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.rig.retarget import retarget
-from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_rig
+from midi_dancer.robot.sim import PtyServer, Recorder, SimProcess, parse_faults, simulated_bus
 
 from tests.helpers import PolledJackInput, conductor, make_midi, note_events, note_track
 
@@ -44,7 +44,7 @@ def setup(midi=None, faults=None, rig=RIG):
     plan = plan_motion(melody_of(song_from_midi(midi or short_midi(), "short.mid")))
     trajectory, _ = retarget(plan, rig)
     recorder = Recorder()
-    server = PtyServer(simulated_rig(rig, faults=parse_faults(faults), recorder=recorder)).start()
+    server = PtyServer(simulated_bus(rig, faults=parse_faults(faults), recorder=recorder)).start()
     bus = DynamixelBus.open(rig, port_name=server.path)
     keys = plan.key_times_s
     return plan, trajectory, recorder, server, bus, keys

@@ -198,9 +198,9 @@ def test_a_stop_request_during_the_start_ramp_ends_it_and_ramps_back_to_rest():
 # 3. Two controllers on one port; a lost link ----------------------------------------------------------
 def test_a_second_controller_on_the_same_port_is_refused():
     from midi_dancer.robot.bus.driver import BusError, DynamixelBus
-    from midi_dancer.robot.sim import PtyServer, simulated_rig
+    from midi_dancer.robot.sim import PtyServer, simulated_bus
 
-    server = PtyServer(simulated_rig(RIG)).start()
+    server = PtyServer(simulated_bus(RIG)).start()
     first = DynamixelBus.open(RIG, port_name=server.path)
     try:
         with pytest.raises(BusError, match=r"port busy: another program is using it") as caught:
@@ -340,11 +340,11 @@ def test_check_reads_right_when_every_reply_comes_late():
     # reply (an IndexError in read4ByteTxRx, or "at tick 0, outside its limits" → a false NOT READY).
     from midi_dancer.robot.bus.check import check_rig
     from midi_dancer.robot.bus.driver import DynamixelBus
-    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
+    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_bus
 
     findings = {}
     for faults in ("", "late=1.0"):
-        server = PtyServer(simulated_rig(RIG, faults=parse_faults(faults))).start()
+        server = PtyServer(simulated_bus(RIG, faults=parse_faults(faults))).start()
         bus = DynamixelBus.open(RIG, port_name=server.path)
         try:
             findings[faults] = [(f.level, f.subject, f.text) for f in check_rig(bus)]
@@ -464,10 +464,10 @@ def test_a_failed_group_read_names_the_silent_servo_without_pinging_each():
     from midi_dancer.robot.bus.driver import BusError, DynamixelBus
     from midi_dancer.robot.dynamixel import protocol as p
     from midi_dancer.robot.dynamixel.control_table import PRESENT_POSITION
-    from midi_dancer.robot.sim import PtyServer, Recorder, parse_faults, simulated_rig
+    from midi_dancer.robot.sim import PtyServer, Recorder, parse_faults, simulated_bus
 
     recorder = Recorder()
-    server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"), recorder=recorder)).start()
+    server = PtyServer(simulated_bus(RIG, faults=parse_faults("silent=3@0"), recorder=recorder)).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     try:
         with pytest.raises(BusError, match=r"servo 3 \(r_elbow\) stopped answering"):
@@ -533,9 +533,9 @@ def test_a_port_without_a_simulators_heartbeat_keeps_the_sdks_timeouts():
 def test_a_silent_simulated_servo_is_still_silent():
     # The simulator runs (its heartbeat is fresh): a servo that does not answer is not excused.
     from midi_dancer.robot.bus.driver import BusError, DynamixelBus
-    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
+    from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_bus
 
-    server = PtyServer(simulated_rig(RIG, faults=parse_faults("silent=3@0"))).start()
+    server = PtyServer(simulated_bus(RIG, faults=parse_faults("silent=3@0"))).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     try:
         assert bus.port.simulator is not None

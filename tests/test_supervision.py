@@ -15,7 +15,7 @@ from midi_dancer.robot.bus.reads import PING_REPLY_BYTES, SHOW_READS, WRITE_REPL
 from midi_dancer.robot.perform import PerformanceStopped, perform
 from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.safety.supervision import FollowingWatch
-from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_rig
+from midi_dancer.robot.sim import PtyServer, parse_faults, simulated_bus
 
 from tests.test_perform import RIG, setup
 
@@ -38,7 +38,7 @@ def test_a_late_reply_of_one_item_is_never_read_as_another(first, then):
     # Every reply is held back until the next instruction: each read first sees the reply the one before
     # it asked for. Before: the Bus Watchdog (10 = 0x0A) read as Hardware Error Status was "motor encoder
     # error" (torque cut during the start ramp, 3 of 4 runs with --faults late=0.05,seed=1).
-    server = PtyServer(simulated_rig(RIG, faults=parse_faults("late=1.0"))).start()
+    server = PtyServer(simulated_bus(RIG, faults=parse_faults("late=1.0"))).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     try:
         bus.arm_watchdog(10)
@@ -53,7 +53,7 @@ def test_a_late_reply_of_one_item_is_never_read_as_another(first, then):
 
 
 def test_a_write_or_a_ping_never_takes_a_late_reads_reply():
-    server = PtyServer(simulated_rig(RIG, faults=parse_faults("late=1.0"))).start()
+    server = PtyServer(simulated_bus(RIG, faults=parse_faults("late=1.0"))).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     joint = RIG.joints[0]
     try:
@@ -122,7 +122,7 @@ def test_a_limp_or_blocked_joint_stops_the_show_soon(fault, message):
 
 # The port ---------------------------------------------------------------------------------------------
 def test_the_port_is_held_exclusively_by_the_kernel_as_well_as_the_lock():
-    server = PtyServer(simulated_rig(RIG)).start()
+    server = PtyServer(simulated_bus(RIG)).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     try:
         assert bus.port.held_exclusively()
@@ -164,7 +164,7 @@ def test_no_goal_asks_more_than_the_speed_limit_from_where_the_servo_is():
     # limit), and nothing at the last write bounded a goal's step.
     from midi_dancer.robot.bus.driver import SPEED_GUARD_MARGIN
 
-    server = PtyServer(simulated_rig(RIG)).start()
+    server = PtyServer(simulated_bus(RIG)).start()
     bus = DynamixelBus.open(RIG, port_name=server.path)
     try:
         bus.configure(profiled=False)

@@ -7,7 +7,7 @@ import pytest
 from midi_dancer.robot.dynamixel.control_table import OVERLOAD
 from midi_dancer.robot.dynamixel.motor import DRIVES
 from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
-from midi_dancer.robot.sim.server import simulated_rig
+from midi_dancer.robot.sim.server import simulated_bus
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -49,7 +49,7 @@ def degrees_of(servo) -> float:
 
 
 def start(rig, at_deg: float = 0.0):
-    sim = simulated_rig(rig, physics=True)
+    sim = simulated_bus(rig, physics=True)
     servo = next(iter(sim.bus.servos.values()))
     if at_deg:
         servo.motor = 2048 + at_deg * 4096 / 360
@@ -169,7 +169,7 @@ def test_torque_off_lets_gravity_have_the_arm():
 def test_the_arm_model_carries_its_weight_where_the_rig_says():
     """The shoulder's gravity torque with the arm level forward is the sum of its links' moments."""
     rig = load_rig("upper-body-8")
-    sim = simulated_rig(rig, physics=True)
+    sim = simulated_bus(rig, physics=True)
     twin = sim.twin
     twin.data.qpos[:] = 0.0
     twin.data.joint("r_shoulder_pitch").qpos = math.radians(90)  # level, forward

@@ -34,8 +34,8 @@ from ..show.session import (
     stall_summary,
     stop_on_signals,
 )
+from .bus_options import add_bus_options, check_sim_options
 from .common import add_style_option, number, style_from_args, warn_skipped
-from .session import add_bus_options, check_sim_options
 from .show_options import add_link_options, link_session
 
 

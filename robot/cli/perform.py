@@ -17,9 +17,9 @@ from ..show.parts import Part, prepare_part
 from ..show.request import ShowRequest, check_rigs
 from ..show.run import run_show, song_timeline
 from ..show.session import finish_show, stop_on_signals
+from .bus_options import add_bus_options, check_sim_options
 from .common import add_song_command, midi_from_args, named_style, rig_paths
 from .progress import ProgressLine
-from .session import add_bus_options, check_sim_options
 from .show_options import add_link_options, check_show_options, link_session, show_request
 from .sound import add_audio_options, add_music_options, check_audio_options, open_music, write_audio
 

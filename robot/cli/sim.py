@@ -10,7 +10,7 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..rig import load_rig
 from ..show.session import stop_on_signals
-from ..sim import PtyServer, Recorder, parse_faults, simulated_rig
+from ..sim import PtyServer, Recorder, parse_faults, simulated_bus
 from .common import add_rig_option, number
 from .paths import checked_output
 
@@ -36,7 +36,7 @@ def run_sim(args: argparse.Namespace) -> int:
     checked_output(args, args.record, (".npz",))
     rig = load_rig(args.rig)
     recorder = Recorder() if args.record else None
-    sim = simulated_rig(rig, args.physics, faults=parse_faults(args.faults), recorder=recorder,
+    sim = simulated_bus(rig, args.physics, faults=parse_faults(args.faults), recorder=recorder,
                         wire_time=not args.no_wire_time)
     server = PtyServer(sim).start()
     ids = ", ".join(f"{j.servo_id} {j.model.name}" for j in rig.joints)

@@ -24,8 +24,8 @@ from ..show.desk import StageShow
 from ..show.desk_osc import StageControl, open_socket, serve_once
 from ..show.request import check_rigs
 from ..show.session import stop_on_signals
+from .bus_options import add_bus_options, check_sim_options
 from .common import add_style_option, number, rig_paths
-from .session import add_bus_options, check_sim_options
 from .show_options import add_link_options, link_session, show_request
 from .sound import add_music_options, check_music_options, open_music
 

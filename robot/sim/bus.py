@@ -1,6 +1,6 @@
 """The servo side of a Protocol 2.0 bus: decode instruction packets, let each servo answer.
 
-`SimBus.handle(packet, now_s)` advances every servo to `now_s`, applies the instruction and returns the
+`SimServos.handle(packet, now_s)` advances every servo to `now_s`, applies the instruction and returns the
 status packets in the order the servos send them (each with the sender, so the transport can add its
 Return Delay Time). Broadcast: only Ping, Sync Read, Fast Sync Read, Bulk Read and Fast Bulk Read get
 replies; Status Return Level 0 answers only Ping, 1 answers Ping and reads, 2 everything.
@@ -21,7 +21,10 @@ class Reply:
 
 
 @dataclass
-class SimBus:
+class SimServos:
+    """The servos on one bus, answering the instructions addressed to them (no wire: SimulatedBus times
+    the bytes)."""
+
     servos: dict[int, SimServo] = field(default_factory=dict)
     deaf: set[int] = field(default_factory=set)  # IDs that do not hear the controller (fault, other baud)
 
@@ -220,12 +223,12 @@ def _fast_reply(parts: list[tuple[SimServo, int, bytes]]) -> Reply:
 
 
 _HANDLERS = {
-    p.PING: SimBus._ping, p.READ: SimBus._read, p.WRITE: SimBus._write, p.REG_WRITE: SimBus._reg_write,
-    p.ACTION: SimBus._action, p.REBOOT: SimBus._reboot, p.FACTORY_RESET: SimBus._factory_reset,
-    p.CLEAR: SimBus._clear, p.SYNC_WRITE: SimBus._sync_write,
+    p.PING: SimServos._ping, p.READ: SimServos._read, p.WRITE: SimServos._write, p.REG_WRITE: SimServos._reg_write,
+    p.ACTION: SimServos._action, p.REBOOT: SimServos._reboot, p.FACTORY_RESET: SimServos._factory_reset,
+    p.CLEAR: SimServos._clear, p.SYNC_WRITE: SimServos._sync_write,
     p.SYNC_READ: lambda bus, packet: bus._plain_read(packet, bulk=False),
     p.FAST_SYNC_READ: lambda bus, packet: bus._fast_read(packet, bulk=False),
     p.BULK_READ: lambda bus, packet: bus._plain_read(packet, bulk=True),
     p.FAST_BULK_READ: lambda bus, packet: bus._fast_read(packet, bulk=True),
-    p.BULK_WRITE: SimBus._bulk_write,
+    p.BULK_WRITE: SimServos._bulk_write,
 }

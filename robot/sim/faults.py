@@ -23,7 +23,7 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..dynamixel.control_table import OVERHEATING, OVERLOAD
 from ..dynamixel.protocol import MAX_ID
-from .bus import SimBus
+from .bus import SimServos
 
 
 class FaultError(MidiDancerError):
@@ -48,7 +48,7 @@ class FaultPlan:
     def is_silent(self, servo_id: int, now_s: float) -> bool:
         return servo_id in self.silent and now_s >= self.silent[servo_id]
 
-    def apply_due(self, bus: SimBus, now_s: float) -> None:
+    def apply_due(self, bus: SimServos, now_s: float) -> None:
         """Trigger the timed faults whose time has come (each once)."""
         timed = {"overheat": self.overheat, "overload": self.overload, "limp": self.limp, "block": self.block,
                  "sag": {servo_id: at for servo_id, (at, _) in self.sag.items()}}

@@ -92,11 +92,11 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Conne
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     ignore_ending_signals()  # `kill -- -PGID`, a closed terminal's SIGHUP too: the controller ramps to rest first
     from .record import Recorder
-    from .server import PtyServer, simulated_rig
+    from .server import PtyServer, simulated_bus
 
     try:
         recorder = Recorder() if record else None
-        server = PtyServer(simulated_rig(rig, physics, faults=faults, recorder=recorder)).start()
+        server = PtyServer(simulated_bus(rig, physics, faults=faults, recorder=recorder)).start()
     except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
         conn.send(("error", str(exc)))
         return

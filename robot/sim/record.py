@@ -16,7 +16,7 @@ from midi_dancer.planner.inputs import archive_problem
 
 from ..dynamixel import protocol as p
 from ..output_file import replacing
-from .bus import SimBus
+from .bus import SimServos
 
 MAX_RECORD_BYTES = 4 << 30  # a 1 kHz record of 8 servos is ~100 MB for 5 minutes (a 2-hour show: ~2.4 GB)
 BLOCK_ROWS = 4096  # samples kept per block (4 s at 1 kHz)
@@ -35,7 +35,7 @@ class Recorder:
     _next: float = 0.0
     _blocks: list[np.ndarray] = field(default_factory=list)  # (BLOCK_ROWS, servos, 4): motor, traj, goal, torque
 
-    def sample(self, now_s: float, bus: SimBus) -> None:
+    def sample(self, now_s: float, bus: SimServos) -> None:
         if now_s + 1e-9 < self._next:
             return
         self._next = now_s + self.every_s
@@ -47,13 +47,13 @@ class Recorder:
         self.times.append(now_s)
         self._state(bus, self._blocks[-1][row])
 
-    def refresh(self, bus: SimBus) -> None:
+    def refresh(self, bus: SimServos) -> None:
         """An instruction changed the servos between two samples: the latest row takes their new state (so
         a torque-off just before the end is in the record)."""
         if self.times:
             self._state(bus, self._blocks[-1][(len(self.times) - 1) % BLOCK_ROWS])
 
-    def _state(self, bus: SimBus, row: np.ndarray) -> None:
+    def _state(self, bus: SimServos, row: np.ndarray) -> None:
         for n, servo_id in enumerate(self.ids):
             s = bus.servos.get(servo_id)
             row[n] = (s.motor, s.traj, s.goal, s.torque) if s else (np.nan, np.nan, np.nan, 0.0)

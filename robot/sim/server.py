@@ -27,7 +27,7 @@ from ..dynamixel.control_table import BAUD_BY_INDEX, FACTORY_BAUD, INDEX_BY_BAUD
 from ..dynamixel.heartbeat import STALL_S, HeartbeatWriter
 from ..dynamixel.models import MODELS
 from ..rig import Rig
-from .bus import SimBus
+from .bus import SimServos
 from .faults import FaultPlan
 from .record import Recorder
 from .servo import STEP_S, SimServo
@@ -41,7 +41,7 @@ _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() i
 class SimulatedBus:
     """Servos on one bus, as the controller sees them through the wire."""
 
-    bus: SimBus = field(default_factory=SimBus)
+    bus: SimServos = field(default_factory=SimServos)
     wire_time: bool = True
     faults: FaultPlan = field(default_factory=FaultPlan)
     recorder: Recorder | None = None
@@ -139,7 +139,7 @@ class SimulatedBus:
 
 
 
-def simulated_rig(rig: Rig, physics: bool = False, **kwargs) -> SimulatedBus:
+def simulated_bus(rig: Rig, physics: bool = False, **kwargs) -> SimulatedBus:
     """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose; with
     `physics`, the servos drive the rig's physical twin (robot/sim/twin.py) instead of ideal shafts."""
     specs = [(j.servo_id, j.model.name, float(tick)) for j, tick in zip(rig.joints, rig.rest_ticks(), strict=True)]
