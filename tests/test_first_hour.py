@@ -133,10 +133,10 @@ def test_mujoco_warnings_are_the_programs_own_lines_and_no_log_file(tmp_path, ca
 def test_busy_machine_warning_after_a_show(capsys):
     from midi_dancer.robot.show.session import print_busy_machine
 
-    print_busy_machine(500, 408, {"count": 0, "max_ms": 0.0})
+    print_busy_machine(500, 408, {"count": 0, "max_ms": 0.0}, dropped=37)
     print_busy_machine(500, 3, None)
     err = capsys.readouterr().err
-    assert err.count("warning") == 1 and "408 of 500 control frames were written late" in err
+    assert err.count("warning") == 1 and "408 of 500 control frames were written late (37 passed over" in err
 
 
 def test_live_writes_no_terminal_status_line_into_a_log(capsys):

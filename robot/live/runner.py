@@ -41,6 +41,7 @@ from ..safety import (
     PerformanceStopped,
     SafetyOptions,
     StopRequest,
+    frames_behind,
     record_timing,
     run_frames,
     safe_show,
@@ -138,7 +139,8 @@ class LiveFrames:
     """The frame source (robot/safety/loop.py) of a live session: frame k at session time k periods,
     for the servos `latency_s` later; between frames the inbox is fed to the engine (and it replans when
     there is time: `_wait_feeding`). Ends when the input vanishes, `duration_s` passes, or a script has
-    ended and the robot is idle."""
+    ended and the robot is idle. Woken a period or more late, it writes the frame due now (the engine
+    steps through the ones passed over, unwritten, so its limits hold)."""
 
     def __init__(self, engine: LiveEngine, inbox: Inbox, clock: DeadlineClock, latency_s: float,
                  duration_s: float | None, report: LiveReport) -> None:
@@ -146,10 +148,13 @@ class LiveFrames:
         self.latency_s, self.duration_s = latency_s, duration_s
         self.budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
         self.react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)
+        self.passed_over = 0  # frames dropped so far (the loop woke a period or more late)
+        self.reflected_unwritten: list[float] = []  # notes first reflected in a dropped frame (arrival s)
 
     def next_frame(self, k: int) -> Frame | str:
         engine, inbox, clock = self.engine, self.inbox, self.clock
-        t = k * engine.dt
+        grid = k + self.passed_over
+        t = grid * engine.dt
         if not inbox.alive():
             engine.all_notes_off(t)
             return INPUT_GONE
@@ -158,15 +163,25 @@ class LiveFrames:
         if inbox.finished() and engine.idle and t > 1.0:
             return END_OF_INPUT
         if not self._wait_feeding(clock.start + t, t + self.latency_s):
-            clock.wait_until(t)
+            behind = frames_behind(clock.wait_until(t), engine.dt)
             _feed(engine, inbox, clock.start)
-        return Frame(engine.frame(t + self.latency_s), k, 0.0, t)
+            if behind:  # woken late: the frame due now; the engine still steps through the ones passed over
+                for passed in range(behind):
+                    engine.frame(t + passed * engine.dt + self.latency_s)
+                    self.reflected_unwritten.extend(engine.reflected)
+                self.passed_over += behind
+                self.report.performance.dropped_frames += behind
+                grid += behind
+                t = grid * engine.dt
+        return Frame(engine.frame(t + self.latency_s), grid, 0.0, t)
 
     def written(self, frame: Frame) -> None:
-        if self.engine.reflected:  # the frame just written is the first to reflect these notes
+        arrivals = self.reflected_unwritten + self.engine.reflected
+        if arrivals:  # the frame just written is the first to reflect these notes
             written = self.clock.now() - self.clock.start
-            self.report.reflect_ms.extend((written - a) * 1000.0 for a in self.engine.reflected)
-            self.report.reflected_at.extend((a, written) for a in self.engine.reflected)
+            self.report.reflect_ms.extend((written - a) * 1000.0 for a in arrivals)
+            self.report.reflected_at.extend((a, written) for a in arrivals)
+            self.reflected_unwritten = []
 
     def _wait_feeding(self, deadline: float, frame_t: float) -> bool:
         """Until the frame's deadline (monotonic s): take what arrives and, when there is time before the

@@ -6,7 +6,9 @@ the bus's load does not change with it — and each frame is the plan's at the s
 gives for that frame's moment (`latency_s` ahead), linear between planned frames. Until the song starts
 the start pose is held (written every period: the Bus Watchdog stays fed). A session faster than the
 song asks each joint to move faster than planned: no step is ever larger than the joint's speed limit
-allows in a period (the robot then trails the plan, and the report counts those frames).
+allows in a period (the robot then trails the plan, and the report counts those frames). Woken a
+period or more late, it writes the frame due now (the steps allowed for the periods passed) and drops
+the ones it missed.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from ..dynamixel.models import degrees_to_ticks
 from ..midi.player import MidiPlayer
 from ..rig import Rig
 from ..rig.trajectory import interpolate_frame
-from ..safety import END_OF_SONG, Frame, PerformanceReport
+from ..safety import END_OF_SONG, Frame, PerformanceReport, frames_behind
 from ..timing.timeline import Timeline, TimelineClock
 
 RATE_PROBE_S = 0.1  # the song's rate against the wall clock is read over this long ahead
@@ -45,6 +47,8 @@ class TimelineFollower:
         self.position = self.hold
         self.end_s = float(times_s[-1])
         self.song_offset_s: float | None = None  # song time 0 on the clock, once the song has started
+        self.passed_over = 0  # grid frames dropped so far (the loop woke a period or more late)
+        self.last_grid = -1
 
     def start(self, music: MidiPlayer | None, audio_offset_s: float) -> None:
         """The robot is at the start pose: the timeline may start; the music plays on its song time."""
@@ -59,8 +63,14 @@ class TimelineFollower:
         why = self.timeline.ended_by()
         if why is not None:
             return why
-        self.clock.wait_until(self.offset_s + k * self.dt)
-        due = self.clock.start + self.offset_s + k * self.dt + self.latency_s
+        grid = k + self.passed_over
+        behind = frames_behind(self.clock.wait_until(self.offset_s + grid * self.dt), self.dt)
+        if behind:  # woken late: the frame due now, not the ones missed
+            self.passed_over += behind
+            self.report.dropped_frames += behind
+            grid += behind
+        periods, self.last_grid = grid - self.last_grid, grid
+        due = self.clock.start + self.offset_s + grid * self.dt + self.latency_s
         song_s = self.timeline.song_time(due)
         if song_s is not None and song_s > self.end_s:
             return END_OF_SONG
@@ -70,16 +80,16 @@ class TimelineFollower:
             goal = interpolate_frame(self.times_s, self.frames, song_s + (rate - 1.0) * self.leads_s)
         else:
             goal = self.hold
-        step = np.clip(goal - self.position, -self.max_step, self.max_step)
+        step = np.clip(goal - self.position, -self.max_step * periods, self.max_step * periods)
         if np.any(step != goal - self.position):
             self.report.speed_limited_frames += 1
         self.position = np.rint(self.position + step).astype(np.int64)
         if not playing:
-            return Frame(self.position, k, self.offset_s, None)
+            return Frame(self.position, grid, self.offset_s, None)
         if self.song_offset_s is None:  # the telemetry's times from here on are song seconds
             self.report.performance_start = self.timeline.wall_time(0.0) or self.clock.now()
             self.song_offset_s = self.report.performance_start - self.clock.start
-        return Frame(self.position, k, self.song_offset_s, song_s)
+        return Frame(self.position, grid, self.song_offset_s, song_s)
 
     def written(self, frame: Frame) -> None:
         pass

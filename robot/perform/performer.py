@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,6 +26,7 @@ from ..safety import (
     PerformanceReport,
     SafetyOptions,
     StopRequest,
+    frames_behind,
     record_timing,
     run_frames,
     safe_show,
@@ -101,25 +102,28 @@ def perform(
 
 
 def command_schedule(trajectory: JointTrajectory, frames: np.ndarray, key_times_s: np.ndarray,
-                     profiled: bool) -> Iterable[tuple[float, Any]]:
-    """(trajectory time s, what to write) in order: every frame (lazily: nothing per frame is built
-    ahead), or the profiled commands (planned here, before the watchdog is armed)."""
+                     profiled: bool) -> tuple[np.ndarray, Sequence[Any]]:
+    """(trajectory times s, what to write at each) in order: every frame, or the profiled commands
+    (planned here, before the watchdog is armed)."""
     if profiled:
-        return [(c.t_s, c) for c in profile_commands(trajectory.times_s, frames, key_times_s)]
-    return ((float(trajectory.times_s[k]), frames[k]) for k in range(len(frames)))
+        commands = profile_commands(trajectory.times_s, frames, key_times_s)
+        return np.array([c.t_s for c in commands]), commands
+    return np.asarray(trajectory.times_s, dtype=np.float64), frames
 
 
 class SongOnClock:
     """The frame source (robot/safety/loop.py) of a song on the machine's clock: each scheduled item — a
     dense frame, or a profiled command — at its deadline (trajectory time after the start ramp,
-    `latency_s` early); after the last profiled command, its profile runs out before the song ends."""
+    `latency_s` early); after the last profiled command, its profile runs out before the song ends. Woken
+    a period or more late, it writes the item due now and drops those it passed over."""
 
-    def __init__(self, rig: Rig, report: PerformanceReport, schedule: Iterable[tuple[float, Any]],
+    def __init__(self, rig: Rig, report: PerformanceReport, schedule: tuple[np.ndarray, Sequence[Any]],
                  clock: DeadlineClock, latency_s: float, profiled: bool, end_s: float) -> None:
-        self.items, self.clock, self.latency_s = iter(schedule), clock, latency_s
-        self.profiled, self.end_s = profiled, end_s
+        (self.times_s, self.items), self.report, self.clock = schedule, report, clock
+        self.latency_s, self.profiled, self.end_s = latency_s, profiled, end_s
         self.dt = 1.0 / rig.control_hz
         self.offset_s = report.start_ramp_s  # trajectory time 0 on the clock
+        self.next_index = 0
 
     def start(self, music: MidiPlayer | None, audio_offset_s: float) -> None:
         """The robot is at the first frame: the music starts, heard on time."""
@@ -130,13 +134,20 @@ class SongOnClock:
         self.clock.lateness.clear()
 
     def next_frame(self, k: int) -> Frame | str:
-        item = next(self.items, None)
-        if item is None:
+        n = self.next_index
+        if n >= len(self.times_s):
             if self.profiled:  # the last command's profile runs to the song's end
                 self.clock.wait_until(self.offset_s + self.end_s)
             return END_OF_SONG
-        t, what = item
-        self.clock.wait_until(t + self.offset_s - self.latency_s)
+        late = self.clock.wait_until(float(self.times_s[n]) + self.offset_s - self.latency_s)
+        if frames_behind(late, self.dt):  # the latest item already due, not the ones missed
+            due = self.clock.elapsed() - self.offset_s + self.latency_s
+            latest = int(np.searchsorted(self.times_s, due, side="right")) - 1
+            if latest > n:
+                self.report.dropped_frames += latest - n
+                n = latest
+        self.next_index = n + 1
+        t, what = float(self.times_s[n]), self.items[n]
         grid = int(round(t / self.dt))
         if self.profiled:
             return Frame(what.goal_ticks, grid, self.offset_s, t, (what.accel_ms, what.move_ms))

@@ -7,7 +7,7 @@ Ctrl-C / SIGTERM, a safety stop, an error — ramps to rest and turns torque off
 """
 
 from .guard import Guard, PerformanceReport, SafetyOptions, ramp_frames, record_timing, safe_show
-from .loop import Frame, FrameSource, run_frames
+from .loop import Frame, FrameSource, frames_behind, run_frames
 from .stops import (
     END_OF_INPUT,
     END_OF_SONG,
@@ -25,4 +25,5 @@ from .stops import (
 
 __all__ = ["END_OF_INPUT", "END_OF_SONG", "INPUT_GONE", "SAFETY_STOP", "STOPPED", "STOPPED_IN_START_RAMP", "TIME_UP",
            "Frame", "FrameSource", "Guard", "PerformanceReport", "PerformanceStopped", "SafetyOptions", "StopRequest",
-           "WatchdogTripped", "ramp_frames", "record_timing", "run_frames", "safe_show", "stop_count", "stop_reason"]
+           "WatchdogTripped", "frames_behind", "ramp_frames", "record_timing", "run_frames", "safe_show", "stop_count",
+           "stop_reason"]

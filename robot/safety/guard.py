@@ -94,6 +94,7 @@ class PerformanceReport:
     performance_start: float = 0.0  # monotonic time of trajectory time 0
     compensation: str = "none"  # how the goals made up for the servos' tracking (robot/rig/feedforward.py)
     speed_limited_frames: int = 0  # on a shared timeline: frames held to the speed limits (a faster tempo)
+    dropped_frames: int = 0  # frames never written because a later one was already due (the loop fell behind)
     speed_guarded_writes: int = 0  # goals the last write's guard held to a joint's speed limit (driver.py)
     worst_following_deg: float = 0.0  # the largest following error seen (supervision.py)
 

@@ -7,6 +7,10 @@ controller:
 - a song's dense frames or its profiled commands on the machine's clock (robot/perform/performer.py),
 - a song followed on a shared timeline — several rigs, an Ableton Link session (robot/perform/following.py),
 - the live engine's goals from MIDI in (robot/live/runner.py).
+
+A source never queues: when the loop wakes a whole period or more after a frame's deadline (a busy
+machine), the source gives the frame due now and counts the ones it passed over (`dropped_frames`) —
+lateness never builds up into a motion that drifts behind the music.
 """
 
 from __future__ import annotations
@@ -35,6 +39,12 @@ class Frame:
     offset_s: float
     song_s: float | None
     profile: tuple[Sequence[int], Sequence[int]] | None = None
+
+
+def frames_behind(late_s: float, period_s: float) -> int:
+    """How many whole periods a loop that woke `late_s` after a deadline has fallen behind (0: on time, or
+    late by less than one period)."""
+    return int(late_s // period_s) if late_s >= period_s else 0
 
 
 class FrameSource(Protocol):
