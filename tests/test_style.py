@@ -121,3 +121,16 @@ def test_version_and_plot_say_what_they_are(tmp_path, capsys):
     assert main(["plot", "-o", str(out), "--segments", "2"]) == 0
     said = capsys.readouterr().out
     assert f"wrote {out}: 0.0–" in said and ", segments 1–2 of " in said and out.exists()
+
+
+def test_the_console_answers_version_without_importing_the_commands():
+    """`midi-dancer --version` says what `main` says, before the ~1 s of the commands' imports."""
+    import subprocess
+    import sys
+
+    from midi_dancer import __version__
+
+    code = ("import sys; sys.argv = ['midi-dancer', '--version']; from midi_dancer.robot.cli import console; "
+            "rc = console(); print(rc, 'midi_dancer.robot.cli.command' in sys.modules, 'numpy' in sys.modules)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert run.stdout.splitlines() == [f"midi-dancer {__version__}", "0 False False"], run.stderr

@@ -171,7 +171,8 @@ def run_live_command(args: argparse.Namespace) -> int:
     if report is not None:
         print(_summary(report, result))
         result["motion"] = motion_record(rig, None, report.performance, np.zeros(0))  # for `midi-dancer report`
-        print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"), result.get("dropped_frames", 0))
+        print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"),
+                           result.get("dropped_frames", 0))
     return finish_show(args.report, result, failure, [record_problem])
 
 
