@@ -57,25 +57,23 @@ def run_scan(args: argparse.Namespace) -> int:
 
 
 def _add_rig_bus_options(parser: argparse.ArgumentParser) -> None:
-    from .common import add_rig_option
+    from .common import add_rig_option, add_twin_options
 
     add_rig_option(parser)
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--port", metavar="DEV", help="serial port (default: the rig file's)")
     where.add_argument("--sim", action="store_true", help="use the simulated bus instead")
-    parser.add_argument("--physics", action="store_true", help="with --sim: the rig's physical twin")
+    add_twin_options(parser)
 
 
 @contextlib.contextmanager
 def rig_bus(rig, args: argparse.Namespace):
     """The rig's bus, open: the real port, or (with --sim) a simulated bus served for the duration."""
     from ..show.session import bus_session
+    from .common import check_twin_options
 
-    if args.physics and not args.sim:
-        from midi_dancer.errors import MidiDancerError
-
-        raise MidiDancerError("--physics needs --sim")
-    with bus_session(rig, args.port, args.sim, physics=args.physics) as (bus, _):
+    check_twin_options(args)
+    with bus_session(rig, args.port, args.sim, physics=args.physics, variant=args.variant) as (bus, _):
         yield bus
 
 

@@ -8,7 +8,7 @@ import argparse
 from midi_dancer.errors import MidiDancerError
 
 from ..sim import parse_faults
-from .common import add_rig_option
+from .common import add_rig_option, add_twin_options, check_twin_options
 from .paths import checked_output
 
 
@@ -22,9 +22,7 @@ def add_bus_options(parser: argparse.ArgumentParser, sim_help: str, quiet_help: 
     where.add_argument("--sim", action="store_true", help=sim_help)
     parser.add_argument("--no-latency", action="store_true", help="do not send commands ahead by the rig's latency")
     parser.add_argument("--hold", action="store_true", help="keep torque on at the end")
-    parser.add_argument("--physics", action="store_true",
-                        help="with --sim: the physical twin (motors, inertia, gravity, the servos' PID) instead "
-                             "of ideal servos (docs/simulator.md)")
+    add_twin_options(parser)
     parser.add_argument("--faults", metavar="SPEC", help="with --sim: faults to inject (docs/simulator.md)")
     if outputs:
         parser.add_argument("--record", metavar="FILE.npz", help="with --sim: keep the simulator's 1 kHz truth")
@@ -38,8 +36,9 @@ def check_sim_options(args: argparse.Namespace) -> None:
     """--faults and --record need --sim, and the fault plan must parse; the --record and --report files
     must be writable where they are asked for, with their own extension, and not one of the command's
     inputs (found out before the planning and the show, not after them)."""
-    if (args.faults or args.record or args.physics) and not args.sim:
-        raise MidiDancerError("--faults, --record and --physics need --sim")
+    if (args.faults or args.record) and not args.sim:
+        raise MidiDancerError("--faults and --record need --sim")
+    check_twin_options(args)
     parse_faults(args.faults)  # a bad plan is one line now; bus_session parses it again (a few bytes)
     checked_output(args, args.record, (".npz",))
     checked_output(args, args.report, (".json",))

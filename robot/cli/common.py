@@ -9,6 +9,7 @@ from typing import Any
 
 import mido
 from midi_dancer import __version__
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.music import GRID, Melody, Song, melody_of, song_from_midi
 from midi_dancer.planner.music.demo import demo_midi
@@ -104,6 +105,26 @@ def warn_skipped(source: str, warnings: Sequence[str]) -> None:
     """One `midi-dancer: warning:` line per thing skipped while reading `source`."""
     for text in warnings:
         print(f"midi-dancer: warning: {printable(f'{source}: {text}')}", file=sys.stderr)
+
+
+def add_twin_options(parser: argparse.ArgumentParser, after_sim: bool = True) -> None:
+    """--physics (`after_sim`: an option of --sim), and --variant SEED: a twin whose constants the
+    controller does not know."""
+    parser.add_argument("--physics", action="store_true",
+                        help=("with --sim: " if after_sim else "") + "the physical twin (motors, inertia, gravity, "
+                        "the servos' PID) instead of ideal servos (docs/simulator.md)")
+    parser.add_argument("--variant", type=number(0, 2**31 - 1, integer=True), metavar="SEED",
+                        help="with --physics: a robot that differs from its rig file — friction, payload, "
+                             "masses, supply, motor constants drawn from SEED, never told to the controller "
+                             "(docs/simulator.md)")
+
+
+def check_twin_options(args: argparse.Namespace) -> None:
+    """--physics needs --sim, --variant needs --physics."""
+    if args.physics and not args.sim:
+        raise MidiDancerError("--physics needs --sim")
+    if args.variant is not None and not args.physics:
+        raise MidiDancerError("--variant needs --physics (a variant of the physical twin)")
 
 
 def add_option(parser: argparse.ArgumentParser, flag: str, default: str, metavar: str, help: str,

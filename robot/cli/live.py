@@ -137,7 +137,7 @@ def run_live_command(args: argparse.Namespace) -> int:
 
     def show() -> LiveReport:
         with stop_on_signals() as stop, bus_session(rig, args.port, args.sim, args.faults, record=bool(args.record),
-                                                    physics=args.physics) as (bus, server):
+                                                    physics=args.physics, variant=args.variant) as (bus, server):
             session["server"] = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             source = args.midi_in or (args.from_file or "the demo song") + " (played in)"

@@ -17,7 +17,8 @@ from ..timing.link import LinkSession, joined_session, link_available
 def show_request(args: argparse.Namespace, rigs: int, **song_options) -> ShowRequest:
     """The show the options `perform` and `stage` share ask for — the edge below which no namespace goes;
     `song_options`: perform's own (`melody_track`, `rhythm_track`, `stream`: ShowRequest's fields)."""
-    return ShowRequest(port=args.port, sim=args.sim, physics=args.physics, faults=args.faults, record=args.record,
+    return ShowRequest(port=args.port, sim=args.sim, physics=args.physics, variant=args.variant,
+                       faults=args.faults, record=args.record,
                        rigs=rigs, latency_compensation=not args.no_latency, audio_offset_s=args.audio_offset / 1000.0,
                        hold=args.hold, link=args.link, link_start_on_play=args.link_start == "play",
                        progress=not args.quiet, **song_options)

@@ -6,12 +6,13 @@ import argparse
 import json
 import sys
 
+from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..rig import load_rig
 from ..show.session import stop_on_signals
 from ..sim import PtyServer, Recorder, parse_faults, simulated_bus
-from .common import add_rig_option, number
+from .common import add_rig_option, add_twin_options, number
 from .paths import checked_output
 
 
@@ -23,8 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                              "(see docs/simulator.md)")
     parser.add_argument("--record", metavar="FILE.npz", help="record every instruction and 1 kHz positions")
     parser.add_argument("--no-wire-time", action="store_true", help="answer at once (no baud-rate timing)")
-    parser.add_argument("--physics", action="store_true",
-                        help="the physical twin: motors, inertia, gravity and the servos' PID (docs/simulator.md)")
+    add_twin_options(parser, after_sim=False)
     parser.add_argument("--json", action="store_true",
                         help="print what is served as one JSON line (port, rig, servos, model), then serve")
     parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
@@ -36,7 +36,9 @@ def run_sim(args: argparse.Namespace) -> int:
     checked_output(args, args.record, (".npz",))
     rig = load_rig(args.rig)
     recorder = Recorder() if args.record else None
-    sim = simulated_bus(rig, args.physics, faults=parse_faults(args.faults), recorder=recorder,
+    if args.variant is not None and not args.physics:
+        raise MidiDancerError("--variant needs --physics (a variant of the physical twin)")
+    sim = simulated_bus(rig, args.physics, args.variant, faults=parse_faults(args.faults), recorder=recorder,
                         wire_time=not args.no_wire_time)
     server = PtyServer(sim).start()
     ids = ", ".join(f"{j.servo_id} {j.model.name}" for j in rig.joints)
@@ -45,9 +47,11 @@ def run_sim(args: argparse.Namespace) -> int:
         # program that reads the port line and then sends SIGTERM must not find the default handler.
         with stop_on_signals() as stop:
             model = "physical twin" if args.physics else "ideal servos"
+            if args.variant is not None:
+                model += f", variant {args.variant} (robot/sim/variant.py)"
             if args.json:
                 print(json.dumps({"port": server.path, "rig": rig.name, "source": rig.source, "baud": rig.baud,
-                                  "model": "physics" if args.physics else "ideal",
+                                  "model": "physics" if args.physics else "ideal", "variant": args.variant,
                                   "servos": [{"id": j.servo_id, "model": j.model.name, "joint": j.name}
                                              for j in rig.joints]}), flush=True)
             else:

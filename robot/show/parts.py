@@ -69,7 +69,7 @@ def part_show(part: Part, request: ShowRequest, stop, music, timeline, first: bo
     def show():
         faults = request.faults if first else None  # (several rigs: the first rig's simulator gets the faults)
         with bus_session(rig, request.port, request.sim, faults, record=request.sim,
-                         physics=request.physics) as (bus, server):
+                         physics=request.physics, variant=request.variant) as (bus, server):
             part.server = server
             where = server.path + " (simulated)" if server else bus.port.getPortName()
             print(f"{song.source} → {rig.name} on {where}, {part.options.streaming} streaming at "

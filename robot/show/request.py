@@ -21,6 +21,7 @@ class ShowRequest:
     port: str | None = None  # the real bus's serial port (None: each rig file's)
     sim: bool = False  # on the simulated bus (a simulator per rig, in a process of its own)
     physics: bool = False  # … the physical twin
+    variant: int | None = None  # … drawn from this seed: a robot unlike its rig file (robot/sim/variant.py)
     faults: str | None = None  # the first rig's simulator's fault plan (docs/simulator.md)
     record: str | None = None  # FILE.npz for the simulator's 1 kHz truth (FILE-<rig>.npz for several)
     rigs: int = 1  # how many rigs perform together

@@ -100,8 +100,10 @@ def finish_show(report_path: str | None, result: dict, failure: MidiDancerError 
 
 @contextlib.contextmanager
 def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None,
-                record: bool = False, physics: bool = False) -> Iterator[tuple[DynamixelBus, SimProcess | None]]:
-    """The open bus (on `port`, or on a simulated rig when `sim`; its physical twin with `physics`), closed
+                record: bool = False, physics: bool = False,
+                variant: int | None = None) -> Iterator[tuple[DynamixelBus, SimProcess | None]]:
+    """The open bus (on `port`, or on a simulated rig when `sim`; its physical twin with `physics`, drawn
+    from seed `variant` when given: robot/sim/variant.py), closed
     (and the simulator stopped) after. With `record`, the stopped simulator's `recording` holds its 1 kHz truth."""
     if physics:
         require_physics()
@@ -110,7 +112,7 @@ def bus_session(rig: Rig, port: str | None, sim: bool, faults: str | None = None
     if missing:
         ids = ", ".join(str(j.servo_id) for j in rig.joints)
         raise MidiDancerError(f"--faults: servo {missing[0]} is not on the rig {rig.name} (its servos: {ids})")
-    server = SimProcess(rig, plan, record, physics).start() if sim else None
+    server = SimProcess(rig, plan, record, physics, variant).start() if sim else None
     try:
         bus = DynamixelBus.open(rig, port_name=server.path if server else port)
     except BaseException:

@@ -39,8 +39,9 @@ class SimProcess:
     """A simulated rig served by a child process; `path` is its pty (open it like /dev/ttyUSB0)."""
 
     def __init__(self, rig: Rig, faults: FaultPlan | None = None, record: bool = False,
-                 physics: bool = False) -> None:
+                 physics: bool = False, variant: int | None = None) -> None:
         self.rig, self.faults, self.record, self.physics = rig, faults or FaultPlan(), record, physics
+        self.variant = variant  # the twin's seed (robot/sim/variant.py), with `physics`
         self.path = ""
         self.started_at = 0.0  # the monotonic clock (system-wide) at simulated time 0
         self.stalls: list[float] = []  # seconds the simulator did not run (PtyServer.stalls)
@@ -49,8 +50,8 @@ class SimProcess:
     def start(self) -> SimProcess:
         context = multiprocessing.get_context("spawn")  # never fork a process with MIDI threads running
         self._conn, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(self.rig, self.faults, self.record, self.physics, child),
-                                        name="dynamixel-sim", daemon=True)
+        args = (self.rig, self.faults, self.record, self.physics, self.variant, child)
+        self._process = context.Process(target=_serve, args=args, name="dynamixel-sim", daemon=True)
         with signals_held():  # the child starts with them blocked, and ignores them before they reach it
             self._process.start()
         child.close()
@@ -88,7 +89,7 @@ class SimProcess:
         self.stop()
 
 
-def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Connection) -> None:
+def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, variant: int | None, conn: Connection) -> None:
     """The child: serve the rig on a pty until told to stop (or the controller is gone)."""
     ignore_ending_signals()  # `kill -- -PGID`, a closed terminal's SIGHUP too: the controller ramps to rest first
     from .record import Recorder
@@ -96,7 +97,7 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, conn: Conne
 
     try:
         recorder = Recorder() if record else None
-        server = PtyServer(simulated_bus(rig, physics, faults=faults, recorder=recorder)).start()
+        server = PtyServer(simulated_bus(rig, physics, variant, faults=faults, recorder=recorder)).start()
     except Exception as exc:  # noqa: BLE001 - reported to the controller in one line
         conn.send(("error", str(exc)))
         return

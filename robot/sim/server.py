@@ -32,6 +32,7 @@ from .faults import FaultPlan
 from .record import Recorder
 from .servo import STEP_S, SimServo
 from .twin import PhysicalTwin
+from .variant import draw_variant
 
 IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
@@ -139,13 +140,14 @@ class SimulatedBus:
 
 
 
-def simulated_bus(rig: Rig, physics: bool = False, **kwargs) -> SimulatedBus:
+def simulated_bus(rig: Rig, physics: bool = False, variant: int | None = None, **kwargs) -> SimulatedBus:
     """A SimulatedBus with one servo per rig joint, at the rig's baud rate, each at its rest pose; with
-    `physics`, the servos drive the rig's physical twin (robot/sim/twin.py) instead of ideal shafts."""
+    `physics`, the servos drive the rig's physical twin (robot/sim/twin.py) instead of ideal shafts — with
+    `variant`, a twin whose constants are drawn from that seed (robot/sim/variant.py)."""
     specs = [(j.servo_id, j.model.name, float(tick)) for j, tick in zip(rig.joints, rig.rest_ticks(), strict=True)]
     sim = SimulatedBus.from_servos(specs, baud=rig.baud, **kwargs)
     if physics:
-        sim.twin = PhysicalTwin(rig, sim.bus.servos)
+        sim.twin = PhysicalTwin(rig, sim.bus.servos, draw_variant(rig, variant) if variant is not None else None)
     return sim
 
 

@@ -16,6 +16,7 @@ from ..dynamixel.motor import DRIVES, Motor
 from ..rig import Joint, Rig
 from ..rig.rig_model import PhysicsError, require_physics, rig_mjcf
 from .servo import STEP_S, SimServo
+from .variant import TwinVariant
 
 SUBSTEPS = 2  # physics steps per 1 ms firmware period
 RADS_PER_TICK = 2 * math.pi / TICKS_PER_REV
@@ -35,8 +36,11 @@ class _Drive:
 class PhysicalTwin:
     """The rig's dynamics, stepped with its simulated servos (`step` once per 1 ms firmware period)."""
 
-    def __init__(self, rig: Rig, servos: dict[int, SimServo]) -> None:
+    def __init__(self, rig: Rig, servos: dict[int, SimServo], variant: TwinVariant | None = None) -> None:
+        """`variant`: a robot that differs from the rig file (robot/sim/variant.py); None: the file's own."""
         mujoco = require_physics()
+        self.variant = variant
+        file_rig, rig = rig, variant.rig(rig) if variant is not None else rig
         self._mj = mujoco
         try:
             self.model = mujoco.MjModel.from_xml_string(rig_mjcf(rig, STEP_S / SUBSTEPS))
@@ -47,8 +51,9 @@ class PhysicalTwin:
         for joint in rig.joints:
             model_joint = self.model.joint(joint.name)
             servo = servos[joint.servo_id]
+            spec = variant.drive(file_rig, joint) if variant is not None else DRIVES[joint.model.name]
             drive = _Drive(servo, joint, int(model_joint.qposadr[0]), int(model_joint.dofadr[0]),
-                           Motor(DRIVES[joint.model.name], rig.load.friction))
+                           Motor(spec, rig.load.friction))
             self.drives.append(drive)
             servo.motor_model = drive.motor
             self.data.qpos[drive.qpos] = float(joint.from_ticks(servo.motor))
