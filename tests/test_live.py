@@ -276,8 +276,9 @@ def cli(*args, env=None, timeout=120):
     (("--split", "H9", "--from-file"), "--split 'H9'"),
     (("--delay", "-5", "--from-file"), "--delay: -5 is not a number in 0…10000 ms"),
     (("--from-file", "missing.mid"), "missing.mid: no such file"),
-    (("--record", "x.npz", "--from-file"), "--faults, --record and --physics need --sim"),
-    (("--physics", "--from-file"), "--faults, --record and --physics need --sim"),
+    (("--record", "x.npz", "--from-file"), "--faults and --record need --sim"),
+    (("--physics", "--from-file"), "--physics needs --sim"),
+    (("--sim", "--variant", "2", "--from-file"), "--variant needs --physics"),
 ])
 def test_user_errors_are_one_line(args, message):
     run = cli("--sim", *args) if "--record" not in args and "--physics" not in args else cli(*args)
