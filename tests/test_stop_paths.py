@@ -67,6 +67,16 @@ class Run:
     def send(self, sig: int) -> None:
         self.proc.send_signal(sig)
 
+    def handles_signals(self) -> bool:
+        """The process has installed its handlers (the kernel's SigCgt mask has SIGTERM: Python's own
+        start-up catches only SIGINT) — however long the interpreter took to start on a busy machine."""
+        try:
+            status = Path(f"/proc/{self.proc.pid}/status").read_text()
+        except OSError:
+            return False
+        caught = next((int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:")), 0)
+        return bool(caught >> (signal.SIGTERM - 1) & 1)
+
     def end(self) -> int:
         code = self.proc.wait(timeout=90)
         self._reader.join(timeout=5)
@@ -101,7 +111,7 @@ def test_a_signal_during_imports_is_one_line_and_its_exit_code(tmp_path, name):
     # The command's modules take over half a second to import: before, Ctrl-C there was a traceback
     # and SIGTERM a silent exit 143.
     run = Run(tmp_path)
-    time.sleep(0.3)
+    run.wait_for(run.handles_signals)  # (a fixed sleep lost the race to the interpreter's start on a busy machine)
     run.send(SIGNALS[name])
     assert run.end() == 128 + SIGNALS[name], run.lines
     assert run.lines == ["midi-dancer: interrupted"], run.lines
