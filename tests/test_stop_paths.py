@@ -68,14 +68,15 @@ class Run:
         self.proc.send_signal(sig)
 
     def handles_signals(self) -> bool:
-        """The process has installed its handlers (the kernel's SigCgt mask has SIGTERM: Python's own
-        start-up catches only SIGINT) — however long the interpreter took to start on a busy machine."""
+        """The process has installed its handlers (the kernel's SigCgt mask has every ending signal:
+        Python's own start-up catches only SIGINT) — however long the interpreter took to start on a busy
+        machine."""
         try:
             status = Path(f"/proc/{self.proc.pid}/status").read_text()
         except OSError:
             return False
         caught = next((int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:")), 0)
-        return bool(caught >> (signal.SIGTERM - 1) & 1)
+        return all(caught >> (sig - 1) & 1 for sig in SIGNALS.values())
 
     def end(self) -> int:
         code = self.proc.wait(timeout=90)
@@ -258,3 +259,16 @@ def test_stage_ends_safely_on_sighup():
     proc.send_signal(signal.SIGHUP)
     proc.communicate(timeout=60)
     assert proc.returncode == 0  # before: killed by the signal (-1)
+
+
+def test_a_signal_while_the_handlers_go_in_is_one_line(monkeypatch, capsys):
+    # Each handler raises as soon as it is in: a Ctrl-C between two of them (or during the parent-death
+    # request after them) was a traceback — the race the test above found on a busy machine.
+    import midi_dancer.robot.cli as cli
+
+    def interrupted() -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "interrupt_on_signals", interrupted)
+    assert cli.console() == 128 + signal.SIGINT
+    assert capsys.readouterr().err == "midi-dancer: interrupted\n"

@@ -21,13 +21,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def console() -> int:
     """The `midi-dancer` console script (and `python -m midi_dancer.robot.cli`)."""
-    interrupt_on_signals()
-    if sys.argv[1:] == ["--version"]:  # answered before the command's modules are imported (~1 s)
-        from midi_dancer import __version__
+    try:  # a signal while the handlers go in (each raises at once) is one line too
+        interrupt_on_signals()
+        if sys.argv[1:] == ["--version"]:  # answered before the command's modules are imported (~1 s)
+            from midi_dancer import __version__
 
-        print(f"midi-dancer {__version__}")
-        return 0
-    try:
+            print(f"midi-dancer {__version__}")
+            return 0
         from . import command
     except KeyboardInterrupt as interrupted:
         with contextlib.suppress(OSError, ValueError):
