@@ -42,15 +42,15 @@ def song_frames(count: int = 200) -> tuple[np.ndarray, np.ndarray]:
 def test_a_song_on_the_clock_writes_the_frame_due_now_after_falling_behind(fake_clock):
     report = PerformanceReport("dense")
     source = SongOnClock(RIG, report, song_frames(), fake_clock, 0.0, False, 4.0)
-    assert [source.next_frame(k).song_s for k in range(3)] == pytest.approx([0.0, DT, 2 * DT])
+    assert [source.next_frame().song_s for _ in range(3)] == pytest.approx([0.0, DT, 2 * DT])
     fake_clock.busy(5.5 * DT)  # the machine took 110 ms from the loop
-    frame = source.next_frame(3)
+    frame = source.next_frame()
     due = fake_clock.elapsed()
     assert frame.song_s == pytest.approx(np.floor(due / DT + 1e-9) * DT)  # the latest frame already due
     assert report.dropped_frames == round(frame.song_s / DT) - 3 >= 4
     assert frame.goal_ticks[0] == 2048 + round(frame.song_s / DT)
     before = fake_clock.now()
-    following = source.next_frame(4)  # the next one waits for its own deadline: nothing is queued
+    following = source.next_frame()  # the next one waits for its own deadline: nothing is queued
     assert following.song_s == pytest.approx(frame.song_s + DT)
     assert fake_clock.now() >= following.song_s - 1e-9 and fake_clock.now() > before
 
@@ -59,7 +59,7 @@ def test_on_time_nothing_is_dropped(fake_clock):
     report = PerformanceReport("dense")
     source = SongOnClock(RIG, report, song_frames(50), fake_clock, 0.0, False, 1.0)
     written = []
-    while not isinstance(frame := source.next_frame(len(written)), str):
+    while not isinstance(frame := source.next_frame(), str):
         fake_clock.busy(0.9 * DT)  # late, but by less than a period: every frame is written, in order
         written.append(frame.song_s)
     assert frame == "end of song" and report.dropped_frames == 0 and len(written) == 50
@@ -71,9 +71,9 @@ def test_profiled_commands_passed_over_are_dropped_for_the_one_due_now(fake_cloc
     commands = [ProfileCommand(t, np.zeros(JOINTS), np.full(JOINTS, 100), np.full(JOINTS, 2048 + i))
                 for i, t in enumerate(times)]
     source = SongOnClock(RIG, report, (times, commands), fake_clock, 0.0, True, 0.6)
-    assert source.next_frame(0).goal_ticks[0] == 2048
+    assert source.next_frame().goal_ticks[0] == 2048
     fake_clock.busy(0.35)  # commands at 0.1, 0.2 and 0.3 are all due
-    frame = source.next_frame(1)
+    frame = source.next_frame()
     assert frame.goal_ticks[0] == 2048 + 3 and frame.profile is not None and report.dropped_frames == 2
 
 
@@ -85,14 +85,14 @@ def test_a_song_on_a_timeline_jumps_to_the_present_within_the_speed_limits(fake_
     source.start(None, 0.0)
     first = None
     for k in range(200):
-        frame = source.next_frame(k)
+        frame = source.next_frame()
         if frame.song_s is not None:
             first = k
             break
     assert first is not None
     fake_clock.busy(6.2 * DT)
     previous = frame
-    frame = source.next_frame(first + 1)
+    frame = source.next_frame()
     periods = frame.grid_index - previous.grid_index
     assert periods == 6 and report.dropped_frames == 5  # 5.2 periods late: five passed over
     assert frame.song_s == pytest.approx(timeline.song_time(fake_clock.start + frame.grid_index * DT), abs=1e-9)
@@ -119,7 +119,7 @@ def live_goals(clock, busy_at: int | None) -> tuple[list, object]:
     for k in range(40):
         if k == busy_at:
             clock.busy(5.5 * DT)
-        frame = source.next_frame(k)
+        frame = source.next_frame()
         source.written(frame)
         written.append(frame)
     return written, report

@@ -172,7 +172,7 @@ def run_live_command(args: argparse.Namespace) -> int:
         print(_summary(report, result))
         result["motion"] = motion_record(rig, None, report.performance, np.zeros(0))  # for `midi-dancer report`
         print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"),
-                           result.get("dropped_frames", 0))
+                           result["dropped_frames"])
     return finish_show(args.report, result, failure, [record_problem])
 
 

@@ -6,13 +6,12 @@ import argparse
 import json
 import sys
 
-from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 
 from ..rig import load_rig
 from ..show.session import stop_on_signals
 from ..sim import PtyServer, Recorder, parse_faults, simulated_bus
-from .common import add_rig_option, add_twin_options, number
+from .common import add_rig_option, add_twin_options, check_twin_options, number
 from .paths import checked_output
 
 
@@ -29,15 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="print what is served as one JSON line (port, rig, servos, model), then serve")
     parser.add_argument("--duration", type=number(0.1, MAX_SONG_SECONDS, "s"), metavar="S",
                         help="stop after S seconds (default: Ctrl-C)")
-    parser.set_defaults(handler=run_sim)
+    parser.set_defaults(handler=run_sim, sim=True)  # (it is the simulator: --physics needs nothing more)
 
 
 def run_sim(args: argparse.Namespace) -> int:
     checked_output(args, args.record, (".npz",))
     rig = load_rig(args.rig)
     recorder = Recorder() if args.record else None
-    if args.variant is not None and not args.physics:
-        raise MidiDancerError("--variant needs --physics (a variant of the physical twin)")
+    check_twin_options(args)
     sim = simulated_bus(rig, args.physics, args.variant, faults=parse_faults(args.faults), recorder=recorder,
                         wire_time=not args.no_wire_time)
     server = PtyServer(sim).start()

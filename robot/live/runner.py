@@ -148,12 +148,12 @@ class LiveFrames:
         self.latency_s, self.duration_s = latency_s, duration_s
         self.budget = deque([REPLAN_BUDGET_S], maxlen=50)  # recent replan durations (s)
         self.react = engine.options.delay_s == 0  # (delay mode plans ahead: its notes are in the plan in time)
-        self.passed_over = 0  # frames dropped so far (the loop woke a period or more late)
+        self.next_grid = 0  # the next frame's index on the control grid (session time / period)
         self.reflected_unwritten: list[float] = []  # notes first reflected in a dropped frame (arrival s)
 
-    def next_frame(self, k: int) -> Frame | str:
+    def next_frame(self) -> Frame | str:
         engine, inbox, clock = self.engine, self.inbox, self.clock
-        grid = k + self.passed_over
+        grid = self.next_grid
         t = grid * engine.dt
         if not inbox.alive():
             engine.all_notes_off(t)
@@ -169,10 +169,10 @@ class LiveFrames:
                 for passed in range(behind):
                     engine.frame(t + passed * engine.dt + self.latency_s)
                     self.reflected_unwritten.extend(engine.reflected)
-                self.passed_over += behind
                 self.report.performance.dropped_frames += behind
                 grid += behind
                 t = grid * engine.dt
+        self.next_grid = grid + 1
         return Frame(engine.frame(t + self.latency_s), grid, 0.0, t)
 
     def written(self, frame: Frame) -> None:

@@ -47,8 +47,7 @@ class TimelineFollower:
         self.position = self.hold
         self.end_s = float(times_s[-1])
         self.song_offset_s: float | None = None  # song time 0 on the clock, once the song has started
-        self.passed_over = 0  # grid frames dropped so far (the loop woke a period or more late)
-        self.last_grid = -1
+        self.last_grid = -1  # the grid index (control periods after the start ramp) of the frame last given
 
     def start(self, music: MidiPlayer | None, audio_offset_s: float) -> None:
         """The robot is at the start pose: the timeline may start; the music plays on its song time."""
@@ -59,14 +58,13 @@ class TimelineFollower:
             music.start()
         self.clock.lateness.clear()
 
-    def next_frame(self, k: int) -> Frame | str:
+    def next_frame(self) -> Frame | str:
         why = self.timeline.ended_by()
         if why is not None:
             return why
-        grid = k + self.passed_over
+        grid = self.last_grid + 1
         behind = frames_behind(self.clock.wait_until(self.offset_s + grid * self.dt), self.dt)
         if behind:  # woken late: the frame due now, not the ones missed
-            self.passed_over += behind
             self.report.dropped_frames += behind
             grid += behind
         periods, self.last_grid = grid - self.last_grid, grid

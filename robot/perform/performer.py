@@ -133,7 +133,7 @@ class SongOnClock:
             music.start()
         self.clock.lateness.clear()
 
-    def next_frame(self, k: int) -> Frame | str:
+    def next_frame(self) -> Frame | str:
         n = self.next_index
         if n >= len(self.times_s):
             if self.profiled:  # the last command's profile runs to the song's end

@@ -24,7 +24,7 @@ import numpy as np
 from midi_dancer.errors import MidiDancerError
 
 from ..dynamixel.motor import DRIVES, Motor
-from .rigs import SIDES, Joint, Rig
+from .rigs import SIDES, Joint, Rig, RigLoad
 
 BRACKET_KG = 0.025  # a servo's bracket and horn (the default upper arm: the elbow servo + this)
 UPPER_ARM_COM = 0.6  # the upper arm's centre of mass, as a share of its length from the shoulder
@@ -111,8 +111,7 @@ def rig_bodies(rig: Rig) -> Body:
         l1, l2 = arm.upper_arm_mm / 1000.0, arm.forearm_mm / 1000.0
         pitch, roll, elbow = (rig.joint(f"{side}_{part}") for part in ("shoulder_pitch", "shoulder_roll", "elbow"))
         sign = -1.0 if side == "right" else 1.0
-        upper_kg = load.upper_arm_kg if load.upper_arm_kg is not None else (
-            DRIVES[elbow.model.name].mass_kg + BRACKET_KG if elbow is not None else BRACKET_KG)
+        upper_kg = upper_arm_kg(load, elbow)
         fore_kg = load.forearm_kg + load.payload_kg
         fore_com = (load.forearm_kg * l2 / 2 + load.payload_kg * l2) / fore_kg if fore_kg > 0 else l2 / 2
         forearm = Body(f"{side}_forearm", (0.0, -l1, 0.0), _spec(elbow, (-1, 0, 0), f), fore_kg,
@@ -130,6 +129,13 @@ def rig_bodies(rig: Rig) -> Body:
                                    (0.0, com, 0.0), _rod(load.head_kg, 0.08),
                                    [((0.0, 0.02, 0.0), (0.0, max(com, 0.04), 0.0), 0.035)]))
     return torso
+
+
+def upper_arm_kg(load: RigLoad, elbow: Joint | None) -> float:
+    """An upper arm's mass (kg): the rig file's, or by default its elbow servo's and a bracket's."""
+    if load.upper_arm_kg is not None:
+        return load.upper_arm_kg
+    return DRIVES[elbow.model.name].mass_kg + BRACKET_KG if elbow is not None else BRACKET_KG
 
 
 def _num(*values: float) -> str:

@@ -42,17 +42,17 @@ class Frame:
 
 
 def frames_behind(late_s: float, period_s: float) -> int:
-    """How many whole periods a loop that woke `late_s` after a deadline has fallen behind (0: on time, or
-    late by less than one period)."""
-    return int(late_s // period_s) if late_s >= period_s else 0
+    """How many whole periods a loop that woke `late_s` (≥ 0) after a deadline has fallen behind (0: on
+    time, or late by less than one period)."""
+    return int(late_s // period_s)
 
 
 class FrameSource(Protocol):
     """What the loop drives: frames in order, each returned when it is due."""
 
-    def next_frame(self, k: int) -> Frame | str:
-        """The loop's k-th frame, returned at the moment it is to be written (having waited for its
-        deadline), or why the show ends there (one of robot/safety/stops.py's endings)."""
+    def next_frame(self) -> Frame | str:
+        """The next frame, returned at the moment it is to be written (having waited for its deadline),
+        or why the show ends there (one of robot/safety/stops.py's endings)."""
         ...
 
     def written(self, frame: Frame) -> None:
@@ -65,12 +65,11 @@ def run_frames(guard: Guard, source: FrameSource, clock: DeadlineClock,
     """Drive `source` through `guard` on `clock` until a stop request or the source's end (the reason in
     the report's `ended`); `progress(song s, report)` after every song frame."""
     report, stop = guard.report, guard.stop
-    k = 0
     while True:
         if stop.is_set():
             report.ended = stop_reason(stop)
             return
-        frame = source.next_frame(k)
+        frame = source.next_frame()
         if isinstance(frame, str):
             report.ended = frame
             return
@@ -82,4 +81,3 @@ def run_frames(guard: Guard, source: FrameSource, clock: DeadlineClock,
         guard.telemetry(frame.grid_index, clock, frame.offset_s, every_command=frame.profile is not None)
         if progress is not None and frame.song_s is not None:
             progress(frame.song_s, report)
-        k += 1

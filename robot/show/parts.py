@@ -146,7 +146,7 @@ def print_report(result: dict) -> None:
         print(f"  motion beats against the music's (every wrist stop, not only the plan's): alignment score "
               f"{b['bas_music']:.3f} over music beats / {b['bas_motion']:.3f} over motion beats (1: all on a "
               f"beat), nearest-stop error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
-    print_busy_machine(result["frames"], result["overruns"], sim.get("stalls"), result.get("dropped_frames", 0))
+    print_busy_machine(result["frames"], result["overruns"], sim.get("stalls"), result["dropped_frames"])
 
 
 def _progress_printer(plan, grid):

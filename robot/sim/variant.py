@@ -26,7 +26,7 @@ import numpy as np
 
 from ..dynamixel.motor import DRIVES, DriveSpec
 from ..rig import Joint, Rig
-from ..rig.rig_model import BRACKET_KG
+from ..rig.rig_model import upper_arm_kg
 
 FRICTION = (0.6, 1.6)
 PAYLOAD_KG = (0.0, 0.15)
@@ -53,9 +53,7 @@ class TwinVariant:
     def rig(self, rig: Rig) -> Rig:
         """The rig the twin builds its bodies from: the file's, with this variant's friction and masses."""
         load = rig.load
-        elbow = rig.joint("right_elbow") or rig.joint("left_elbow")
-        upper = load.upper_arm_kg if load.upper_arm_kg is not None else (
-            DRIVES[elbow.model.name].mass_kg + BRACKET_KG if elbow is not None else BRACKET_KG)
+        upper = upper_arm_kg(load, rig.joint("right_elbow") or rig.joint("left_elbow"))  # (one for both arms)
         varied = dataclasses.replace(load, friction=min(0.5, load.friction * self.friction),
                                      payload_kg=load.payload_kg + self.payload_kg, upper_arm_kg=upper * self.mass,
                                      forearm_kg=load.forearm_kg * self.mass, torso_kg=load.torso_kg * self.mass,
