@@ -113,7 +113,7 @@ def add_twin_options(parser: argparse.ArgumentParser, after_sim: bool = True) ->
     parser.add_argument("--physics", action="store_true",
                         help=("with --sim: " if after_sim else "") + "the physical twin (motors, inertia, gravity, "
                         "the servos' PID) instead of ideal servos (docs/simulator.md)")
-    parser.add_argument("--variant", type=number(0, 2**31 - 1, integer=True), metavar="SEED",
+    parser.add_argument("--variant", type=number(0, 99_999, integer=True), metavar="SEED",
                         help="with --physics: a robot that differs from its rig file — friction, payload, "
                              "masses, supply, motor constants drawn from SEED, never told to the controller "
                              "(docs/simulator.md)")
