@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 _SHOWS = [0]  # shows running under collector_kept_short, in this process
 _SHOWS_LOCK = threading.Lock()
 SPIN_S = 0.0015  # the last stretch before a deadline is spun, not slept (sleep overshoots ~0.1–1 ms)
+REALTIME_SPIN_S = 0.0002  # as much under SCHED_FIFO (robot/realtime.py: sleep overshoots < 0.05 ms beside load)
 
 
 @dataclass
@@ -23,6 +24,7 @@ class DeadlineClock:
     now: Callable[[], float] = time.monotonic
     lateness: list[float] = field(default_factory=list)
     overrun_s: float = 0.01  # later than this counts as an overrun
+    spin_s: float = SPIN_S  # the last stretch before a deadline spun, not slept (s)
 
     def wait_until(self, t: float) -> float:
         """Sleep until schedule time t; returns how late we woke (s, ≥ 0) and records it."""
@@ -31,7 +33,7 @@ class DeadlineClock:
             remaining = deadline - self.now()
             if remaining <= 0:
                 break
-            time.sleep(remaining - SPIN_S if remaining > SPIN_S * 2 else 0)
+            time.sleep(remaining - self.spin_s if remaining > self.spin_s * 2 else 0)
         late = self.now() - deadline
         self.lateness.append(late)
         return late

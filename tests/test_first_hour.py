@@ -133,10 +133,23 @@ def test_mujoco_warnings_are_the_programs_own_lines_and_no_log_file(tmp_path, ca
 def test_busy_machine_warning_after_a_show(capsys):
     from midi_dancer.robot.show.session import print_busy_machine
 
-    print_busy_machine(500, 408, {"count": 0, "max_ms": 0.0}, dropped=37)
-    print_busy_machine(500, 3, None)
+    print_busy_machine({"frames": 500, "overruns": 408, "dropped_frames": 37, "realtime": "SCHED_FIFO 5"},
+                       {"count": 0, "max_ms": 0.0})
+    print_busy_machine({"frames": 500, "overruns": 3, "realtime": "none"}, None)
     err = capsys.readouterr().err
     assert err.count("warning") == 1 and "408 of 500 control frames were written late (37 passed over" in err
+    assert "note" not in err
+
+
+def test_a_refused_real_time_scheduling_is_one_note_saying_why_and_where_to_allow_it(capsys):
+    from midi_dancer.robot.show.session import print_busy_machine
+
+    print_busy_machine({"frames": 500, "overruns": 0, "realtime": "none (refused: no rtprio for this user (ulimit -r "
+                                                                  "is 0); memlock limit 8192 KiB, not unlimited)"}, None)
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("midi-dancer: note: no real-time scheduling for the control loop "
+                                               "(no rtprio for this user (ulimit -r is 0); memlock limit"), err
+    assert "docs/performing.md" in err[0]
 
 
 def test_live_writes_no_terminal_status_line_into_a_log(capsys):

@@ -167,12 +167,11 @@ def run_live_command(args: argparse.Namespace) -> int:
     record_problem = save_record(args.record, server)
     result = {"rig": rig.name, "mode": mode, **outcome(report, failure)}
     if server is not None:
-        result["sim_stalls"] = stall_summary(server)
+        result["sim_stalls"], result["sim_realtime"] = stall_summary(server), server.realtime
     if report is not None:
         print(_summary(report, result))
         result["motion"] = motion_record(rig, None, report.performance, np.zeros(0))  # for `midi-dancer report`
-        print_busy_machine(result["frames"], result["overruns"], result.get("sim_stalls"),
-                           result["dropped_frames"])
+        print_busy_machine(result, result.get("sim_stalls"))
     return finish_show(args.report, result, failure, [record_problem])
 
 

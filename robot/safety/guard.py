@@ -28,9 +28,10 @@ import numpy as np
 from ..bus.driver import BusError, DynamixelBus
 from ..bus.errors import LinkLost
 from ..bus.reads import ServoState
-from ..deadlines import DeadlineClock, collector_kept_short
+from ..deadlines import REALTIME_SPIN_S, SPIN_S, DeadlineClock, collector_kept_short
 from ..dynamixel.control_table import BUS_WATCHDOG, WATCHDOG_TRIPPED, WATCHDOG_UNIT_S, describe_hardware_error
 from ..dynamixel.models import degrees_to_ticks, ticks_to_degrees
+from ..realtime import Realtime, realtime_thread
 from ..rig import WATCHDOG_S, Rig, ramp_duration_s
 from .stops import (
     END_OF_SONG,
@@ -97,6 +98,7 @@ class PerformanceReport:
     dropped_frames: int = 0  # frames never written because a later one was already due (the loop fell behind)
     speed_guarded_writes: int = 0  # goals the last write's guard held to a joint's speed limit (driver.py)
     worst_following_deg: float = 0.0  # the largest following error seen (supervision.py)
+    realtime: str = "none"  # the control loop's scheduling (robot/realtime.py), e.g. "SCHED_FIFO 5, memory locked"
 
     def as_dict(self) -> dict:
         """Every figure, and the last good state: the last positions read (ticks, rig joint order) and
@@ -144,9 +146,16 @@ class Guard:
     now: Callable[[], float] = time.monotonic
     moved: bool = False  # a frame other than the start pose was written
     watch: FollowingWatch | None = None
+    realtime: Realtime | None = None  # the show's thread's scheduling (robot/realtime.py)
 
     def __post_init__(self) -> None:
         self.watch = following_watch(self.bus.rig, self.options)
+
+    @property
+    def spin_s(self) -> float:
+        """How long before a deadline the show's thread stops sleeping and spins (s): far less under
+        SCHED_FIFO, whose sleeps wake on time."""
+        return REALTIME_SPIN_S if self.realtime is not None and self.realtime.priority else SPIN_S
 
     def ramp_to(self, goal: np.ndarray, clock: DeadlineClock) -> bool:
         """Ramp from the start pose to `goal` (ticks), one frame a control period; the clock starts now
@@ -155,6 +164,7 @@ class Guard:
         frames = ramp_frames(self.bus.rig, self.start_ticks, goal)
         self.report.start_ramp_s = len(frames) / self.bus.rig.control_hz
         clock.restart(CLOCK_LEAD_S)
+        clock.spin_s = self.spin_s
         reached = run_ramp(self.bus, frames, 1.0 / self.bus.rig.control_hz, clock, self.stop, since=-1,
                            watch=self.watch)
         self.moved = self.moved or reached > 0
@@ -197,8 +207,10 @@ def safe_show(bus: DynamixelBus, report: PerformanceReport, options: SafetyOptio
     present = start_safely(bus, profiled=profiled, stop=stop)
     watchdog = watchdog_20ms or options.watchdog_20ms
     bus.arm_watchdog(watchdog)
-    with collector_kept_short(), stopping_safely(bus, music, report, watchdog):
-        guard = Guard(bus, options, report, stop, present, present.copy(), now=now)
+    with collector_kept_short(), realtime_thread(now is time.monotonic) as realtime, \
+            stopping_safely(bus, music, report, watchdog):
+        report.realtime = realtime.describe()
+        guard = Guard(bus, options, report, stop, present, present.copy(), now=now, realtime=realtime)
         yield guard
         report.speed_guarded_writes = bus.speed_guarded_writes
         report.worst_following_deg = round(guard.watch.worst_deg, 1)

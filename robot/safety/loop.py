@@ -65,6 +65,7 @@ def run_frames(guard: Guard, source: FrameSource, clock: DeadlineClock,
     """Drive `source` through `guard` on `clock` until a stop request or the source's end (the reason in
     the report's `ended`); `progress(song s, report)` after every song frame."""
     report, stop = guard.report, guard.stop
+    clock.spin_s = guard.spin_s
     while True:
         if stop.is_set():
             report.ended = stop_reason(stop)

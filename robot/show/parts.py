@@ -103,7 +103,8 @@ def part_result(song: Song, part: Part, report, failure, request: ShowRequest, l
         if report is not None and link_figures is None and from_start:  # (on Link: the session's clock)
             result["simulated"] = analyse_recording(rig, trajectory, plan.beat_times, server.recording, report,
                                                     server.started_at)
-        result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server)}
+        result["simulated"] = {**result.get("simulated", {}), "stalls": stall_summary(server),
+                               "realtime": server.realtime}
     if report is not None:
         print_report(result)
         result["motion"] = motion_record(rig, trajectory, report, song.grid.seconds,  # for `midi-dancer report`
@@ -146,7 +147,7 @@ def print_report(result: dict) -> None:
         print(f"  motion beats against the music's (every wrist stop, not only the plan's): alignment score "
               f"{b['bas_music']:.3f} over music beats / {b['bas_motion']:.3f} over motion beats (1: all on a "
               f"beat), nearest-stop error median {b['error_median_ms']:.0f} ms, p95 {b['error_p95_ms']:.0f} ms")
-    print_busy_machine(result["frames"], result["overruns"], sim.get("stalls"), result["dropped_frames"])
+    print_busy_machine(result, sim.get("stalls"))
 
 
 def _progress_printer(plan, grid):

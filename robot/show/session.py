@@ -47,16 +47,23 @@ NOTABLE_STALL_MS = 20.0  # a simulator stall this long is worth a line in the su
 BUSY_OVERRUN_SHARE = 0.05  # more than this share of frames late: the machine was too busy for the loop
 
 
-def print_busy_machine(frames: int, overruns: int, stalls: dict | None, dropped: int = 0) -> None:
-    """After perform's and live's summary: a warning on stderr when control frames were written late
-    (overruns: the machine was too busy for the loop; `dropped`: frames passed over to catch up), and a
-    line when the simulator itself was starved of CPU (`stall_summary`) — the machine, not the servos,
-    was the trouble."""
+def print_busy_machine(result: dict, stalls: dict | None) -> None:
+    """After perform's and live's summary (`result`: the report's figures): a warning on stderr when
+    control frames were written late (overruns: the machine was too busy for the loop; dropped frames:
+    passed over to catch up), a note when the loop ran without the real-time scheduling it asked for
+    (robot/realtime.py), and a line when the simulator itself was starved of CPU (`stall_summary`) —
+    the machine, not the servos, was the trouble."""
+    frames, overruns, dropped = result["frames"], result["overruns"], result.get("dropped_frames", 0)
     if frames and overruns > BUSY_OVERRUN_SHARE * frames:
         skipped = f" ({dropped} passed over to keep up with the music)" if dropped else ""
         print(f"midi-dancer: warning: {overruns} of {frames} control frames were written late{skipped}: this "
               "machine was too busy for the control loop (close other programs, or lower the rig's "
               "bus.control_hz)", file=sys.stderr)
+    refused = result.get("realtime", "").partition("(refused: ")[2].removesuffix(")")
+    if refused:
+        print(f"midi-dancer: note: no real-time scheduling for the control loop ({refused}): on a busy machine "
+              "the beat can slip — allow it as docs/performing.md \"Real-time on a laptop\" shows",
+              file=sys.stderr)
     if stalls and stalls["max_ms"] >= NOTABLE_STALL_MS:
         print(f"the simulator itself was starved of CPU {stalls['count']} times (longest {stalls['max_ms']:.0f} "
               "ms): a busy machine, not the servos; its truth is less exact there")

@@ -46,6 +46,7 @@ class SimProcess:
         self.started_at = 0.0  # the monotonic clock (system-wide) at simulated time 0
         self.stalls: list[float] = []  # seconds the simulator did not run (PtyServer.stalls)
         self.recording: dict[str, np.ndarray] | None = None  # after stop, when `record`
+        self.realtime = "none"  # after stop: the serving thread's scheduling (PtyServer.realtime)
 
     def start(self) -> SimProcess:
         context = multiprocessing.get_context("spawn")  # never fork a process with MIDI threads running
@@ -68,13 +69,13 @@ class SimProcess:
         return self
 
     def stop(self) -> None:
-        """Stop the simulator; then `stalls` and `recording` hold what it saw."""
+        """Stop the simulator; then `stalls`, `recording` and `realtime` hold what it saw."""
         if not hasattr(self, "_process") or not self._process.is_alive():
             return
         try:
             self._conn.send("stop")
             if self._conn.poll(STOP_TIMEOUT_S):
-                _, self.stalls, self.recording = self._conn.recv()
+                _, self.stalls, self.recording, self.realtime = self._conn.recv()
         except (EOFError, OSError):
             pass  # it is gone already: nothing more to learn from it
         self._process.join(timeout=5.0)
@@ -106,4 +107,4 @@ def _serve(rig: Rig, faults: FaultPlan, record: bool, physics: bool, variant: in
         conn.recv()
     server.stop()
     with contextlib.suppress(BrokenPipeError, OSError):
-        conn.send(("done", server.stalls, recorder.arrays() if recorder is not None else None))
+        conn.send(("done", server.stalls, recorder.arrays() if recorder is not None else None, server.realtime))

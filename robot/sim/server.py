@@ -26,6 +26,7 @@ from ..dynamixel import protocol as p
 from ..dynamixel.control_table import BAUD_BY_INDEX, FACTORY_BAUD, INDEX_BY_BAUD, RETURN_DELAY_UNIT_S, TABLES
 from ..dynamixel.heartbeat import STALL_S, HeartbeatWriter
 from ..dynamixel.models import MODELS
+from ..realtime import realtime_thread
 from ..rig import Rig
 from .bus import SimServos
 from .faults import FaultPlan
@@ -170,7 +171,8 @@ class PtyServer:
         self._stop = threading.Event()
         self._start = clock()
         self.started_at = self._start  # the clock reading at simulated time 0
-        self.stalls: list[float] = []  # seconds the simulator did not run (see _run)
+        self.stalls: list[float] = []  # seconds the simulator did not run (see _serve)
+        self.realtime = "none"  # the serving thread's scheduling (robot/realtime.py)
         self._heartbeat: HeartbeatWriter | None = None  # so the port excuses our stalls (on the monotonic clock)
         self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
 
@@ -190,6 +192,11 @@ class PtyServer:
             return None
 
     def _run(self) -> None:
+        with realtime_thread(self.clock is time.monotonic) as realtime:  # the servos' hardware never waits
+            self.realtime = realtime.describe()
+            self._serve()
+
+    def _serve(self) -> None:
         awake = self.now()  # the last moment the pty was looked at (or the replies were due out)
         unplug = self.sim.faults.unplug
         while not self._stop.is_set():
