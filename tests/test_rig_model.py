@@ -178,3 +178,52 @@ def test_retarget_draws_the_robot_and_its_joints(tmp_path, capsys):
     with Image.open(gif) as picture:
         assert picture.n_frames == 26
     assert main(["retarget", "--preview", str(tmp_path / "robot.png")]) == 2
+
+
+def test_the_overload_check_redone_only_where_the_path_changed_is_the_whole_check(monkeypatch):
+    """After the feasibility pass's first round the torque check is redone only over the samples the
+    round recomputed (and the two either side that their speed and acceleration reach): the same answer
+    as the whole check, for a fraction of the inverse dynamics. Retargeting a heavy arm (the case above)
+    gives the same trajectory, sample for sample, either way."""
+    import dataclasses
+
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import song_from_midi
+    from midi_dancer.planner.music.demo import demo_midi
+    from midi_dancer.planner.style import Style
+    from midi_dancer.robot.rig import retarget as retargeting
+    from midi_dancer.robot.rig import rig_model
+
+    rig = load_rig("upper-body-8")
+    heavy = dataclasses.replace(rig, load=dataclasses.replace(rig.load, payload_kg=0.6))
+    times = np.arange(0.0, 20.0, 0.02)
+    rng = np.random.default_rng(3)
+    path = np.cumsum(rng.normal(0.0, 0.02, (len(rig.joints), len(times))), axis=1)
+    low, high = (np.array([j.limits_rad[i] for j in rig.joints]) for i in (0, 1))
+    check = rig_model.overload_check(heavy, times, 0.5)
+    before = check(path, low, high)
+    changed = [(100, 180), (600, 601), (995, 999)]
+    for first, last in changed:
+        path[:, first : last + 1] *= 1.5
+    again = check(path, low, high, changed, before.copy())
+    whole = check(path, low, high)
+    assert not np.array_equal(whole, before) and np.array_equal(again, whole)
+
+    samples = []
+    torques = rig_model._InverseModel.torques
+    monkeypatch.setattr(rig_model._InverseModel, "torques",
+                        lambda self, q, *rest: samples.append(len(q)) or torques(self, q, *rest))
+    plan = plan_song(song_from_midi(demo_midi(), "demo"), retargeting.style_for_rig(Style(), heavy))
+    redone, _ = retargeting.retarget(plan, heavy)
+    checked_in_part = sum(samples)
+    whole_check = rig_model.overload_check
+
+    def every_round_whole(*args):
+        full = whole_check(*args)
+        return lambda path, low, high, *_: full(path, low, high)
+
+    monkeypatch.setattr(rig_model, "overload_check", every_round_whole)
+    samples.clear()
+    reference, _ = retargeting.retarget(plan, heavy)
+    assert np.array_equal(redone.angles_rad, reference.angles_rad)
+    assert checked_in_part < 0.8 * sum(samples), (checked_in_part, sum(samples))

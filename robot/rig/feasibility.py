@@ -56,7 +56,9 @@ def make_feasible(
     a motion already under way (live streaming). Returns the trajectory and the number of stretches that
     were scaled down. `progress` is told the fraction of the samples followed (by pass: a later pass,
     which starts where the first lagging stretch does, counts from there). `overloaded(path, low, high)`
-    (J, k bool, for the path clamped to [low, high]; e.g. `rig_model.overload_check`: too much torque)
+    (J, k bool, for the path clamped to [low, high]; e.g. `rig_model.overload_check`: too much torque;
+    after the first round called as `overloaded(path, low, high, changed, last)`, to redo only the
+    `changed` spans of samples (first, last) and keep `last` round's answer elsewhere)
     marks more samples to be made smaller: a stretch where a joint is overloaded is scaled down further
     for that joint, as one where it lagged.
     """
@@ -70,18 +72,24 @@ def make_feasible(
     x, path = target.copy(), np.empty_like(target)
     redo = list(range(len(stretches)))  # the stretches to (re)shape this round
     stop_samples = max(2, round(STOP_WINDOW_S / dt))
+    over: np.ndarray | None = None  # where the path overloads a joint (J, k), as of the last round
     for round_ in range(MAX_LAG_ROUNDS):
         for n in redo:
             a, b = stretches[n]
             entry = initial_step if a == 0 else None  # the first stretch may begin in motion
             x[:, a : b + 1], counts[n] = _shrink_stretch(target[:, a : b + 1], limits, dt, extra[:, n], entry)
+        changed = None  # the samples of `path` this round recomputed (None: all of them)
         if round_ == 0:
             limit_path(x, limits, dt, initial_step, progress=progress, out=path)
         else:
-            rerun_stretches(x, path, limits, dt, initial_step, stretches, redo)
+            changed = rerun_stretches(x, path, limits, dt, initial_step, stretches, redo)
         redo = []  # (the final clamp is applied per stretch here, and to the whole path at the end)
-        over = (overloaded(path, limits.low, limits.high) if overloaded is not None and round_ < MAX_LAG_ROUNDS - 1
-                else None)  # (the path clamped to the limits, block by block: no copy of the whole)
+        if overloaded is not None and round_ < MAX_LAG_ROUNDS - 1:  # (the path clamped to the limits, block by
+            # block: no copy of the whole) — again only where the path changed: the rest is as last round
+            again = () if changed is None or over is None else (changed, over)
+            over = overloaded(path, limits.low, limits.high, *again)
+        else:
+            over = None
         for n, (a, b) in enumerate(stretches):
             c = max(a, b - stop_samples)  # only the approach to the anchor: where a late stop shows
             worse = np.abs(_clamp(path[:, c : b + 1], limits) - x[:, c : b + 1]).max(axis=1) > LAG_TOLERANCE_RAD
@@ -96,14 +104,16 @@ def make_feasible(
 
 
 def rerun_stretches(x: np.ndarray, path: np.ndarray, limits: Limits, dt: float, initial_step: np.ndarray | None,
-                    stretches: list[tuple[int, int]], reshaped: list[int]) -> None:
+                    stretches: list[tuple[int, int]], reshaped: list[int]) -> list[tuple[int, int]]:
     """The exact pass again over the reshaped stretches of `x` only: from each one's start, stretch by
     stretch, until at a stretch's end the joints are exactly where, and moving exactly as, last round's
     `path` had them — from there to the next reshaped stretch nothing would change. `path` is updated
     in place and is the same, sample for sample (to rounding: a restart takes its step as a difference of
     two positions), as a pass over the whole of `x`. On the 37 real songs onto upper-body-8 the reruns
-    follow 253,000 samples instead of 560,000 (the whole rest of the song after the first reshaped stretch)."""
+    follow 253,000 samples instead of 560,000 (the whole rest of the song after the first reshaped stretch).
+    Returns the spans of samples recomputed, (first, last) inclusive: outside them `path` is unchanged."""
     ends = [b for _, b in stretches]
+    spans: list[tuple[int, int]] = []
     last = path.shape[1] - 1
     done = -1  # recomputed through this sample
     for n in sorted(reshaped):
@@ -120,10 +130,12 @@ def rerun_stretches(x: np.ndarray, path: np.ndarray, limits: Limits, dt: float, 
             else:
                 limit_path(x[:, start : end + 1], limits, dt, path[:, start] - path[:, start - 1],
                            start=path[:, start], out=path[:, start : end + 1])
+            spans.append((start, end))
             done = start = end
             m += 1
             if m > len(ends) or not _differs(path, end, old):
                 break
+    return spans
 
 
 def _differs(path: np.ndarray, k: int, old: tuple[np.ndarray, np.ndarray]) -> bool:

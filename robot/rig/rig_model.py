@@ -285,27 +285,46 @@ def overload_check(rig: Rig, times_s: np.ndarray, budget: float) -> Callable[[np
         holding = links.torques(q, rest, rest)
         return (np.abs(moving) > allowed) & (np.abs(holding) <= allowed)
 
-    def overloaded(angles_rad: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None
-                   ) -> np.ndarray:
+    def overloaded(angles_rad: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None,
+                   changed: list[tuple[int, int]] | None = None, last: np.ndarray | None = None) -> np.ndarray:
         q = np.asarray(angles_rad, dtype=np.float64).T  # (a view: the path itself is never copied whole)
-        out = np.empty(q.shape, dtype=bool)
-        for first, stop, motion in _in_blocks(times_s, q, low, high):
-            out[first:stop] = overloaded_block(*motion)
+        if changed is None or last is None:
+            out, spans = np.empty(q.shape, dtype=bool), [(0, len(q))]
+        else:  # `last` (joints, k) for the path before only the `changed` samples moved: the rest stands
+            out, spans = last.T, _widened(changed, len(q))
+        for begin, end in spans:
+            for first, stop, motion in _in_blocks(times_s, q, low, high, begin, end):
+                out[first:stop] = overloaded_block(*motion)
         return out.T
 
     return overloaded
 
 
-def _in_blocks(times_s: np.ndarray, q: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None
-               ) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
+def _widened(changed: list[tuple[int, int]], k: int) -> list[tuple[int, int]]:
+    """The sample ranges [begin, end) whose velocity or acceleration the `changed` spans (first, last
+    inclusive) touch — np.gradient twice reaches two samples either side — merged where they overlap."""
+    merged: list[tuple[int, int]] = []
+    for first, last in sorted(changed):
+        begin, end = max(first - 2, 0), min(last + 3, k)
+        if merged and begin <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], end))
+        else:
+            merged.append((begin, end))
+    return merged
+
+
+def _in_blocks(times_s: np.ndarray, q: np.ndarray, low: np.ndarray | None = None, high: np.ndarray | None = None,
+               begin: int = 0, end: int | None = None) -> Iterator[tuple[int, int, tuple[np.ndarray, ...]]]:
     """(first, stop, (q, velocity, acceleration)) for q (k, joints; rad at `times_s`), DYNAMICS_BLOCK samples
     at a time: each block's velocity and acceleration (np.gradient twice) are worked out with two samples
     more on either side, so they are those of the whole trajectory — the same results as one pass, a few
     MB at a time instead of several arrays of the whole (hours of song: hundreds of MB). With `low` and
-    `high`, each block is clipped to them first (as clipping the whole would)."""
+    `high`, each block is clipped to them first (as clipping the whole would). Only samples [begin, end)
+    when given (their motion still that of the whole trajectory)."""
     k = len(q)
-    for first in range(0, k, DYNAMICS_BLOCK):
-        stop = min(first + DYNAMICS_BLOCK, k)
+    end = k if end is None else end
+    for first in range(begin, end, DYNAMICS_BLOCK):
+        stop = min(first + DYNAMICS_BLOCK, end)
         lo, hi = max(first - 2, 0), min(stop + 2, k)
         block = q[lo:hi] if low is None else np.clip(q[lo:hi], low, high)
         velocity = np.gradient(block, times_s[lo:hi], axis=0)
