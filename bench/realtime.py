@@ -107,12 +107,14 @@ def link_run(mode: str, folder: Path) -> dict:
 
 
 def summary(runs: list[dict], keys: tuple[str, ...]) -> dict:
-    out: dict = {"runs": len(runs), "exit_0": sum(r.get("exit", 0) == 0 for r in runs)}
+    out: dict = {"runs": len(runs)}
+    if any("exit" in r for r in runs):
+        out["exit_0"] = sum(r["exit"] == 0 for r in runs)
     for key in keys:
         values = [r[key] for r in runs if r.get(key) is not None]
         if values:
             out[f"{key}_median"] = round(statistics.median(values), 3)
-            out[f"{key}_worst"] = max(values)
+            out[f"{key}_worst"] = round(max(values), 3)
     errors = [r["error"] for r in runs if "error" in r]
     if errors:
         out["errors"] = errors

@@ -256,7 +256,10 @@ def analyse(args: argparse.Namespace, out: Path, names: list[str]) -> dict:
     result["tempo_change"] = change
     result["robots"] = [{"ended": r["ended"], "exit_code": r["exit_code"], "frames": r["frames"],
                          "speed_limited_frames": r["speed_limited_frames"], "overruns": r["overruns"],
-                         "start_beat": r["link"]["start_beat"], "tempo_bpm": r["link"]["tempo_bpm"]}
+                         "dropped_frames": r["dropped_frames"],
+                         "sim_stall_max_ms": r.get("simulated", {}).get("stalls", {}).get("max_ms", 0.0),
+                         "realtime": r["realtime"], "start_beat": r["link"]["start_beat"],
+                         "tempo_bpm": r["link"]["tempo_bpm"]}
                         for r in reports]
     return result
 
