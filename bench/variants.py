@@ -7,7 +7,11 @@ Per run (from the `--report` JSON, the simulator's truth): beat arrival (when th
 median lateness, the share of beats reached), the worst joint's fidelity RMS, frames dropped. Medians
 over the variants. Prints JSON.
 
-Run: `.venv/bin/python bench/variants.py` (5 variants × 1 song × 2 compensations, dense: ~10 minutes —
+`calibrated`: a copy of the rig file is calibrated on the variant first (`calibrate --latency --sim
+--physics --variant SEED`: latency, tracking lag, the model's friction and payload, and the compensation it
+then chooses), and the show uses the file's own compensation, as a user's would after calibrating.
+
+Run: `.venv/bin/python bench/variants.py` (5 variants × 1 song × 3 compensations, dense: ~20 minutes —
 songs play in real time); `--seeds 0-9 --songs 3 --streams dense,profiled` for the issue's whole table.
 """
 
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -24,6 +29,7 @@ from datetime import date
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 SONGS = [ROOT.parent / "shared" / "midi" / name for name in (
     "ryansMammoth__ArkansasTravellerReel_arranged.mid", "mozart__k545.mid", "joplin__maple_leaf_rag.mid")]
 COMMAND = [str(ROOT / ".venv" / "bin" / "midi-dancer")]
@@ -39,11 +45,35 @@ def seeds(text: str) -> list[int | None]:
     return [None, *chosen]
 
 
+def calibrated_rig(folder: Path, seed: int | None) -> tuple[Path, dict]:
+    """A copy of the default rig after `calibrate --latency` on the variant (as a user calibrates their
+    robot), and what the calibration wrote."""
+    from midi_dancer.robot.rig import CALIBRATION_DIR, load_rig
+
+    path = folder / "my-rig.toml"
+    shutil.copy(CALIBRATION_DIR / "upper-body-8.toml", path)
+    command = [*COMMAND, "calibrate", "--latency", "--sim", "--physics", "--rig", str(path)]
+    done = subprocess.run(command + (["--variant", str(seed)] if seed is not None else []), capture_output=True,
+                          text=True, timeout=900)
+    if done.returncode:
+        raise RuntimeError(f"calibrate failed: {done.stderr.strip()[-300:]}")
+    rig = load_rig(str(path))
+    return path, {"compensation_written": rig.compensation, "friction": rig.load.friction,
+                  "payload_kg": rig.load.payload_kg}
+
+
 def run(song: Path, seed: int | None, compensation: str, stream: str) -> dict:
+    """One show; `compensation` "calibrated": calibrate first, then perform with the rig file's own."""
     with tempfile.TemporaryDirectory() as folder:
         report = Path(folder) / "report.json"
-        command = [*COMMAND, "perform", str(song), "--sim", "--physics", "--compensation", compensation,
-                   "--stream", stream, "--no-music", "--quiet", "--report", str(report)]
+        command = [*COMMAND, "perform", str(song), "--sim", "--physics", "--stream", stream, "--no-music",
+                   "--quiet", "--report", str(report)]
+        calibration: dict = {}
+        if compensation == "calibrated":
+            rig_path, calibration = calibrated_rig(Path(folder), seed)
+            command += ["--rig", str(rig_path)]
+        else:
+            command += ["--compensation", compensation]
         if seed is not None:
             command += ["--variant", str(seed)]
         done = subprocess.run(command, capture_output=True, text=True, timeout=900)
@@ -55,14 +85,17 @@ def run(song: Path, seed: int | None, compensation: str, stream: str) -> dict:
             "error_median_ms": arrival["error_median_ms"], "error_p95_ms": arrival["error_p95_ms"],
             "late_median_ms": arrival["late_median_ms"],
             "fidelity_worst_deg": round(max(simulated["fidelity_rms_deg"].values()), 2),
-            "dropped_frames": data.get("dropped_frames", 0), "compensation_used": data["compensation"]}
+            "dropped_frames": data.get("dropped_frames", 0), "compensation_used": data["compensation"],
+            **calibration}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", default="0-4", help="the variants (besides the rig file's own twin)")
     parser.add_argument("--songs", type=int, default=1, help="how many of the songs (1–3)")
-    parser.add_argument("--compensations", default="lag,model")
+    parser.add_argument("--compensations", default="lag,model,calibrated",
+                        help="lag, model (as --compensation), calibrated (calibrate --latency first, then the "
+                             "rig file's own)")
     parser.add_argument("--streams", default="dense")
     args = parser.parse_args()
     rows = []

@@ -70,7 +70,7 @@ REALTIME_CODE = ("PtyServer", "SimProcess", "subprocess", "jack_server", "jack_s
 # time, music sent early by a port's latency) and those that hold a machine-wide resource (the JACK
 # server, a private network namespace). Found by what their code uses, as `realtime` is.
 SERIAL_CODE = ("jack_server", "jack_sound_card", "require_private_network(", "goes_out_early", "notes_in_time",
-               "measures_the_twins_tracking_lag")  # (the twin's replays elsewhere run on no clock: in parallel)
+               "measures_the_twins_tracking_lag", "measures_the_twins_load")  # (the twin's replays elsewhere run on no clock: in parallel)
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

@@ -1,6 +1,7 @@
 """Tracking compensation (robot/rig/feedforward.py): on the physical twin the servos arrive on the beat."""
 
 import dataclasses
+import json
 import math
 import sys
 from pathlib import Path
@@ -154,6 +155,50 @@ def test_calibrate_measures_the_twins_tracking_lag(tmp_path, capsys):
     out = capsys.readouterr().out  # what it writes, and why (each table with its headers)
     assert "joint" in out.splitlines()[1] and "#1" in out.splitlines()[1]
     assert "latency_ms = " in out and "tracking_lag_ms (written)" in out and f"written to {copy}" in out
+    rig = load_rig(copy)  # the twin is the file's own robot: its load is found as the file has it
+    assert rig.load.friction == pytest.approx(0.08, abs=0.01) and rig.load.payload_kg <= 0.02, rig.load
+    assert rig.compensation == "model" and 'compensation = "model" (written)' in out
+
+
+def arrival_on_variant(song: str, rig_path: Path, report: Path, seed: int) -> dict:
+    from midi_dancer.robot.cli import main
+
+    assert main(["perform", song, "--rig", str(rig_path), "--sim", "--physics", "--variant", str(seed), "--no-music",
+                 "--quiet", "--report", str(report)]) == 0
+    return json.loads(report.read_text())["simulated"]["arrival"]
+
+
+@pytest.mark.realtime
+@pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals need Linux or macOS")
+def test_calibrate_measures_the_twins_load_on_a_robot_it_does_not_know_and_perform_then_hits_the_beat(tmp_path,
+                                                                                                      capsys):
+    """Variant 1 carries 143 g at each wrist and 11 % more friction than the default, which the rig file
+    does not know: uncalibrated, the wrist misses the beat stops; `calibrate --latency` finds the load from
+    its ramps, writes it and `model` compensation, and the same show then arrives on the beat."""
+    from midi_dancer.robot.cli import main
+    from midi_dancer.robot.rig import CALIBRATION_DIR
+    from midi_dancer.robot.sim.variant import draw_variant
+
+    from tests.helpers import short_song
+
+    shipped = (CALIBRATION_DIR / "arm-torso-4.toml").read_text()
+    plain, mine = tmp_path / "plain.toml", tmp_path / "mine.toml"
+    plain.write_text(shipped)
+    mine.write_text(shipped)
+    truth = draw_variant(load_rig(mine), 1)
+    assert main(["calibrate", "--latency", "--rig", str(mine), "--sim", "--physics", "--variant", "1"]) == 0
+    assert "the model's load fitted to the ramps" in capsys.readouterr().out
+    rig = load_rig(mine)
+    assert rig.load.payload_kg == pytest.approx(truth.payload_kg, abs=0.03), rig.load
+    assert rig.load.friction == pytest.approx(0.08 * truth.friction, rel=0.3), rig.load
+    assert rig.compensation == "model"
+    song = short_song(tmp_path)
+    before = arrival_on_variant(song, plain, tmp_path / "before.json", 1)
+    after = arrival_on_variant(song, mine, tmp_path / "after.json", 1)
+    assert before["arrived"] <= 0.5 and before["error_median_ms"] > 100.0, before  # the file's model misses it
+    # 7 of the 8 beat stops reached on the beat: the eighth is missed by the rig file's own twin with its
+    # exact model too (this short, fast scale is "too fast" for arm-torso-4)
+    assert after["arrived"] >= 0.85 and after["error_median_ms"] <= 15.0, after
 
 
 def live_on_the_twin(rig, compensation: str, seconds: float = 10.0) -> float:

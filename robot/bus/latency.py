@@ -25,10 +25,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+import tomlkit
+
 from ..deadlines import DeadlineClock
 from ..dynamixel.control_table import GOAL_POSITION, PRESENT_POSITION
 from ..dynamixel.models import degrees_to_ticks
-from ..rig import RigError
+from ..rig import Rig, RigError
+from ..rig.identify import MODEL_EXPLAINS_DEG, LoadFit, Sweep
 from ..rig.rig_file import edit_rig_file, set_joint_values, set_values
 from .driver import BusError, DynamixelBus
 
@@ -90,11 +94,13 @@ class TrackingLag:
     friction_deg: float
 
 
-def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, TrackingLag]:
+def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic, sweeps: list[Sweep] | None = None
+                         ) -> dict[str, TrackingLag]:
     """Per joint, how its shaft trails goals streamed along ramps at two speeds (`RAMP_SPEED_SHARES` of its
     limit), out toward the middle of its range and back (the servos end at their start pose). The error
     e = lag · speed + friction is fitted to both speeds (each the median of both directions: gravity,
-    which adds on the way up what it takes on the way down, cancels)."""
+    which adds on the way up what it takes on the way down, cancels). Each ramp's steady samples are
+    added to `sweeps` when given (robot/rig/identify.py fits the rig's load to them)."""
     bus.configure(profiled=False)
     start = bus.present_ticks()
     bus.write_goals(start)
@@ -105,7 +111,7 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, Tra
             errors = {}  # speed (deg/s) → the error it trails by (deg)
             for share in RAMP_SPEED_SHARES:
                 speed_dps = share * joint.max_velocity_dps
-                lag_s = _ramp_lag_s(bus, k, joint, degrees_to_ticks(speed_dps), start, now)
+                lag_s = _ramp_lag_s(bus, k, joint, degrees_to_ticks(speed_dps), start, now, sweeps)
                 if lag_s is not None:
                     errors[speed_dps] = lag_s * speed_dps
             lags[joint.name] = _fit_lag(errors)
@@ -119,9 +125,11 @@ def measure_tracking_lag(bus: DynamixelBus, now=time.monotonic) -> dict[str, Tra
     return lags
 
 
-def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now) -> float | None:
+def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now, sweeps: list[Sweep] | None = None
+                ) -> float | None:
     """The median lag (s) of joint k behind ramps at `speed` (ticks/s), out and back; None when the ramps
-    are too short to settle."""
+    are too short to settle. Each ramp's steady samples go to `sweeps` when given."""
+    pose = np.array([j.from_ticks(t) for j, t in zip(bus.rig.joints, start, strict=True)])
     low, high = joint.tick_limits()
     span = min(degrees_to_ticks(RAMP_DEG), (high - low) / 3)
     direction = 1 if start[k] < (low + high) / 2 else -1
@@ -132,6 +140,7 @@ def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now) -> f
         duration = span / speed
         clock = DeadlineClock(now(), now)
         n = 0
+        steady: list[tuple[float, int]] = []  # (time read, ticks) after the ramp settled
         while (t := (n := n + 1) * period) <= duration:
             clock.wait_until(t)
             bus.write(joint, GOAL_POSITION, 4, int(round(origin + sign * speed * t)))
@@ -139,6 +148,13 @@ def _ramp_lag_s(bus: DynamixelBus, k: int, joint, speed: float, start, now) -> f
             seen = clock.elapsed()
             if seen > RAMP_SETTLE_S:
                 samples.append((origin + sign * speed * seen - present) * sign / speed)
+                steady.append((seen, present))
+        if sweeps is not None and steady:
+            held = pose.copy()
+            held[k] = joint.from_ticks(origin)
+            times, ticks = np.array(steady, dtype=np.float64).T
+            sweeps.append(Sweep(k, held, times, joint.from_ticks(ticks), float(joint.from_ticks(origin)),
+                                float(joint.from_ticks(origin + sign * speed) - joint.from_ticks(origin))))
         time.sleep(0.3)  # let it settle at the end of the ramp
     return statistics.median(samples) if samples else None
 
@@ -169,14 +185,37 @@ def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
     return max(0.0, lag_ms - latency_ms - 1000.0 / control_hz)
 
 
-def write_latency(rig_path: Path, latency_ms: float, tracking_lags: dict[str, TrackingLag] | None = None) -> Path:
+def load_fit_line(rig: Rig, fit: LoadFit) -> str:
+    """What the load's fit found and what is written, in a few lines for `calibrate --latency`."""
+    was = f"friction {rig.load.friction:g}, payload_kg {rig.load.payload_kg:g}"
+    lines = [f"the model's load fitted to the ramps ({fit.samples} samples): friction {fit.friction:g}, "
+             f"payload_kg {fit.payload_kg:g} (the file had {was}); the model's following error is now within "
+             f"{fit.rms_after_deg:.2f}° RMS of the robot's (with the file's values: {fit.rms_before_deg:.2f}°)"]
+    if fit.explains:
+        lines.append(f'compensation = "model" (written): within {MODEL_EXPLAINS_DEG:g}°, the model explains this '
+                     "robot; perform sends each goal the torque its motion needs")
+    else:
+        lines.append(f"compensation unchanged: the model misses this robot by more than {MODEL_EXPLAINS_DEG:g}° "
+                     "RMS (weigh the links into [physics], or keep `lag`)")
+    return "\n".join(lines)
+
+
+def write_latency(rig_path: Path, latency_ms: float, tracking_lags: dict[str, TrackingLag] | None = None,
+                  load: LoadFit | None = None) -> Path:
     """Set `latency_ms` in the rig file's [bus] table and each joint's `tracking_lag_ms` (what it trails
-    beyond latency and profile: `lag_beyond`) and `friction_offset_deg` (robot.rig.rig_file: comments kept,
-    validated, atomic). A default rig is refused: copy it first."""
+    beyond latency and profile: `lag_beyond`) and `friction_offset_deg`; with a `load` fit, [physics]
+    `friction` and `payload_kg`, and `compensation = "model"` when the fitted model explains the robot
+    (robot.rig.rig_file: comments kept, validated, atomic). A default rig is refused: copy it first."""
     def edit(document) -> None:
         if "bus" not in document:
             raise RigError(f"{rig_path}: no [bus] table")
         set_values(document["bus"], {"latency_ms": round(float(latency_ms), 1)})
+        if load is not None:
+            if "physics" not in document:
+                document.add("physics", tomlkit.table())
+            set_values(document["physics"], {"friction": load.friction, "payload_kg": load.payload_kg})
+            if load.explains:
+                set_values(document["bus"], {"compensation": "model"})
         for name, lag in (tracking_lags or {}).items():
             set_joint_values(document, name, {"tracking_lag_ms": round(lag.lag_ms, 1),
                                               "friction_offset_deg": round(lag.friction_deg, 2)}, str(rig_path))

@@ -151,7 +151,16 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_latency(bus, path) -> None:
-    from ..bus.latency import lag_beyond, measure_latency, measure_tracking_lag, rig_latency_ms, write_latency
+    from ..bus.latency import (
+        lag_beyond,
+        load_fit_line,
+        measure_latency,
+        measure_tracking_lag,
+        rig_latency_ms,
+        write_latency,
+    )
+    from ..rig.feedforward import model_available
+    from ..rig.identify import fit_load
 
     results = measure_latency(bus)
     steps = max((len(v) for v in results.values()), default=0)
@@ -161,7 +170,8 @@ def _calibrate_latency(bus, path) -> None:
     latency = rig_latency_ms(results)
     period_ms = 1000.0 / bus.rig.control_hz
     print(f"latency_ms = {latency:.1f} (the median): perform sends every command this much early")
-    lags = measure_tracking_lag(bus)
+    sweeps = [] if model_available() else None  # the ramps' samples, for the model's load
+    lags = measure_tracking_lag(bus, sweeps=sweeps)
     beyond = {name: dataclasses.replace(lag, lag_ms=lag_beyond(lag.lag_ms, latency, bus.rig.control_hz))
               for name, lag in lags.items()}
     print(f"tracking a moving goal: what each joint trails beyond the latency and one control period "
@@ -169,7 +179,12 @@ def _calibrate_latency(bus, path) -> None:
     print(format_table(("joint", "trails by (ms)", "tracking_lag_ms (written)", "friction_offset_deg (written)"),
                        [(name, f"{lags[name].lag_ms:.1f}", f"{lag.lag_ms:.1f}", f"{lag.friction_deg:.2f}")
                         for name, lag in beyond.items()]))
-    print(f"written to {write_latency(path, latency, beyond)}")
+    fit = fit_load(bus.rig, sweeps, (latency + period_ms) / 1000.0) if sweeps else None
+    if fit is None:
+        print("the model's load: not fitted (needs MuJoCo: pip install mujoco); compensation stays as it is")
+    else:
+        print(load_fit_line(bus.rig, fit))
+    print(f"written to {write_latency(path, latency, beyond, fit)}")
 
 
 def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:

@@ -3,7 +3,7 @@ real robot differs from its rig file by, and never told to the controller (`sim 
 SEED`, `perform --sim --physics --variant SEED`).
 
 What is drawn (uniformly, per rig; the motor constant per servo) and why that much:
-- **gear friction** × 0.6–1.6 of the rig file's `friction`: Coulomb friction of small geared servos
+- **gear friction** × 0.6–1.6 of the default `friction` (0.08): Coulomb friction of small geared servos
   varies with wear, grease and temperature by tens of percent between units and over a show;
 - **payload** 0–150 g at each wrist: what is bolted to the arm (a hand, a prop, cabling) is rarely in the
   rig file; 150 g is about an XL430's own mass;
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamixel.motor import DRIVES, DriveSpec
-from ..rig import Joint, Rig
+from ..rig import Joint, Rig, RigLoad
 from ..rig.rig_model import upper_arm_kg
 
 FRICTION = (0.6, 1.6)
@@ -51,11 +51,13 @@ class TwinVariant:
                 for k, v in dataclasses.asdict(self).items()}
 
     def rig(self, rig: Rig) -> Rig:
-        """The rig the twin builds its bodies from: the file's, with this variant's friction and masses."""
+        """The rig the twin builds its bodies from: the file's link masses × this variant's, and this
+        variant's own friction (× the default's) and payload — not the file's, which `calibrate --latency`
+        rewrites with what it measures: the robot stays the same robot whatever its file comes to say."""
         load = rig.load
         upper = upper_arm_kg(load, rig.joint("right_elbow") or rig.joint("left_elbow"))  # (one for both arms)
-        varied = dataclasses.replace(load, friction=min(0.5, load.friction * self.friction),
-                                     payload_kg=load.payload_kg + self.payload_kg, upper_arm_kg=upper * self.mass,
+        varied = dataclasses.replace(load, friction=min(0.5, RigLoad().friction * self.friction),
+                                     payload_kg=self.payload_kg, upper_arm_kg=upper * self.mass,
                                      forearm_kg=load.forearm_kg * self.mass, torso_kg=load.torso_kg * self.mass,
                                      head_kg=load.head_kg * self.mass)
         return dataclasses.replace(rig, load=varied)
