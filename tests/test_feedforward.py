@@ -230,3 +230,30 @@ def test_live_honours_the_rig_files_model_compensation_on_the_twin():
                                                      for j in rig.joints))  # what calibrate measures on the twin
     none, lag, model = (live_on_the_twin(measured, how) for how in ("none", "lag", "model"))
     assert model < 0.6 * lag and model < 0.3 * none and model < 1.0, (none, lag, model)
+
+
+def test_a_show_says_in_one_line_when_its_compensation_will_not_land_the_beat(monkeypatch):
+    """Uncalibrated, a robot's servos trail the plan: the show says so and what to run (not on the
+    simulator's ideal servos, which trail by little); `model` without MuJoCo says what it uses instead;
+    a calibrated rig, or compensation turned off, says nothing."""
+    from midi_dancer.planner.style import Style
+    from midi_dancer.robot.rig import feedforward
+    from midi_dancer.robot.show.parts import prepare_part
+    from midi_dancer.robot.show.request import ShowRequest
+
+    from tests.helpers import SCALE, conductor, make_midi, note_track
+
+    rig = load_rig("arm-torso-4")
+    said = feedforward.compensation_advice(rig)
+    assert said.startswith("compensation: nothing measured") and "calibrate --latency" in said
+    assert feedforward.compensation_advice(rig, ideal_servos=True) is None
+    assert feedforward.compensation_advice(rig, compensate=False) is None
+    calibrated = dataclasses.replace(rig, joints=tuple(dataclasses.replace(j, tracking_lag_ms=30.0) for j in rig.joints))
+    assert feedforward.compensation_advice(calibrated) is None
+    song = song_from_midi(make_midi(conductor(), note_track(SCALE)), "short.mid")
+    notes = prepare_part(song, rig, Style(), ShowRequest(sim=True, physics=True), shared=False).notes
+    assert f"{rig.name}: {said}" in notes
+    assert not any("compensation:" in n for n in prepare_part(song, rig, Style(), ShowRequest(sim=True), False).notes)
+    monkeypatch.setattr(feedforward, "model_available", lambda: False)
+    assert feedforward.compensation_advice(dataclasses.replace(calibrated, compensation="model")) == (
+        "compensation: `model` needs MuJoCo (pip install mujoco): using lag instead")

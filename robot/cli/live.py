@@ -22,6 +22,7 @@ from ..midi.schedule import schedule_with_clock
 from ..midi.synth import open_synth
 from ..perform.analysis import motion_record
 from ..rig import load_rig
+from ..rig.feedforward import compensation_advice
 from ..rig.retarget import style_for_rig
 from ..safety import INPUT_GONE, SafetyOptions
 from ..show.ensemble import attempt
@@ -133,6 +134,9 @@ def run_live_command(args: argparse.Namespace) -> int:
         port = open_output(args.midi_thru)
         inbox.thru = DelayedThru(port, options.delay_s) if port is not None else None
     mode = f"delay {options.delay_s * 1000:g} ms" if options.delay_s else f"react, reaction {options.lag_s * 1000:g} ms"
+    advice = compensation_advice(rig, not args.no_latency, ideal_servos=args.sim and not args.physics)
+    if advice:
+        print(f"{rig.name}: {advice}", file=sys.stderr)
     session: dict = {}
 
     def show() -> LiveReport:

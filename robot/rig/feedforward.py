@@ -92,6 +92,21 @@ def lag_name(rig: Rig) -> str:
     return "lag" if any(j.tracking_lag_ms for j in rig.joints) else "latency and profile only"
 
 
+def compensation_advice(rig: Rig, compensate: bool = True, ideal_servos: bool = False) -> str | None:
+    """One line when the show's compensation is not the one that lands the beat, and why (None when it
+    is, or when compensation is off): nothing measured on this robot yet (not said for the simulator's
+    `ideal_servos`, which trail by little), or `model` without MuJoCo."""
+    if not compensate:
+        return None
+    if rig.compensation == "model" and not model_available():
+        return f"compensation: `model` needs MuJoCo (pip install mujoco): using {lag_name(rig)} instead"
+    if rig.compensation == "lag" and lag_name(rig) == "latency and profile only" and not ideal_servos:
+        return ("compensation: nothing measured on this robot yet, so the servos trail the plan and come late "
+                "to the beat: `midi-dancer calibrate --latency --rig my-rig.toml` measures it (on a copy of a "
+                "default rig)")
+    return None
+
+
 def model_available() -> bool:
     """Whether `model` compensation can be had here (MuJoCo installed); else it falls back to `lag`."""
     from .rig_model import PhysicsError, require_physics

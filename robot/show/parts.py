@@ -17,6 +17,7 @@ from midi_dancer.planner.style import Style
 from ..perform import PerformOptions, perform
 from ..perform.analysis import analyse_recording, motion_record
 from ..rig import Rig
+from ..rig.feedforward import compensation_advice
 from ..rig.retarget import RetargetReport, retarget, style_for_rig
 from ..rig.trajectory import JointTrajectory
 from ..rig.verdict import Verdict, feasibility_verdict
@@ -55,6 +56,9 @@ def prepare_part(song: Song, rig: Rig, style: Style, request: ShowRequest, share
     if shared and rig.streaming == "profiled" and not request.stream:
         notes.append(f"{rig.name}: dense streaming (its rig file's profiled streaming is timed at the song's own "
                      "tempo, not a shared timeline's)")
+    advice = compensation_advice(rig, request.latency_compensation, ideal_servos=request.sim and not request.physics)
+    if advice:
+        notes.append(f"{rig.name}: {advice}")
     options = PerformOptions(streaming=streaming, latency_compensation=request.latency_compensation,
                              audio_offset_s=request.audio_offset_s, safety=SafetyOptions(hold=request.hold))
     return Part(rig, song, plan, trajectory, retarget_report, options, verdict, notes=notes)
