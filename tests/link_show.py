@@ -31,6 +31,7 @@ PRIVATE_NETWORK = ("unshare", "--net", "sh", "-c",
                    'ip link set lo up && ip route add 224.0.0.0/4 dev lo && exec "$0" "$@"')
 ARRIVED_MM = 3.0  # the wrist has arrived at a beat's pose this close to it (as robot/perform/analysis.py)
 ARRIVAL_WINDOW_S = 0.15  # looked for this long either side of when it is due
+FRAME_MS = 10.0  # a 100 Hz control frame
 
 
 def in_private_network(command: list[str]) -> list[str]:
@@ -235,9 +236,15 @@ def analyse(args: argparse.Namespace, out: Path, names: list[str]) -> dict:
     stops = [true_arrivals(*true_wrist(rig, out / f"{name}.npz"), poses, beats)
              for rig, name in zip(args.rig, names, strict=True)]
     for i in range(1, len(stops)):
-        offsets = (stops[i] - stops[0])[np.isfinite(stops[i] - stops[0])] * 1000.0
+        both = np.isfinite(stops[i] - stops[0])
+        offsets = (stops[i] - stops[0])[both] * 1000.0
+        worst = int(np.argmax(np.abs(offsets))) if len(offsets) else None
         result[f"{names[i]}_offset_ms"] = {"beats": len(offsets), "median": percentile(offsets, 50, signed=True),
-                                           "p95_abs": percentile(offsets, 95), "max_abs": percentile(offsets, 100)}
+                                           "p95_abs": percentile(offsets, 95), "max_abs": percentile(offsets, 100),
+                                           "within_frame": round(float(np.mean(np.abs(offsets) <= FRAME_MS)), 3)
+                                           if len(offsets) else None,
+                                           "worst_at_s_after_play": None if worst is None
+                                           else round(float(beats[both][worst] - played), 3)}
     late = (stops[0] - beats) * 1000.0
     bar_after_s = 4 * 60.0 / args.change_to
     phases = {"before": (played, changed), "first_bar_after": (changed, changed + bar_after_s),
