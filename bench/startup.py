@@ -1,5 +1,6 @@
-"""How long the command takes to start: `midi-dancer --version` and `--help` (wall time, median of 7 runs,
-bytecode cached), against a bare Python start in the same run. Prints JSON.
+"""How long the command takes to start: `midi-dancer --version`, `--help`, and `tracks` and `melody` on the
+bundled song (wall time, median of 7 runs, bytecode cached), against a bare Python start in the same run.
+Prints JSON.
 
 Run: `.venv/bin/python bench/startup.py` (about 20 seconds).
 """
@@ -34,7 +35,9 @@ def main() -> None:
     print(json.dumps({"date": date.today().isoformat(), "machine": platform.machine(),
                       "python_bare_s": wall_s([sys.executable, "-c", "pass"]),
                       "version_s": wall_s([COMMAND, "--version"]),
-                      "help_s": wall_s([COMMAND, "--help"])}, indent=2))
+                      "help_s": wall_s([COMMAND, "--help"]),
+                      "tracks_s": wall_s([COMMAND, "tracks"]),
+                      "melody_s": wall_s([COMMAND, "melody"])}, indent=2))
 
 
 if __name__ == "__main__":

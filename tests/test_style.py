@@ -134,3 +134,51 @@ def test_the_console_answers_version_without_importing_the_commands():
             "rc = console(); print(rc, 'midi_dancer.robot.cli.command' in sys.modules, 'numpy' in sys.modules)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.stdout.splitlines() == [f"midi-dancer {__version__}", "0 False False"], run.stderr
+
+
+def modules_after(argv: list[str]) -> tuple[str, set[str]]:
+    """(stdout, the midi_dancer.robot.cli modules and numpy imported) of `midi-dancer ARGV` in a fresh
+    interpreter."""
+    import subprocess
+    import sys
+
+    code = (f"import sys; sys.argv = ['midi-dancer', *{argv!r}]; from midi_dancer.robot.cli import console\n"
+            "try:\n    rc = console()\nexcept SystemExit as done:\n    rc = done.code\n"
+            "print('MODULES', *sorted(m for m in sys.modules if m.startswith('midi_dancer.robot.cli.') "
+            "or m == 'numpy'))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    out, _, modules = run.stdout.rpartition("MODULES")
+    return out, set(modules.split())
+
+
+def test_help_lists_every_command_without_importing_any():
+    from midi_dancer.robot.cli.commands import COMMANDS
+
+    out, modules = modules_after(["--help"])
+    for name, (_, line) in COMMANDS.items():
+        assert f"    {name}" in out and line.split()[0] in out, name
+    assert modules == {"midi_dancer.robot.cli.command", "midi_dancer.robot.cli.commands"}  # no numpy either
+
+
+def test_a_command_imports_only_its_own_module():
+    from midi_dancer.robot.cli.commands import command_modules
+
+    out, modules = modules_after(["tracks"])
+    assert "melody" in out  # the bundled song's tracks, with their roles
+    imported = {m.rsplit(".", 1)[1] for m in modules if m != "numpy"}
+    assert "music" in imported and not imported & (set(command_modules()) - {"music"}), imported
+
+
+def test_the_command_table_is_what_the_modules_register():
+    """robot/cli/commands.py names, for each command, the module that registers it, in --help's order."""
+    from importlib import import_module
+
+    from midi_dancer.robot.cli.command import build_parser
+    from midi_dancer.robot.cli.commands import COMMANDS, command_modules, command_parser
+
+    every = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert list(every) == list(COMMANDS)
+    for module in command_modules():
+        alone = command_parser([import_module(f"midi_dancer.robot.cli.{module}")])
+        registered = alone._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+        assert sorted(registered) == sorted(n for n, (m, _) in COMMANDS.items() if m == module), module

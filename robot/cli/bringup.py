@@ -10,6 +10,7 @@ from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..bus.scan import ALL_BAUDS, scan
 from ..dynamixel.control_table import FACTORY_BAUD
+from .commands import summary
 from .output import format_table, print_json
 
 
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def register_scan(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("scan", help="find every servo on a port: ID, model, firmware, baud, state")
+    parser = sub.add_parser("scan", help=summary("scan"))
     parser.add_argument("--port", required=True, metavar="DEV", help="serial port, e.g. /dev/ttyUSB0")
     parser.add_argument("--baud", default=f"{FACTORY_BAUD},1000000", metavar="B1,B2|all",
                         help=f"baud rates to try (default {FACTORY_BAUD},1000000; 'all' for every Dynamixel rate)")
@@ -80,7 +81,7 @@ def rig_bus(rig, args: argparse.Namespace):
 def register_check(sub: argparse._SubParsersAction) -> None:
     from .common import add_style_option
 
-    parser = sub.add_parser("check", help="everything a performance relies on, with a verdict")
+    parser = sub.add_parser("check", help=summary("check"))
     _add_rig_bus_options(parser)
     parser.add_argument("--song", metavar="SONG.mid",
                         help="the song whose dance the rig's servos are checked for (default: the bundled song)")
@@ -128,7 +129,7 @@ def _motion_finding(rig, args: argparse.Namespace):
 
 
 def register_calibrate(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("calibrate", help="hand-guided zero, direction and limits; or --latency")
+    parser = sub.add_parser("calibrate", help=summary("calibrate"))
     _add_rig_bus_options(parser)
     parser.add_argument("--latency", action="store_true", help="measure write-to-motion latency, store it")
     parser.add_argument("--joint", metavar="NAME", help="calibrate only this joint (default: all, in turn)")
@@ -219,7 +220,7 @@ def _calibrate_by_hand(bus, rig, path, only: str | None) -> None:
 
 
 def register_setup(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("setup", help="give one servo its ID and baud rate (asks before each EEPROM write)")
+    parser = sub.add_parser("setup", help=summary("setup"))
     parser.add_argument("--port", required=True, metavar="DEV", help="serial port")
     parser.add_argument("--id", type=int, required=True, help="the ID to give it")
     parser.add_argument("--baud", type=int, help="the baud rate to give it (default: keep)")

@@ -23,8 +23,7 @@ FRAMES_PER_PIECE = 8192  # frames animated at a time while a BVH is written
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = add_song_command(sub, "animate", "the performance as a character: BVH (Blender, MotionBuilder…) "
-                              "and a preview", run_animate, style=True, json=False)
+    parser = add_song_command(sub, "animate", run_animate, style=True, json=False)
     parser.add_argument("-o", "--output", metavar="OUT.bvh", help="write the BVH file")
     parser.add_argument("--fps", type=number(1, 240, "frames/s"), default=60.0, help="BVH frame rate (default 60)")
     parser.add_argument("--units", choices=tuple(UNITS), default="cm",

@@ -2,8 +2,9 @@
 (0 done, 1 a bug, 2 bad input, 3 a safety stop, 4 not ready — nothing moved, 128 + N ended by signal N:
 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP, 131 SIGQUIT).
 
-Each command group lives in its own module with a `register(subparsers)` function; a command's handler
-takes the parsed arguments and returns the exit code.
+Each command group lives in its own module with a `register(subparsers)` function (which module
+registers which command: robot/cli/commands.py); a command's handler takes the parsed arguments and
+returns the exit code. Only the command's own module is imported.
 """
 
 from __future__ import annotations
@@ -13,44 +14,32 @@ import contextlib
 import os
 import sys
 from collections.abc import Sequence
+from importlib import import_module
 
 from midi_dancer.errors import EXIT_OK, EXIT_USER_ERROR, MidiDancerError
 from midi_dancer.planner.inputs import printable
 
 from ..stop_signals import exit_code
-from . import (
-    bringup,
-    character,
-    cue,
-    demo,
-    link,
-    live,
-    motion,
-    music,
-    perform,
-    report,
-    retarget,
-    rig,
-    segment,
-    sim,
-    stage,
-    style,
-)
-from .common import command_parser
-
-COMMAND_GROUPS = (demo, perform, report, live, link, stage, cue, music, segment, motion, style, character, retarget,
-                  rig, sim, bringup)
+from .commands import COMMANDS, DESCRIPTION, command_modules, command_parser, summary_parser
 
 
-def build_parser() -> argparse.ArgumentParser:
-    return command_parser(COMMAND_GROUPS,
-                          description="Make a Dynamixel robot (or a character) perform music from MIDI.")
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser of `command` alone (only its module imported), or of every command."""
+    modules = [COMMANDS[command][0]] if command in COMMANDS else command_modules()
+    return command_parser([import_module(f"{__package__}.{name}") for name in modules], description=DESCRIPTION)
+
+
+def parser_for(argv: Sequence[str]) -> argparse.ArgumentParser:
+    """The parser `argv` needs: its command's (`midi-dancer COMMAND …`), else one that only lists the
+    commands (`--help`, `--version`, no command or a wrong one) and imports none of them."""
+    return build_parser(argv[0]) if argv and argv[0] in COMMANDS else summary_parser()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run one command; a user error prints one line on stderr and returns 2."""
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else list(argv)
+        args = parser_for(argv).parse_args(argv)
     except SystemExit as done:  # --help, or a wrong argument (its one line is printed)
         return done.code if isinstance(done.code, int) else EXIT_USER_ERROR
     try:

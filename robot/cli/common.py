@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import mido
-from midi_dancer import __version__
 from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.music import GRID, Melody, Song, melody_of, song_from_midi
@@ -18,26 +16,9 @@ from midi_dancer.planner.style import PRESETS, Style
 
 from ..rig import DEFAULT_RIG
 from ..show.request import named_style
+from .commands import summary
 
 DEMO_SOURCE = "<bundled demo: Bach, Air BWV 1068>"
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse, but a wrong argument is one line (the usage stays in --help), exit code 2."""
-
-    def error(self, message: str):  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {printable(message)} (see {self.prog} --help)\n")
-
-
-def command_parser(groups: Sequence[Any], **kwargs: Any) -> OneLineParser:
-    """The `midi-dancer COMMAND …` parser for these command groups (modules with `register(subparsers)`)."""
-    parser = OneLineParser(prog="midi-dancer", **kwargs)
-    parser.add_argument("--version", action="version", version=f"midi-dancer {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.required = True
-    for group in groups:
-        group.register(sub)
-    return parser
 
 
 def number(low: float, high: float, unit: str = "", integer: bool = False) -> Callable[[str], float]:
@@ -151,12 +132,12 @@ def style_from_args(args: argparse.Namespace) -> Style:
 
 
 def add_song_command(
-    sub: argparse._SubParsersAction, name: str, help: str, handler, *, style: bool = False, json: bool = True,
+    sub: argparse._SubParsersAction, name: str, handler, *, style: bool = False, json: bool = True,
     several_styles: bool = False,
 ) -> argparse.ArgumentParser:
     """A subcommand on one song: the SONG argument, track options, optionally --style (repeatable with
     `several_styles`) and --json."""
-    parser = sub.add_parser(name, help=help)
+    parser = sub.add_parser(name, help=summary(name))
     add_song_argument(parser)
     add_track_options(parser)
     if style:

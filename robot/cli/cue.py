@@ -13,14 +13,14 @@ from midi_dancer.errors import EXIT_NOT_READY, MidiDancerError
 
 from ..show.cues import sign
 from ..show.desk_osc import COMMANDS, PREFIX, STATUS_ADDRESS, encode
+from .commands import summary
 from .stage import DEFAULT_OSC_PORT, TOKEN_ENVIRONMENT
 
 REPLY_TIMEOUT_S = 3.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("cue", help="send one signed cue to a `midi-dancer stage` (load, style, start, stop, "
-                                         "status) and print its reply")
+    parser = sub.add_parser("cue", help=summary("cue"))
     parser.add_argument("command", choices=tuple(COMMANDS), help="the cue")
     parser.add_argument("argument", nargs="?", help="load: the song's path on the stage machine; style: a style; "
                                                     "start: the bar (default 1)")

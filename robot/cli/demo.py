@@ -16,7 +16,8 @@ from midi_dancer.planner.music import melody_of, pick_tracks, song_from_midi
 from midi_dancer.planner.music.demo import TITLE, demo_midi
 from midi_dancer.planner.style import Style
 
-from .common import DEMO_SOURCE, command_parser
+from .commands import command_parser, summary
+from .common import DEMO_SOURCE
 from .motion import plan_summary
 from .music import format_melody_table, format_track_table, melody_summary, track_rows
 from .segment import format_segment_table, segmentation_rows
@@ -25,7 +26,7 @@ DEFAULT_OUTPUT = Path("demo-output")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    demo = sub.add_parser("demo", help="run the main job on the bundled song with default settings")
+    demo = sub.add_parser("demo", help=summary("demo"))
     demo.add_argument("--output-dir", type=Path, default=DEFAULT_OUTPUT, metavar="DIR",
                       help=f"where the demo writes its pictures (default: {DEFAULT_OUTPUT}/)")
     demo.set_defaults(handler=run_demo)

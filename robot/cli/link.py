@@ -12,12 +12,12 @@ from midi_dancer.planner.music.timing import MAX_BPM, MIN_BPM
 
 from ..show.session import stop_on_signals
 from ..timing.link import DISCOVERY_S, LinkSession
+from .commands import summary
 from .common import number
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("link", help="show the Ableton Link session (peers, tempo, beat); set its tempo or "
-                                         "start/stop its transport")
+    parser = sub.add_parser("link", help=summary("link"))
     parser.add_argument("--tempo", type=number(MIN_BPM, MAX_BPM, "bpm"), metavar="BPM",
                         help="set the session's tempo (every peer follows)")
     transport = parser.add_mutually_exclusive_group()

@@ -36,12 +36,13 @@ from ..show.session import (
     stop_on_signals,
 )
 from .bus_options import add_bus_options, check_sim_options
+from .commands import summary
 from .common import add_style_option, number, style_from_args, warn_skipped
 from .show_options import add_link_options, link_session
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("live", help="dance live to a MIDI input (keyboard, DAW) with its clock")
+    parser = sub.add_parser("live", help=summary("live"))
     add_bus_options(parser, sim_help="dry run on the simulated bus", quiet_help="no status line")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--midi-in", metavar="NAME", help="MIDI input port (`midi-dancer ports`)")

@@ -20,11 +20,9 @@ SUMMARY_HZ = 100.0  # sampling rate of the plan summary's ranges and speeds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    plan = add_song_command(sub, "plan", "plan the motion of a song: keys, beats, sway; summary or --json",
-                            run_plan, style=True)
+    plan = add_song_command(sub, "plan", run_plan, style=True)
     plan.add_argument("--keys", action="store_true", help="list every right-hand key")
-    plot = add_song_command(sub, "plot", "draw the wrist paths and the channels of a song's plan (PNG)",
-                            run_plot, style=True, json=False)
+    plot = add_song_command(sub, "plot", run_plot, style=True, json=False)
     plot.add_argument("-o", "--output", required=True, metavar="FILE.png", help="picture to write")
     plot.add_argument("--from", dest="start", type=song_time, metavar="T",
                       help="start of the window: seconds (12.5) or a bar (9b: where bar 9 starts; bars from 1)")

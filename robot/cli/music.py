@@ -11,16 +11,17 @@ from midi_dancer.planner.music.lead import lead_line
 from midi_dancer.planner.music.pitch import note_name
 
 from ..output_file import replacing
+from .commands import summary
 from .common import add_song_command, melody_from_args, song_from_args
 from .output import format_table, print_json
 from .paths import checked_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    add_song_command(sub, "tracks", "the song's tracks with their role scores and the automatic choice", run_tracks)
-    add_song_command(sub, "melody", "the melody note list: pitch, rhythm, intensity, isBeat, rests", run_melody)
+    add_song_command(sub, "tracks", run_tracks)
+    add_song_command(sub, "melody", run_melody)
 
-    demo_song = sub.add_parser("demo-song", help="write the bundled demo song (Bach, Air) as a MIDI file")
+    demo_song = sub.add_parser("demo-song", help=summary("demo-song"))
     demo_song.add_argument("-o", "--output", required=True, metavar="OUT.mid", help="file to write")
     demo_song.set_defaults(handler=run_demo_song)
 

@@ -18,6 +18,7 @@ from ..show.request import ShowRequest, check_rigs
 from ..show.run import run_show, song_timeline
 from ..show.session import finish_show, stop_on_signals
 from .bus_options import add_bus_options, check_sim_options
+from .commands import summary
 from .common import add_song_command, midi_from_args, named_style, rig_paths
 from .progress import ProgressLine
 from .show_options import add_link_options, check_show_options, link_session, show_request
@@ -25,8 +26,7 @@ from .sound import add_audio_options, add_music_options, check_audio_options, op
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = add_song_command(sub, "perform", "perform a song on the robot (or, with --sim, on the simulated bus)",
-                              run_perform, style=True, json=False, several_styles=True)
+    parser = add_song_command(sub, "perform", run_perform, style=True, json=False, several_styles=True)
     add_bus_options(parser, sim_help="dry run: start the simulated bus and perform on it",
                     quiet_help="no progress line", several_rigs=True)
     parser.add_argument("--stream", choices=STREAMING, help="streaming (default: the rig file's)")
@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_audio_options(parser, soundfont=False)
     add_link_options(parser)
 
-    ports = sub.add_parser("ports", help="list MIDI output and input ports (--serial: the serial ports)")
+    ports = sub.add_parser("ports", help=summary("ports"))
     kind = ports.add_mutually_exclusive_group()
     kind.add_argument("--serial", action="store_true",
                       help="the serial ports, with description and USB VID:PID (U2D2 / FTDI adapters marked)")

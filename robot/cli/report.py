@@ -10,6 +10,7 @@ import numpy as np
 from midi_dancer.errors import MidiDancerError
 from midi_dancer.planner.inputs import printable, read_bounded
 
+from .commands import summary
 from .motion import PICTURE_SUFFIXES
 from .paths import checked_output
 
@@ -17,8 +18,7 @@ MAX_REPORT_BYTES = 64 << 20  # a 6-hour show of 8 joints writes ~30 MB; json the
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("report", help="draw a performance report (perform --report R.json): planned vs "
-                                           "true motion of each joint, beats, comm errors")
+    parser = sub.add_parser("report", help=summary("report"))
     parser.add_argument("report_file", metavar="R.json", help="the report perform wrote")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture to write (.png, .svg, .pdf)")
     parser.add_argument("--rig", metavar="NAME", help="a report of several rigs: the one to draw (default: the first)")

@@ -18,8 +18,7 @@ from .sound import sound_under_video
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = add_song_command(sub, "retarget", "the plan as the rig's joint trajectory (CSV or NPZ) + feasibility",
-                              run_retarget, style=True)
+    parser = add_song_command(sub, "retarget", run_retarget, style=True)
     add_rig_option(parser)
     parser.add_argument("-o", "--output", metavar="OUT.csv|OUT.npz", help="write the trajectory")
     parser.add_argument("--report", action="store_true", help="print the feasibility report per joint")

@@ -9,6 +9,7 @@ from midi_dancer.errors import MidiDancerError
 
 from ..output_file import replacing
 from ..rig import load_rig
+from .commands import summary
 from .common import add_rig_option
 from .paths import checked_output
 
@@ -16,7 +17,7 @@ FORMATS = {"mjcf": (".xml", ".mjcf"), "urdf": (".urdf",)}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    rig = sub.add_parser("rig", help="the rig as a physical model (rig export --mjcf|--urdf)")
+    rig = sub.add_parser("rig", help=summary("rig"))
     verbs = rig.add_subparsers(dest="verb", metavar="VERB", required=True)
     export = verbs.add_parser("export", help="write the rig's links, joints and masses as MJCF or URDF")
     add_rig_option(export)

@@ -19,7 +19,7 @@ from .progress import ProgressLine
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = add_song_command(sub, "segment", "cut the melody into segments by the paper's objective", run_segment)
+    parser = add_song_command(sub, "segment", run_segment)
     parser.add_argument("--method", choices=METHODS, default="optimal",
                         help="optimal: exact least mean score (default); paper: the paper's interval DP")
     parser.add_argument("--weights", default="1,1,1,1", metavar="W1,W2,W3,W4",

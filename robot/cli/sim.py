@@ -11,12 +11,13 @@ from midi_dancer.planner.music.song import MAX_SONG_SECONDS
 from ..rig import load_rig
 from ..show.session import stop_on_signals
 from ..sim import PtyServer, Recorder, parse_faults, simulated_bus
+from .commands import summary
 from .common import add_rig_option, add_twin_options, check_twin_options, number
 from .paths import checked_output
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("sim", help="simulated servos of a rig on a pseudo-terminal (prints its path)")
+    parser = sub.add_parser("sim", help=summary("sim"))
     add_rig_option(parser)
     parser.add_argument("--faults", metavar="SPEC|FILE.toml",
                         help="faults to inject, e.g. drop=0.01,corrupt=0.005,silent=2@5.0,overload=1@4 "

@@ -25,6 +25,7 @@ from ..show.desk_osc import StageControl, open_socket, serve_once
 from ..show.request import check_rigs
 from ..show.session import stop_on_signals
 from .bus_options import add_bus_options, check_sim_options
+from .commands import summary
 from .common import add_style_option, number, rig_paths
 from .show_options import add_link_options, link_session, show_request
 from .sound import add_music_options, check_music_options, open_music
@@ -35,8 +36,7 @@ POLL_S = 0.2  # the control port is looked at this often for a stop request mean
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("stage", help="wait for a show-control desk's cues over OSC: load, style, start at a "
-                                          "bar, stop, status (docs/show.md)")
+    parser = sub.add_parser("stage", help=summary("stage"))
     parser.add_argument("song", nargs="?", metavar="SONG", help="a song to load now (default: none until /load)")
     add_bus_options(parser, sim_help="dry run: every song on the simulated bus", quiet_help="no progress line",
                     several_rigs=True, outputs=False)  # each song's summary goes to the log, how it ended to

@@ -7,12 +7,13 @@ import argparse
 from midi_dancer.planner.inputs import printable
 from midi_dancer.planner.style import PRESETS, describe_parameters, style_to_toml
 
+from .commands import summary
 from .common import style_from_args
 from .output import format_table, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("style", help="list the style parameters, or print a style as TOML (--dump)")
+    parser = sub.add_parser("style", help=summary("style"))
     parser.add_argument("--dump", metavar="NAME|FILE.toml",
                         help=f"print every key of a preset ({', '.join(PRESETS)}) or style file as TOML")
     parser.add_argument("--json", action="store_true", help="the parameter list as JSON")
