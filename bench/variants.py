@@ -92,14 +92,16 @@ def run(song: Path, seed: int | None, compensation: str, stream: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", default="0-4", help="the variants (besides the rig file's own twin)")
-    parser.add_argument("--songs", type=int, default=1, help="how many of the songs (1–3)")
+    parser.add_argument("--songs", default="1", help="how many of the songs (1–3), or which (e.g. 2,3)")
     parser.add_argument("--compensations", default="lag,model,calibrated",
                         help="lag, model (as --compensation), calibrated (calibrate --latency first, then the "
                              "rig file's own)")
     parser.add_argument("--streams", default="dense")
     args = parser.parse_args()
+    chosen = ([SONGS[int(k) - 1] for k in args.songs.split(",")] if "," in args.songs
+              else SONGS[: int(args.songs)])
     rows = []
-    for song in SONGS[: args.songs]:
+    for song in chosen:
         for stream in args.streams.split(","):
             for compensation in args.compensations.split(","):
                 for seed in seeds(args.seeds):
@@ -108,7 +110,7 @@ def main() -> None:
                     print(json.dumps(row), file=sys.stderr)
                     rows.append(row)
     summary = []
-    for song in SONGS[: args.songs]:
+    for song in chosen:
         for stream in args.streams.split(","):
             for compensation in args.compensations.split(","):
                 same = [r for r in rows if (r["song"], r["stream"], r["compensation"]) == (song.name, stream,
