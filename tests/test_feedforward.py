@@ -257,3 +257,27 @@ def test_a_show_says_in_one_line_when_its_compensation_will_not_land_the_beat(mo
     monkeypatch.setattr(feedforward, "model_available", lambda: False)
     assert feedforward.compensation_advice(dataclasses.replace(calibrated, compensation="model")) == (
         "compensation: `model` needs MuJoCo (pip install mujoco): using lag instead")
+
+
+def test_profiled_commands_replayed_reach_each_goal_at_its_pieces_end(demo):
+    """The offline replay of profiled streaming (devtools/replay.py, bench/profiled_keys.py) runs each
+    command's own profile: the ideal servos are at every command's goal when the next command comes."""
+    from devtools.replay import replay_profiled
+    from midi_dancer.robot.perform.profiled import profile_commands
+
+    rig, plan, trajectory = demo
+    frames, _ = compensated_frames(rig, trajectory, profiled=True, compensate=False)
+    commands = profile_commands(trajectory.times_s, frames, plan.key_times_s)
+    t, angles = replay_profiled(rig, commands, physics=False)
+    ticks = np.stack([j.to_ticks(np.clip(angles[:, i], *j.limits_rad)) for i, j in enumerate(rig.joints)], axis=1)
+    assert len(commands) > 10
+    halfway = []
+    for before, command, after in zip(commands[:-2], commands[1:-1], commands[2:], strict=True):
+        at_end = ticks[int(np.searchsorted(t, after.t_s - 1e-9))]
+        assert np.abs(at_end - command.goal_ticks).max() <= 6, (command.t_s, at_end - command.goal_ticks)  # 0.5°
+        moving = np.abs(command.goal_ticks - before.goal_ticks) > 50
+        if moving.any():  # on its way there halfway through its piece, not at once
+            middle = ticks[int(np.searchsorted(t, (command.t_s + after.t_s) / 2))]
+            halfway.append(np.median(np.abs(middle - command.goal_ticks)[moving]
+                                     / np.abs(command.goal_ticks - before.goal_ticks)[moving]))
+    assert halfway and 0.2 < np.median(halfway) < 0.8
