@@ -262,8 +262,9 @@ def test_a_show_says_in_one_line_when_its_compensation_will_not_land_the_beat(mo
 def test_profiled_commands_replayed_reach_each_goal_at_its_pieces_end(demo):
     """The offline replay of profiled streaming (devtools/replay.py, bench/profiled_keys.py) runs each
     command's own profile: the ideal servos are at every command's goal when the next command comes."""
-    from devtools.replay import replay_profiled
     from midi_dancer.robot.perform.profiled import profile_commands
+
+    from devtools.replay import replay_profiled
 
     rig, plan, trajectory = demo
     frames, _ = compensated_frames(rig, trajectory, profiled=True, compensate=False)

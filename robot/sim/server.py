@@ -37,6 +37,7 @@ from .variant import draw_variant
 
 IDLE_POLL_S = 0.004  # with nothing on the wire, the servos are stepped (1 ms steps) this often
 _TERMIOS_BAUDS = {getattr(termios, f"B{b}"): b for b in BAUD_BY_INDEX.values() if hasattr(termios, f"B{b}")}
+READS = frozenset({p.READ, p.SYNC_READ, p.FAST_SYNC_READ, p.BULK_READ, p.FAST_BULK_READ})  # what reads the tables
 
 
 @dataclass
@@ -69,7 +70,8 @@ class SimulatedBus:
     # ---- time -------------------------------------------------------------------------------------
     def advance(self, now_s: float, sync: bool = True) -> None:
         """Run every servo in 1 ms steps up to now_s, applying due faults and recording positions; then
-        (`sync`) bring their control tables up to date (an instruction's handling does it anyway)."""
+        (`sync`) bring their control tables up to date (a read instruction's handling does it anyway: only
+        reads look at the present-state registers)."""
         with self.lock:
             while self.time_s + STEP_S <= now_s + 1e-12:
                 self.time_s += STEP_S
@@ -100,7 +102,7 @@ class SimulatedBus:
             for packet in self.parser.feed(data, now_s):
                 start = max(now_s, self._wire_free_s) if self.wire_time else now_s
                 arrived = start + (p.wire_time_s(len(packet.raw), self._baud_of(None)) if self.wire_time else 0.0)
-                self.advance(arrived)
+                self.advance(arrived, sync=packet.instruction in READS)  # only a read looks at the tables
                 if self.recorder is not None:
                     self.recorder.instruction(arrived, packet)
                 self.bus.deaf = self._deaf()
@@ -277,7 +279,7 @@ class LoopbackSerial:
 
     def read(self, size: int = 1) -> bytes:
         now = self._now()
-        self.sim.advance(now)
+        self.sim.advance(now, sync=False)  # the replies are made (and the tables synced) as packets come
         out = bytearray()
         while self._pending and self._pending[0][0] <= now and len(out) < size:
             ready, chunk = self._pending[0]
