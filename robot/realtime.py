@@ -28,6 +28,7 @@ PRIORITY = 5  # SCHED_FIFO priority (1–99) of the control loop and of the simu
 OFF_VARIABLE = "MIDI_DANCER_REALTIME"  # "0" (or "off", "no") in the environment: no real-time at all
 _MCL_CURRENT, _MCL_FUTURE, _MCL_ONFAULT = 1, 2, 4
 _CAP_IPC_LOCK, _CAP_SYS_NICE = 14, 23
+_REFUSED = "(refused: "  # in `Realtime.describe()`: what follows was not granted, and why
 _LOCKS = [0]  # threads holding the memory lock in this process
 _LOCKS_LOCK = threading.Lock()
 
@@ -50,7 +51,12 @@ class Realtime:
         granted = [f"SCHED_FIFO {self.priority}"] if self.priority else []
         granted += ["memory locked"] if self.memory_locked else []
         said = ", ".join(granted) or "none"
-        return said if self.refused is None else f"{said} (refused: {self.refused})"
+        return said if self.refused is None else f"{said} {_REFUSED}{self.refused})"
+
+
+def refusal(described: str) -> str | None:
+    """What a `Realtime.describe()` phrase (as a report keeps it) says was refused, or None."""
+    return described.partition(_REFUSED)[2].removesuffix(")") or None
 
 
 def turned_off() -> bool:

@@ -15,6 +15,7 @@ from midi_dancer.planner.inputs import printable
 
 from ..bus.driver import DynamixelBus
 from ..output_file import replacing
+from ..realtime import refusal
 from ..rig import Rig
 from ..rig.rig_model import require_physics
 from ..safety import StopRequest
@@ -59,7 +60,7 @@ def print_busy_machine(result: dict, stalls: dict | None) -> None:
         print(f"midi-dancer: warning: {overruns} of {frames} control frames were written late{skipped}: this "
               "machine was too busy for the control loop (close other programs, or lower the rig's "
               "bus.control_hz)", file=sys.stderr)
-    refused = result.get("realtime", "").partition("(refused: ")[2].removesuffix(")")
+    refused = refusal(result.get("realtime", ""))
     if refused:
         print(f"midi-dancer: note: no real-time scheduling for the control loop ({refused}): on a busy machine "
               "the beat can slip — allow it as docs/performing.md \"Real-time on a laptop\" shows",
