@@ -35,12 +35,11 @@ from devtools.replay import replay_profiled, tracking_figures  # noqa: E402
 FIGURES = ("arrival_arrived", "arrival_error_median_ms", "arrival_error_p95_ms", "fidelity_worst_deg")
 
 
-def commands_and_targets(rig, song_path: Path, seconds: float):
-    """(the plan, its trajectory cut to `seconds`, perform's profiled commands, the plan's pose in ticks
-    at each command's end)."""
+def planned(rig, song_path: Path, seconds: float):
+    """(the plan, its trajectory cut to `seconds`, the frames (ticks) perform compensates for profiled
+    streaming), as perform makes them."""
     from midi_dancer.planner.music.song import load_song
     from midi_dancer.planner.style import preset
-    from midi_dancer.robot.perform.profiled import profile_commands
     from midi_dancer.robot.rig.feedforward import compensated_frames
     from midi_dancer.robot.rig.trajectory import JointTrajectory
     from midi_dancer.robot.show.parts import prepare_part
@@ -51,7 +50,7 @@ def commands_and_targets(rig, song_path: Path, seconds: float):
     trajectory = JointTrajectory(part.trajectory.times_s[keep], part.trajectory.names,
                                  part.trajectory.angles_rad[keep], part.trajectory.rate_hz)
     frames, _ = compensated_frames(rig, trajectory, profiled=True)
-    return part.plan, trajectory, frames, profile_commands
+    return part.plan, trajectory, frames
 
 
 def figures(rig, plan, trajectory, commands, variant) -> dict:
@@ -75,6 +74,7 @@ def learned(rig, trajectory, commands, gain: float):
 
 
 def main() -> None:
+    from midi_dancer.robot.perform.profiled import profile_commands
     from midi_dancer.robot.rig import load_rig
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -89,7 +89,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as folder:
             path, calibration = calibrated_rig(Path(folder), seed)
             rig = load_rig(str(path))
-        plan, trajectory, frames, profile_commands = commands_and_targets(rig, SONGS[0], args.seconds)
+        plan, trajectory, frames = planned(rig, SONGS[0], args.seconds)
         keys = np.asarray(plan.key_times_s)
         today = profile_commands(trajectory.times_s, frames, keys)
         row = {"variant": seed, **calibration, "today": figures(rig, plan, trajectory, today, seed)}

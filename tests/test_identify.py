@@ -4,7 +4,6 @@ cannot explain it says so, and the rig file keeps its compensation."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -12,7 +11,7 @@ import pytest
 from midi_dancer.robot.bus.latency import TrackingLag, load_fit_line, write_latency
 from midi_dancer.robot.rig import CALIBRATION_DIR, load_rig
 from midi_dancer.robot.rig.feedforward import model_offsets_rad
-from midi_dancer.robot.rig.identify import Sweep, fit_load
+from midi_dancer.robot.rig.identify import Sweep, fit_load, with_load
 
 pytest.importorskip("mujoco")
 
@@ -39,10 +38,6 @@ def sweeps_of(rig, noise_deg: float = 0.0, seed: int = 0) -> list[Sweep]:
             pose[k] = origin
             out.append(Sweep(k, pose, t, shaft, origin, speed))
     return out
-
-
-def with_load(rig, friction: float, payload_kg: float):
-    return dataclasses.replace(rig, load=dataclasses.replace(rig.load, friction=friction, payload_kg=payload_kg))
 
 
 def test_the_fit_finds_the_load_that_made_the_sweeps():

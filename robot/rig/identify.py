@@ -80,7 +80,8 @@ def _steady(sweep: Sweep) -> Sweep:
     return dataclasses.replace(sweep, t_s=sweep.t_s[keep], shaft_rad=sweep.shaft_rad[keep])
 
 
-def _with_load(rig: Rig, friction: float, payload_kg: float) -> Rig:
+def with_load(rig: Rig, friction: float, payload_kg: float) -> Rig:
+    """The rig with this `[physics]` friction and payload (kg)."""
     return dataclasses.replace(rig, load=dataclasses.replace(rig.load, friction=friction, payload_kg=payload_kg))
 
 
@@ -105,15 +106,15 @@ def fit_load(rig: Rig, sweeps: list[Sweep], delay_s: float) -> LoadFit:
     e = np.concatenate(measured)
     f0, p0 = rig.load.friction, rig.load.payload_kg
     base = _predicted(rig, usable, paths)
-    slopes = np.stack([(_predicted(_with_load(rig, f0 + _FRICTION_STEP, p0), usable, paths) - base) / _FRICTION_STEP,
-                       (_predicted(_with_load(rig, f0, p0 + _PAYLOAD_STEP_KG), usable, paths) - base)
+    slopes = np.stack([(_predicted(with_load(rig, f0 + _FRICTION_STEP, p0), usable, paths) - base) / _FRICTION_STEP,
+                       (_predicted(with_load(rig, f0, p0 + _PAYLOAD_STEP_KG), usable, paths) - base)
                        / _PAYLOAD_STEP_KG], axis=1)
     delta, *_ = np.linalg.lstsq(slopes, e - base, rcond=None)
     friction = float(np.clip(f0 + delta[0], *FRICTION_BOUNDS))
     payload = float(np.clip(p0 + delta[1], *PAYLOAD_BOUNDS_KG))
     if payload != p0 + delta[1] or friction != f0 + delta[0]:  # at a bound: the other one refitted alone
         friction, payload = _refit_at_bound(slopes, e - base, f0, p0, friction, payload)
-    after = _predicted(_with_load(rig, friction, payload), usable, paths)
+    after = _predicted(with_load(rig, friction, payload), usable, paths)
 
     def rms_deg(residual: np.ndarray) -> float:
         return round(math.degrees(float(np.sqrt(np.mean(residual ** 2)))), 3)
