@@ -3,6 +3,7 @@ never the wrong joint. One test (or more) per finding of the audit."""
 
 import json
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -332,6 +333,28 @@ def test_sim_keeps_its_record_on_sigterm(tmp_path):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert "recorded" in out and record.is_file()
+
+
+def test_a_stop_request_sees_a_signal_that_another_thread_took():
+    """A process-wide signal may land on any thread; Python runs its handler in the main thread, which a
+    plain Event's wait never wakes for (`sim` ignored SIGTERM about one time in ten). Here the signal is
+    sent to a worker thread on purpose: the main thread's StopRequest.wait() still returns."""
+    import subprocess
+
+    code = textwrap.dedent("""
+        import signal, threading, time
+        from midi_dancer.robot.safety.stops import StopRequest
+        stop = StopRequest()
+        signal.signal(signal.SIGTERM, lambda *_: stop.request())
+        def taken_here():
+            time.sleep(0.3)
+            signal.pthread_kill(threading.get_ident(), signal.SIGTERM)
+            time.sleep(60)
+        threading.Thread(target=taken_here, daemon=True).start()
+        print(stop.wait(), stop.count, flush=True)
+    """)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert run.stdout.split() == ["True", "1"], run.stderr
 
 
 # 6. check and scan read through the checked handler, with retries --------------------------------------

@@ -4,6 +4,7 @@ for by Ctrl-C / SIGTERM."""
 from __future__ import annotations
 
 import threading
+import time
 from typing import Final
 
 from midi_dancer.errors import EXIT_SAFETY_STOP, MidiDancerError
@@ -16,6 +17,7 @@ INPUT_GONE: Final = "the MIDI input disappeared"
 TIME_UP: Final = "time is up (--duration)"
 END_OF_INPUT: Final = "end of input"
 SAFETY_STOP: Final = "safety stop"
+SIGNAL_CHECK_S = 0.2  # `StopRequest.wait` wakes this often, so that the main thread runs a signal's handler
 
 
 class PerformanceStopped(MidiDancerError):
@@ -39,6 +41,19 @@ class StopRequest(threading.Event):
         super().__init__()
         self.count = 0
         self.reason: str | None = None  # how the show's report says it ended (default: STOPPED)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """As `threading.Event.wait`, in slices of at most SIGNAL_CHECK_S: a signal that lands just as the
+        main thread goes to sleep does not wake a CPython lock, and its handler (the one that sets this
+        stop) would wait for the wait's end — forever without a timeout (`sim` ignored SIGTERM that way
+        about one time in ten with its serving thread at SCHED_FIFO)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = SIGNAL_CHECK_S if deadline is None else min(SIGNAL_CHECK_S, deadline - time.monotonic())
+            if left <= 0:
+                return self.is_set()
+            if super().wait(left):
+                return True
 
     def request(self, reason: str | None = None) -> None:
         self.count += 1
