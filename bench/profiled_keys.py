@@ -1,21 +1,19 @@
 """Profiled streaming's beat on twins the controller does not know, replayed in simulated time
-(devtools/replay.py): the commands perform sends today, against two ways of placing them that issue 32
-asks about — each command's piece ended LEAD before its key (the servos' lag), and the goals corrected
-by the model's own predicted shaft (iterative learning on the rig file's twin: replay the commands on
-the model, move each goal by GAIN × what the shaft missed the plan by at the piece's end, repeat).
+(devtools/replay.py): commands cut at the plan's keys only, against the pieces perform sends — also cut
+wherever the servo's trapezoid would stray more than a tolerance from the compensated goals
+(robot/perform/profiled.py, `PIECE_TOLERANCE_DEG`) — at a few tolerances, with the bus traffic each costs.
 
 For each variant a copy of upper-body-8 is calibrated first (`calibrate --latency --sim --physics
 --variant SEED`, as bench/variants.py), so the model is what a user's calibrated rig file says; the
 commands are then replayed on the variant's twin, which the model does not know. Beat arrival as
 bench/variants.py (robot/perform/analysis.py `beat_arrival`: within 3 mm of each beat's planned pose).
 Prints JSON. Run: `.venv/bin/python bench/profiled_keys.py` (~3 minutes: the reel's first 40 s, the
-rig file's own twin and variants 1 and 8).
+rig file's own twin and variants 1 and 8); `--songs 2` for mozart k545.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import platform
 import sys
@@ -33,6 +31,7 @@ from variants import SONGS, calibrated_rig  # noqa: E402
 from devtools.replay import replay_profiled, tracking_figures  # noqa: E402
 
 FIGURES = ("arrival_arrived", "arrival_error_median_ms", "arrival_error_p95_ms", "fidelity_worst_deg")
+KEYS_ONLY = 1e9  # a tolerance no piece exceeds: cut at the keys (and every second) only
 
 
 def planned(rig, song_path: Path, seconds: float):
@@ -53,57 +52,44 @@ def planned(rig, song_path: Path, seconds: float):
     return part.plan, trajectory, frames
 
 
-def figures(rig, plan, trajectory, commands, variant) -> dict:
-    t, angles = replay_profiled(rig, commands, physics=True, variant=variant)
+def figures(rig, plan, trajectory, frames, tolerance_deg: float, variant) -> dict:
+    """Beat arrival and fidelity of the commands at `tolerance_deg` replayed on the variant's twin, and
+    how many commands a second they are."""
+    from midi_dancer.robot.perform.profiled import profile_commands
+
+    commands = profile_commands(trajectory.times_s, frames, np.asarray(plan.key_times_s), tolerance_deg)
+    t, angles = replay_profiled(rig, commands, physics=True, variant=variant, start_ticks=frames[0])
     found = tracking_figures(rig, trajectory, np.asarray(plan.beat_times), t, angles)
-    return {k.removeprefix("arrival_"): round(float(found[k]), 3) for k in FIGURES}
-
-
-def learned(rig, trajectory, commands, gain: float):
-    """The commands with each goal moved by `gain` × what the model's shaft (the rig file's twin) missed
-    the plan by at the end of the command's piece."""
-    plan_ticks = trajectory.to_ticks(rig).astype(np.float64)
-    ends = np.array([c.t_s for c in commands][1:] + [float(trajectory.times_s[-1])])
-    wanted = np.stack([np.interp(ends, trajectory.times_s, plan_ticks[:, j]) for j in range(plan_ticks.shape[1])], 1)
-    t, angles = replay_profiled(rig, commands, physics=True)
-    shaft_ticks = np.stack([j.to_ticks(np.clip(angles[:, i], *j.limits_rad)) for i, j in enumerate(rig.joints)], 1)
-    shaft = np.stack([np.interp(ends, t, shaft_ticks[:, j]) for j in range(shaft_ticks.shape[1])], 1)
-    low, high = np.array([j.tick_limits() for j in rig.joints]).T
-    return [dataclasses.replace(c, goal_ticks=np.clip(np.rint(c.goal_ticks + gain * (wanted[i] - shaft[i])), low,
-                                                      high).astype(np.int64)) for i, c in enumerate(commands)]
+    seconds = float(trajectory.times_s[-1] - trajectory.times_s[0])
+    return {"commands_per_s": round(len(commands) / seconds, 1),
+            **{k.removeprefix("arrival_"): round(float(found[k]), 3) for k in FIGURES}}
 
 
 def main() -> None:
-    from midi_dancer.robot.perform.profiled import profile_commands
     from midi_dancer.robot.rig import load_rig
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", default="1,8", help="the variants (besides the rig file's own twin)")
-    parser.add_argument("--seconds", type=float, default=40.0, help="how much of the reel")
-    parser.add_argument("--leads-ms", default="20,46", help="the LEADs tried")
-    parser.add_argument("--iterations", type=int, default=2, help="learning iterations on the model")
-    parser.add_argument("--gain", type=float, default=1.0)
+    parser.add_argument("--songs", default="1", help="which of bench/variants.py's songs (1-based, e.g. 1,2)")
+    parser.add_argument("--seconds", type=float, default=40.0, help="how much of each song")
+    parser.add_argument("--tolerances", default="keys,1.0,0.7", help="piece tolerances (deg); keys: keys only")
     args = parser.parse_args()
+    tolerances = [KEYS_ONLY if x == "keys" else float(x) for x in args.tolerances.split(",")]
     rows = []
-    for seed in [None, *(int(s) for s in args.seeds.split(","))]:
-        with tempfile.TemporaryDirectory() as folder:
-            path, calibration = calibrated_rig(Path(folder), seed)
-            rig = load_rig(str(path))
-        plan, trajectory, frames = planned(rig, SONGS[0], args.seconds)
-        keys = np.asarray(plan.key_times_s)
-        today = profile_commands(trajectory.times_s, frames, keys)
-        row = {"variant": seed, **calibration, "today": figures(rig, plan, trajectory, today, seed)}
-        for lead_ms in (float(x) for x in args.leads_ms.split(",")):
-            led = profile_commands(trajectory.times_s, frames, keys - lead_ms / 1000.0)
-            row[f"lead_{lead_ms:g}_ms"] = figures(rig, plan, trajectory, led, seed)
-        commands = today
-        for iteration in range(1, args.iterations + 1):
-            commands = learned(rig, trajectory, commands, args.gain)
-            row[f"learned_{iteration}"] = figures(rig, plan, trajectory, commands, seed)
-        print(json.dumps(row), file=sys.stderr, flush=True)
-        rows.append(row)
-    print(json.dumps({"date": date.today().isoformat(), "machine": platform.machine(), "song": SONGS[0].name,
-                      "seconds": args.seconds, "gain": args.gain, "rows": rows}, indent=2))
+    for song in (SONGS[int(s) - 1] for s in args.songs.split(",")):
+        for seed in [None, *(int(s) for s in args.seeds.split(","))]:
+            with tempfile.TemporaryDirectory() as folder:
+                path, calibration = calibrated_rig(Path(folder), seed)
+                rig = load_rig(str(path))
+            plan, trajectory, frames = planned(rig, song, args.seconds)
+            row = {"song": song.name, "variant": seed, **calibration}
+            for tolerance in tolerances:
+                name = "keys_only" if tolerance == KEYS_ONLY else f"tolerance_{tolerance:g}_deg"
+                row[name] = figures(rig, plan, trajectory, frames, tolerance, seed)
+            print(json.dumps(row), file=sys.stderr, flush=True)
+            rows.append(row)
+    print(json.dumps({"date": date.today().isoformat(), "machine": platform.machine(), "seconds": args.seconds,
+                      "rows": rows}, indent=2))
 
 
 if __name__ == "__main__":

@@ -29,23 +29,28 @@ def replay_dense(rig: Rig, times_s: np.ndarray, frames: np.ndarray, physics: boo
 
 
 def replay_profiled(rig: Rig, commands: list[ProfileCommand], physics: bool, variant: int | None = None,
-                    tail_s: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+                    tail_s: float = 0.3, start_ticks: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(times s, true angles rad (k, J)) at 1 kHz of the rig's servos (with `variant`, of that twin
     variant's) given profiled streaming's commands (robot/perform/profiled.py): each one's Profile
-    Acceleration, Profile Velocity and Goal at its time."""
+    Acceleration, Profile Velocity and Goal at its time. The servos start at `start_ticks` (perform's
+    start ramp ends at the first frame), else at the first command's goal."""
     times = np.array([c.t_s for c in commands])
     goals = np.stack([c.goal_ticks for c in commands])
-    return _replay(rig, times, goals, [(c.accel_ms, c.move_ms) for c in commands], physics, 0, tail_s, variant)
+    start = goals[0] if start_ticks is None else np.asarray(start_ticks)
+    return _replay(rig, times, goals, [(c.accel_ms, c.move_ms) for c in commands], physics, 0, tail_s, variant,
+                   start)
 
 
 def _replay(rig: Rig, times_s: np.ndarray, goals: np.ndarray, profiles: list, physics: bool, period_ms: int,
-            tail_s: float, variant: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+            tail_s: float, variant: int | None = None,
+            start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     sim = simulated_bus(rig, physics, variant)
+    start = goals[0] if start is None else start
     servos = [sim.bus.servos[j.servo_id] for j in rig.joints]
     for k, servo in enumerate(servos):
         servo.write(DRIVE_MODE, bytes([TIME_BASED_PROFILE]))
         servo.write(PROFILE_VELOCITY, period_ms.to_bytes(4, "little"))
-        servo.motor = servo.traj = servo.goal = float(goals[0, k])
+        servo.motor = servo.traj = servo.goal = float(start[k])
         if sim.twin is not None:
             sim.twin.place(servo.servo_id, servo.motor)
         servo.write(TORQUE_ENABLE, bytes([1]))

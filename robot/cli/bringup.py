@@ -86,6 +86,9 @@ def register_check(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--song", metavar="SONG.mid",
                         help="the song whose dance the rig's servos are checked for (default: the bundled song)")
     add_style_option(parser)
+    parser.add_argument("--motion", action="store_true",
+                        help="also move each joint through calibrate's ramps (the robot moves, ~30 s) and say "
+                             "whether the rig file's compensation still describes it")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     parser.set_defaults(handler=run_check)
 
@@ -98,6 +101,8 @@ def run_check(args: argparse.Namespace) -> int:
     motion = _motion_finding(rig, args)  # (a bad song or style is one line before the bus is opened)
     with rig_bus(rig, args) as bus:
         findings = check_rig(bus) + [motion]
+        if args.motion:
+            findings += _tracking(bus, findings)
     fails = sum(f.level == "fail" for f in findings)
     warnings = sum(f.level == "warning" for f in findings)
     verdict = "NOT READY" if fails else "READY" + (" (with warnings)" if warnings else "")
@@ -111,6 +116,16 @@ def run_check(args: argparse.Namespace) -> int:
         print(f"verdict: {verdict}: {fails} failing, {warnings} warning{'s' * (warnings != 1)}, "
               f"{len(rig.joints)} servos")
     return EXIT_NOT_READY if fails else 0
+
+
+def _tracking(bus, findings: list) -> list:
+    """`--motion`: the tracking findings (robot/bus/tracking_check.py), or why the robot was not moved."""
+    from ..bus.check import Finding
+    from ..bus.tracking_check import tracking_findings
+
+    if any(f.level == "fail" for f in findings):
+        return [Finding("warning", "compensation", "not checked: the robot is not moved while a check fails")]
+    return tracking_findings(bus)
 
 
 def _motion_finding(rig, args: argparse.Namespace):

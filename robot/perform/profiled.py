@@ -1,10 +1,15 @@
-"""`profiled` streaming: at each key, the servo's own time-based profile instead of a goal every period.
+"""`profiled` streaming: the servo's own time-based profile between a few goals instead of a goal every period.
 
-The trajectory is cut at the plan's key times (merged when closer than `MIN_MOVE_S`, and long pieces
-cut every `MAX_PIECE_S`); each piece
-becomes one command per joint: Goal Position = the trajectory at the piece's end, Profile Velocity =
-the piece's duration (ms, time-based profile), Profile Acceleration = the ease time whose trapezoid
-best fits the trajectory's own progress over the piece (a grid over 0…50 % of the move).
+The trajectory (the compensated goals, ticks) is cut at the plan's key times (merged when closer than
+`MIN_PIECE_S`; long pieces cut every `MAX_PIECE_S`), and each piece is cut again where the servo's
+profile could not follow it: while the best trapezoid over a piece strays more than
+`PIECE_TOLERANCE_DEG` from the trajectory on any joint, the piece is split where it strays most (no
+piece shorter than `MIN_PIECE_S`). A beat's accent — a bump tens of ms long that a symmetric trapezoid
+cannot draw — so gets a few short pieces, a slow phrase one long one.
+
+Each piece becomes one command per joint: Goal Position = the trajectory at the piece's end, Profile
+Velocity = the piece's duration (ms, time-based profile), Profile Acceleration = the ease time whose
+trapezoid best fits (least squares) the trajectory's own progress over the piece (a grid over 0…50 %).
 """
 
 from __future__ import annotations
@@ -13,8 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-MIN_MOVE_S = 0.06
+from ..dynamixel.models import degrees_to_ticks
+
+MIN_PIECE_S = 0.02
 MAX_PIECE_S = 1.0  # longer pieces are cut, so a command (and the Bus Watchdog's keep-alive) comes often
+PIECE_TOLERANCE_DEG = 0.7  # how far the servo's trapezoid may stray from the compensated goals (any joint)
 MAX_PROFILE_MS = 32767
 EASE_FRACTIONS = np.linspace(0.0, 0.5, 11)
 
@@ -27,6 +35,16 @@ class ProfileCommand:
     accel_ms: np.ndarray
     move_ms: np.ndarray
     goal_ticks: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """The best trapezoid over one piece: its ease (fraction of the move), its worst error (ticks, any
+    joint) and when (s) that is."""
+
+    ease: float
+    worst_ticks: float
+    worst_at_s: float
 
 
 def trapezoid_progress(tau: np.ndarray, ease: float) -> np.ndarray:
@@ -42,40 +60,68 @@ def trapezoid_progress(tau: np.ndarray, ease: float) -> np.ndarray:
     return np.where(tau < ease, rising, np.where(tau <= 1.0 - ease, cruising, falling))
 
 
-def profile_commands(times_s: np.ndarray, ticks: np.ndarray, key_times_s: np.ndarray) -> list[ProfileCommand]:
-    """Commands for a trajectory (ticks (k, J) at times (k,)) cut at the given key times."""
-    cuts = [times_s[0]]
+def profile_commands(times_s: np.ndarray, ticks: np.ndarray, key_times_s: np.ndarray,
+                     tolerance_deg: float = PIECE_TOLERANCE_DEG) -> list[ProfileCommand]:
+    """Commands for a trajectory (ticks (k, J) at times (k,)) cut at the given key times and wherever a
+    piece's trapezoid strays more than `tolerance_deg` from it."""
+    times_s = np.asarray(times_s, dtype=np.float64)
+    ticks = np.asarray(ticks, dtype=np.float64)
+    cuts = [float(times_s[0])]
     for t in np.sort(key_times_s):
-        if t - cuts[-1] >= MIN_MOVE_S and t < times_s[-1]:
+        if t - cuts[-1] >= MIN_PIECE_S and t < times_s[-1] - MIN_PIECE_S:
             cuts.append(float(t))
     cuts.append(float(times_s[-1]))
-    cuts = _split_long(cuts)
-    commands = []
+    tolerance = float(degrees_to_ticks(tolerance_deg))
+    pieces = []
     for start, end in zip(cuts[:-1], cuts[1:], strict=True):
-        inside = (times_s >= start) & (times_s <= end)
-        q = ticks[inside].astype(np.float64)
-        first = np.array([np.interp(start, times_s, ticks[:, j]) for j in range(ticks.shape[1])])
-        last = np.array([np.interp(end, times_s, ticks[:, j]) for j in range(ticks.shape[1])])
-        span = last - first
-        tau = (times_s[inside] - start) / (end - start)
-        moving = np.abs(span) > 0.5
-        best, best_error = 0.0, np.inf
-        for ease in EASE_FRACTIONS:
-            model = first + np.outer(trapezoid_progress(tau, ease), span)
-            error = float(np.sum((model - q)[:, moving] ** 2)) if moving.any() else 0.0
-            if error < best_error:
-                best, best_error = float(ease), error
-        move_ms = min(MAX_PROFILE_MS, max(1, round((end - start) * 1000)))
-        accel_ms = round(best * move_ms)
-        commands.append(ProfileCommand(start, np.full(ticks.shape[1], accel_ms), np.full(ticks.shape[1], move_ms),
-                                       np.rint(last).astype(np.int64)))
-    return commands
+        for part_start, part_end in _split_long(start, end):
+            pieces.extend(_pieces(times_s, ticks, part_start, part_end, tolerance))
+    return [_command(start, end, ease, _at(times_s, ticks, end)) for start, end, ease in pieces]
 
 
-def _split_long(cuts: list[float]) -> list[float]:
-    out = [cuts[0]]
-    for end in cuts[1:]:
-        pieces = int(np.ceil((end - out[-1]) / MAX_PIECE_S - 1e-9))
-        start = out[-1]
-        out.extend(start + (end - start) * k / pieces for k in range(1, pieces + 1))
+def _pieces(times_s: np.ndarray, ticks: np.ndarray, start: float, end: float,
+            tolerance: float) -> list[tuple[float, float, float]]:
+    """(start s, end s, ease) of the pieces [start, end] is cut into: split where the trapezoid strays
+    most while it strays more than `tolerance` ticks and both halves keep MIN_PIECE_S."""
+    out, todo = [], [(start, end)]
+    while todo:
+        a, b = todo.pop()
+        fit = _fit(times_s, ticks, a, b)
+        if fit.worst_ticks <= tolerance or b - a < 2 * MIN_PIECE_S:
+            out.append((a, b, fit.ease))
+            continue
+        middle = min(max(fit.worst_at_s, a + MIN_PIECE_S), b - MIN_PIECE_S)
+        todo.extend([(middle, b), (a, middle)])  # the earlier half first
     return out
+
+
+def _fit(times_s: np.ndarray, ticks: np.ndarray, start: float, end: float) -> _Fit:
+    inside = (times_s > start) & (times_s < end)
+    first, last = _at(times_s, ticks, start), _at(times_s, ticks, end)
+    if not inside.any():
+        return _Fit(0.0, 0.0, start)
+    t, q = times_s[inside], ticks[inside]
+    span = last - first
+    tau = (t - start) / (end - start)
+    moving = np.abs(span) > 0.5
+    fits = [first + np.outer(trapezoid_progress(tau, ease), span) - q for ease in EASE_FRACTIONS]
+    best = int(np.argmin([np.sum(e[:, moving] ** 2) for e in fits])) if moving.any() else 0
+    error = np.abs(fits[best]).max(axis=1)
+    return _Fit(float(EASE_FRACTIONS[best]), float(error.max()), float(t[int(error.argmax())]))
+
+
+def _at(times_s: np.ndarray, ticks: np.ndarray, t: float) -> np.ndarray:
+    return np.array([np.interp(t, times_s, ticks[:, j]) for j in range(ticks.shape[1])])
+
+
+def _command(start: float, end: float, ease: float, goal: np.ndarray) -> ProfileCommand:
+    joints = len(goal)
+    move_ms = min(MAX_PROFILE_MS, max(1, round((end - start) * 1000)))
+    return ProfileCommand(start, np.full(joints, round(ease * move_ms)), np.full(joints, move_ms),
+                          np.rint(goal).astype(np.int64))
+
+
+def _split_long(start: float, end: float) -> list[tuple[float, float]]:
+    """[start, end] (s) in equal parts no longer than MAX_PIECE_S."""
+    parts = int(np.ceil((end - start) / MAX_PIECE_S - 1e-9))
+    return [(start + (end - start) * k / parts, start + (end - start) * (k + 1) / parts) for k in range(parts)]
