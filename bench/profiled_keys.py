@@ -57,7 +57,8 @@ def figures(rig, plan, trajectory, frames, tolerance_deg: float, variant) -> dic
     how many commands a second they are."""
     from midi_dancer.robot.perform.profiled import profile_commands
 
-    commands = profile_commands(trajectory.times_s, frames, np.asarray(plan.key_times_s), tolerance_deg)
+    commands = profile_commands(trajectory.times_s, frames, np.asarray(plan.key_times_s), tolerance_deg,
+                                1.0 / rig.control_hz)
     t, angles = replay_profiled(rig, commands, physics=True, variant=variant, start_ticks=frames[0])
     found = tracking_figures(rig, trajectory, np.asarray(plan.beat_times), t, angles)
     seconds = float(trajectory.times_s[-1] - trajectory.times_s[0])

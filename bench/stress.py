@@ -7,7 +7,8 @@ counting exit codes and whether each run wrote its report, plus the driver's bus
 write + position sync read, 8 servos, 1 Mbps) against the wire limit, for the driver's BlockingPort and
 the SDK's spinning PortHandler, in the same run. Prints JSON (medians).
 
-Run: `.venv/bin/python bench/stress.py` (about 40 minutes; `--runs 2 --loads 0,4` for a quick look)
+Run: `.venv/bin/python bench/stress.py` (about 40 minutes; `--runs 2 --loads 0,4` for a quick look,
+`--runs 0` for the bus cycle rates alone)
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 from dynamixel_sdk import PortHandler  # noqa: E402
 from midi_dancer.robot.bus.driver import DynamixelBus  # noqa: E402
 from midi_dancer.robot.dynamixel.control_table import PRESENT_POSITION  # noqa: E402
+from midi_dancer.robot.realtime import realtime_thread  # noqa: E402
 from midi_dancer.robot.rig import frame_wire_s, load_rig  # noqa: E402
 from midi_dancer.robot.sim import SimProcess  # noqa: E402
 
@@ -84,13 +86,14 @@ def cycle_rate(port_kind: str) -> float:
             bus.verify()
             bus.configure(profiled=False)
             goal = bus.present_ticks()
-            cycles, end = 0, time.perf_counter() + CYCLE_S
-            start = time.perf_counter()
-            while time.perf_counter() < end:
-                bus.write_goals(goal)
-                bus.read_items(PRESENT_POSITION, 4, signed=True)
-                cycles += 1
-            return cycles / (time.perf_counter() - start)
+            with realtime_thread():  # as the show's loop runs (MIDI_DANCER_REALTIME=0: without)
+                cycles, end = 0, time.perf_counter() + CYCLE_S
+                start = time.perf_counter()
+                while time.perf_counter() < end:
+                    bus.write_goals(goal)
+                    bus.read_items(PRESENT_POSITION, 4, signed=True)
+                    cycles += 1
+                return cycles / (time.perf_counter() - start)
         finally:
             bus.close()
 
@@ -104,7 +107,7 @@ def under_load(n: int, runs: int, song: Path, seconds: float) -> dict:
                      "cycle_hz": {k: round(v, 1) for k, v in rates.items()},
                      "cycle_ratio_to_wire_limit": {k: round(v / limit, 3) for k, v in rates.items()}}
         with tempfile.TemporaryDirectory() as folder:
-            for name, argv in commands(song, seconds).items():
+            for name, argv in (commands(song, seconds).items() if runs else ()):  # --runs 0: the bus only
                 results = [run_once(argv, Path(folder), k) for k in range(runs)]
                 out[name] = {
                     "exit_0": sum(r["exit"] == 0 for r in results), "runs": runs,

@@ -56,6 +56,15 @@ def test_a_bump_between_two_keys_gets_pieces_of_its_own():
     assert all(c.move_ms[0] >= MIN_PIECE_S * 1000 - 1 for c in commands)
 
 
+def test_no_piece_is_shorter_than_the_rigs_control_period():
+    """At most one command a control period (a bus sized for dense frames carries them): at 10 Hz the
+    bump's pieces are 0.1 s or longer."""
+    t = np.arange(0, 1.0001, 0.005)
+    ticks = np.stack([2048 + 100.0 * np.exp(-(((t - 0.5) / 0.05) ** 2))], axis=1)
+    commands = profile_commands(t, ticks, np.array([0.0, 0.45, 0.47, 1.0]), period_s=0.1)
+    assert len(commands) >= 3 and all(c.move_ms[0] >= 99 for c in commands), [c.move_ms[0] for c in commands]
+
+
 def test_a_steady_move_stays_one_piece_a_key():
     """A move the trapezoid draws exactly is not cut again: one command per key."""
     t = np.arange(0, 1.6001, 0.01)

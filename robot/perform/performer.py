@@ -75,7 +75,7 @@ def perform(
         raise BusError("a song on a shared timeline streams dense frames (profiles are timed at the song's tempo)")
     frames, compensation = compensated_frames(rig, trajectory, profiled, options.latency_compensation)
     report.compensation = compensation.name
-    schedule = command_schedule(trajectory, frames, key_times_s, profiled)
+    schedule = command_schedule(trajectory, frames, key_times_s, profiled, 1.0 / rig.control_hz)
     watchdog = None
     if profiled:  # commands come at most MAX_PIECE_S apart
         watchdog = min(WATCHDOG_MAX, int(np.ceil(MAX_PIECE_S / WATCHDOG_UNIT_S)) + 10)
@@ -102,11 +102,11 @@ def perform(
 
 
 def command_schedule(trajectory: JointTrajectory, frames: np.ndarray, key_times_s: np.ndarray,
-                     profiled: bool) -> tuple[np.ndarray, Sequence[Any]]:
+                     profiled: bool, period_s: float) -> tuple[np.ndarray, Sequence[Any]]:
     """(trajectory times s, what to write at each) in order: every frame, or the profiled commands
-    (planned here, before the watchdog is armed)."""
+    (planned here, before the watchdog is armed; at most one a control period `period_s`)."""
     if profiled:
-        commands = profile_commands(trajectory.times_s, frames, key_times_s)
+        commands = profile_commands(trajectory.times_s, frames, key_times_s, period_s=period_s)
         return np.array([c.t_s for c in commands]), commands
     return np.asarray(trajectory.times_s, dtype=np.float64), frames
 

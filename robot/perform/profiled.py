@@ -4,8 +4,8 @@ The trajectory (the compensated goals, ticks) is cut at the plan's key times (me
 `MIN_PIECE_S`; long pieces cut every `MAX_PIECE_S`), and each piece is cut again where the servo's
 profile could not follow it: while the best trapezoid over a piece strays more than
 `PIECE_TOLERANCE_DEG` from the trajectory on any joint, the piece is split where it strays most (no
-piece shorter than `MIN_PIECE_S`). A beat's accent — a bump tens of ms long that a symmetric trapezoid
-cannot draw — so gets a few short pieces, a slow phrase one long one.
+piece shorter than `MIN_PIECE_S` or the rig's control period). A beat's accent — a bump tens of ms
+long that a symmetric trapezoid cannot draw — so gets a few short pieces, a slow phrase one long one.
 
 Each piece becomes one command per joint: Goal Position = the trajectory at the piece's end, Profile
 Velocity = the piece's duration (ms, time-based profile), Profile Acceleration = the ease time whose
@@ -22,7 +22,7 @@ from ..dynamixel.models import degrees_to_ticks
 
 MIN_PIECE_S = 0.02
 MAX_PIECE_S = 1.0  # longer pieces are cut, so a command (and the Bus Watchdog's keep-alive) comes often
-PIECE_TOLERANCE_DEG = 0.7  # how far the servo's trapezoid may stray from the compensated goals (any joint)
+PIECE_TOLERANCE_DEG = 0.5  # how far the servo's trapezoid may stray from the compensated goals (any joint)
 MAX_PROFILE_MS = 32767
 EASE_FRACTIONS = np.linspace(0.0, 0.5, 11)
 
@@ -61,36 +61,39 @@ def trapezoid_progress(tau: np.ndarray, ease: float) -> np.ndarray:
 
 
 def profile_commands(times_s: np.ndarray, ticks: np.ndarray, key_times_s: np.ndarray,
-                     tolerance_deg: float = PIECE_TOLERANCE_DEG) -> list[ProfileCommand]:
+                     tolerance_deg: float = PIECE_TOLERANCE_DEG, period_s: float = 0.0) -> list[ProfileCommand]:
     """Commands for a trajectory (ticks (k, J) at times (k,)) cut at the given key times and wherever a
-    piece's trapezoid strays more than `tolerance_deg` from it."""
+    piece's trapezoid strays more than `tolerance_deg` from it; no piece shorter than MIN_PIECE_S or
+    the rig's control period `period_s` (at most one command a period: a bus sized for dense frames
+    carries them)."""
     times_s = np.asarray(times_s, dtype=np.float64)
     ticks = np.asarray(ticks, dtype=np.float64)
+    shortest = max(MIN_PIECE_S, period_s)
     cuts = [float(times_s[0])]
     for t in np.sort(key_times_s):
-        if t - cuts[-1] >= MIN_PIECE_S and t < times_s[-1] - MIN_PIECE_S:
+        if t - cuts[-1] >= shortest and t < times_s[-1] - shortest:
             cuts.append(float(t))
     cuts.append(float(times_s[-1]))
     tolerance = float(degrees_to_ticks(tolerance_deg))
     pieces = []
     for start, end in zip(cuts[:-1], cuts[1:], strict=True):
         for part_start, part_end in _split_long(start, end):
-            pieces.extend(_pieces(times_s, ticks, part_start, part_end, tolerance))
+            pieces.extend(_pieces(times_s, ticks, part_start, part_end, tolerance, shortest))
     return [_command(start, end, ease, _at(times_s, ticks, end)) for start, end, ease in pieces]
 
 
-def _pieces(times_s: np.ndarray, ticks: np.ndarray, start: float, end: float,
-            tolerance: float) -> list[tuple[float, float, float]]:
+def _pieces(times_s: np.ndarray, ticks: np.ndarray, start: float, end: float, tolerance: float,
+            shortest: float) -> list[tuple[float, float, float]]:
     """(start s, end s, ease) of the pieces [start, end] is cut into: split where the trapezoid strays
-    most while it strays more than `tolerance` ticks and both halves keep MIN_PIECE_S."""
+    most while it strays more than `tolerance` ticks and both halves keep `shortest` (s)."""
     out, todo = [], [(start, end)]
     while todo:
         a, b = todo.pop()
         fit = _fit(times_s, ticks, a, b)
-        if fit.worst_ticks <= tolerance or b - a < 2 * MIN_PIECE_S:
+        if fit.worst_ticks <= tolerance or b - a < 2 * shortest:
             out.append((a, b, fit.ease))
             continue
-        middle = min(max(fit.worst_at_s, a + MIN_PIECE_S), b - MIN_PIECE_S)
+        middle = min(max(fit.worst_at_s, a + shortest), b - shortest)
         todo.extend([(middle, b), (a, middle)])  # the earlier half first
     return out
 
