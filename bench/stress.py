@@ -86,7 +86,10 @@ def cycle_rate(port_kind: str) -> float:
             bus.verify()
             bus.configure(profiled=False)
             goal = bus.present_ticks()
-            with realtime_thread():  # as the show's loop runs (MIDI_DANCER_REALTIME=0: without)
+            # The driver's loop at real-time priority as a show's (MIDI_DANCER_REALTIME=0: without); the SDK's
+            # port spins while it waits for a reply, which at SCHED_FIFO starves the simulator's other threads
+            # (and so the GIL its serving thread needs): measured at ordinary priority, as its users run it.
+            with realtime_thread(port_kind == "driver"):
                 cycles, end = 0, time.perf_counter() + CYCLE_S
                 start = time.perf_counter()
                 while time.perf_counter() < end:
