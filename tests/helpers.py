@@ -114,3 +114,21 @@ def short_song(folder) -> str:
     path = Path(folder) / "short.mid"
     make_midi(conductor(), note_track(SCALE)).save(path)
     return str(path)
+
+
+def demo_dance(seconds: float, rig_name: str = "upper-body-8"):
+    """(rig, plan, trajectory) of the bundled song planned and retargeted onto a default rig, its
+    trajectory cut to the first `seconds`."""
+    from midi_dancer.planner.motion import plan_song
+    from midi_dancer.planner.music import song_from_midi
+    from midi_dancer.planner.music.demo import demo_midi
+    from midi_dancer.robot.rig import load_rig
+    from midi_dancer.robot.rig.retarget import retarget
+    from midi_dancer.robot.rig.trajectory import JointTrajectory
+
+    rig = load_rig(rig_name)
+    plan = plan_song(song_from_midi(demo_midi(), "demo"))
+    trajectory, _ = retarget(plan, rig)
+    keep = trajectory.times_s <= seconds
+    cut = JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep], trajectory.rate_hz)
+    return rig, plan, cut

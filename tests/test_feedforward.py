@@ -8,9 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from midi_dancer.planner.motion import plan_song
 from midi_dancer.planner.music import song_from_midi
-from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.perform.analysis import beat_arrival
 from midi_dancer.robot.rig import RigError, load_rig, rig_from_toml
 from midi_dancer.robot.rig.feedforward import (
@@ -20,10 +18,10 @@ from midi_dancer.robot.rig.feedforward import (
     lag_frames,
     model_offsets_rad,
 )
-from midi_dancer.robot.rig.retarget import retarget
 from midi_dancer.robot.rig.trajectory import JointTrajectory
 
 from devtools.replay import replay_dense, tracking_figures
+from tests.helpers import demo_dance
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -31,12 +29,7 @@ mujoco = pytest.importorskip("mujoco")
 @pytest.fixture(scope="module")
 def demo():
     """(rig, plan, trajectory) of the bundled song's first 12 s on upper-body-8."""
-    rig = load_rig("upper-body-8")
-    plan = plan_song(song_from_midi(demo_midi(), "demo"))
-    trajectory, _ = retarget(plan, rig)
-    keep = trajectory.times_s <= 12.0
-    cut = JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep], trajectory.rate_hz)
-    return rig, plan, cut
+    return demo_dance(12.0)
 
 
 def replayed(rig, plan, trajectory, frames, physics):

@@ -6,28 +6,20 @@ import time
 
 import numpy as np
 import pytest
-from midi_dancer.planner.motion import plan_song
-from midi_dancer.planner.music import song_from_midi
-from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.bus.driver import DynamixelBus
 from midi_dancer.robot.perform.performer import PerformOptions
 from midi_dancer.robot.rig import load_rig
-from midi_dancer.robot.rig.retarget import retarget
-from midi_dancer.robot.rig.trajectory import JointTrajectory
 from midi_dancer.robot.sim.variant import draw_variant
 
 from devtools.lockstep import lockstep_show
+from tests.helpers import demo_dance
 
 
 @pytest.fixture(scope="module")
 def demo():
     """(plan, the bundled song's first 12 s retargeted onto upper-body-8)."""
-    rig = load_rig("upper-body-8")
-    plan = plan_song(song_from_midi(demo_midi(), "demo"))
-    trajectory, _ = retarget(plan, rig)
-    keep = trajectory.times_s <= 12.0
-    return plan, JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep],
-                                 trajectory.rate_hz)
+    _, plan, trajectory = demo_dance(12.0)
+    return plan, trajectory
 
 
 def show(rig, plan, trajectory, **options):

@@ -5,9 +5,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from midi_dancer.planner.motion import plan_song
-from midi_dancer.planner.music import song_from_midi
-from midi_dancer.planner.music.demo import demo_midi
 from midi_dancer.robot.dynamixel.models import degrees_to_ticks
 from midi_dancer.robot.perform.profiled import (
     MAX_PIECE_S,
@@ -16,10 +13,9 @@ from midi_dancer.robot.perform.profiled import (
     profile_commands,
     trapezoid_progress,
 )
-from midi_dancer.robot.rig import load_rig
 from midi_dancer.robot.rig.feedforward import compensated_frames
-from midi_dancer.robot.rig.retarget import retarget
-from midi_dancer.robot.rig.trajectory import JointTrajectory
+
+from tests.helpers import demo_dance
 
 KEYS_ONLY = 1e9
 
@@ -87,12 +83,8 @@ def test_no_piece_is_longer_than_a_second():
 @pytest.fixture(scope="module")
 def demo():
     """(rig, plan, trajectory) of the bundled song's first 12 s on upper-body-8, `model` compensation."""
-    rig = dataclasses.replace(load_rig("upper-body-8"), compensation="model")
-    plan = plan_song(song_from_midi(demo_midi(), "demo"))
-    trajectory, _ = retarget(plan, rig)
-    keep = trajectory.times_s <= 12.0
-    cut = JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep], trajectory.rate_hz)
-    return rig, plan, cut
+    rig, plan, trajectory = demo_dance(12.0)
+    return dataclasses.replace(rig, compensation="model"), plan, trajectory
 
 
 def test_a_songs_goals_are_drawn_within_the_tolerance_by_far_fewer_commands_than_frames(demo):
