@@ -77,11 +77,11 @@ class LockstepSerial(LoopbackSerial):
 @contextlib.contextmanager
 def on_clock(clock: LockstepClock) -> Iterator[None]:
     """`time.monotonic`, `time.perf_counter` and `time.sleep` read and move `clock` on this thread."""
-    owner = threading.get_ident()
+    owner, active = threading.get_ident(), [True]
     real = time.monotonic, time.perf_counter, time.sleep
 
-    def mine() -> bool:
-        return threading.get_ident() == owner
+    def mine() -> bool:  # (after the show, a reference kept to these is the real clock again)
+        return active[0] and threading.get_ident() == owner
 
     time.monotonic = lambda: clock.now() if mine() else real[0]()
     time.perf_counter = lambda: clock.now() if mine() else real[1]()
@@ -89,6 +89,7 @@ def on_clock(clock: LockstepClock) -> Iterator[None]:
     try:
         yield
     finally:
+        active[0] = False
         time.monotonic, time.perf_counter, time.sleep = real
 
 
@@ -104,8 +105,11 @@ def lockstep_show(rig: Rig, trajectory: JointTrajectory, key_times_s: np.ndarray
     port = PortHandler(f"lockstep:{rig.name}")
     serial.attach(port)
     bus = DynamixelBus.open(rig, port=port)
-    with on_clock(clock):
-        report = perform(bus, trajectory, key_times_s, options or PerformOptions(), now=clock.now)
+    try:
+        with on_clock(clock):
+            report = perform(bus, trajectory, key_times_s, options or PerformOptions(), now=clock.now)
+    finally:
+        bus.close()
     figures = analyse_recording(rig, trajectory, np.asarray(beat_times_s), sim.recorder.arrays(), report,
                                 serial._start)
     return report, figures
