@@ -45,7 +45,11 @@ def setup(midi=None, faults=None, rig=RIG):
     trajectory, _ = retarget(plan, rig)
     recorder = Recorder()
     server = PtyServer(simulated_bus(rig, faults=parse_faults(faults), recorder=recorder)).start()
-    bus = DynamixelBus.open(rig, port_name=server.path)
+    try:
+        bus = DynamixelBus.open(rig, port_name=server.path)
+    except BaseException:
+        server.stop()  # (a failed open must not leave its simulator serving into the next test)
+        raise
     keys = plan.key_times_s
     return plan, trajectory, recorder, server, bus, keys
 
