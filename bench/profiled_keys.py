@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-from variants import SONGS, calibrated_rig  # noqa: E402
+from variants import SONGS, calibrated_rig, planned_show  # noqa: E402
 
 from devtools.replay import replay_profiled, tracking_figures  # noqa: E402
 
@@ -37,19 +37,11 @@ KEYS_ONLY = 1e9  # a tolerance no piece exceeds: cut at the keys (and every seco
 def planned(rig, song_path: Path, seconds: float):
     """(the plan, its trajectory cut to `seconds`, the frames (ticks) perform compensates for profiled
     streaming), as perform makes them."""
-    from midi_dancer.planner.music.song import load_song
-    from midi_dancer.planner.style import preset
     from midi_dancer.robot.rig.feedforward import compensated_frames
-    from midi_dancer.robot.rig.trajectory import JointTrajectory
-    from midi_dancer.robot.show.parts import prepare_part
-    from midi_dancer.robot.show.request import ShowRequest
 
-    part = prepare_part(load_song(str(song_path)), rig, preset("default"), ShowRequest(sim=True), shared=False)
-    keep = part.trajectory.times_s <= seconds
-    trajectory = JointTrajectory(part.trajectory.times_s[keep], part.trajectory.names,
-                                 part.trajectory.angles_rad[keep], part.trajectory.rate_hz)
+    plan, trajectory = planned_show(rig, song_path, seconds)
     frames, _ = compensated_frames(rig, trajectory, profiled=True)
-    return part.plan, trajectory, frames
+    return plan, trajectory, frames
 
 
 def figures(rig, plan, trajectory, frames, tolerance_deg: float, variant) -> dict:

@@ -32,27 +32,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
-from variants import SONGS, calibrated_rig, seeds  # noqa: E402
+from variants import SONGS, calibrated_rig, planned_show, seeds  # noqa: E402
 
 STREAMS = ("dense", "profiled")
 RIGS = ("as shipped", "calibrated")
 GOAL_P95_MS, GOAL_REACHED = 15.0, 0.95
-
-
-def parts(rig, song: Path, seconds: float):
-    """(plan, trajectory cut to `seconds`) as perform plans them for the twin."""
-    from midi_dancer.planner.music.song import load_song
-    from midi_dancer.planner.style import preset
-    from midi_dancer.robot.rig.trajectory import JointTrajectory
-    from midi_dancer.robot.show.parts import prepare_part
-    from midi_dancer.robot.show.request import ShowRequest
-
-    part = prepare_part(load_song(str(song)), rig, preset("default"), ShowRequest(sim=True, physics=True),
-                        shared=False)
-    keep = part.trajectory.times_s <= seconds
-    trajectory = JointTrajectory(part.trajectory.times_s[keep], part.trajectory.names,
-                                 part.trajectory.angles_rad[keep], part.trajectory.rate_hz)
-    return part.plan, trajectory
 
 
 def twin_rows(seed: int | None, songs: list[Path], seconds: float) -> list[dict]:
@@ -68,7 +52,7 @@ def twin_rows(seed: int | None, songs: list[Path], seconds: float) -> list[dict]
     rows = []
     for song in songs:
         for name, rig in rigs.items():
-            plan, trajectory = parts(rig, song, seconds)
+            plan, trajectory = planned_show(rig, song, seconds)
             for stream in STREAMS:
                 report, figures = lockstep_show(rig, trajectory, np.asarray(plan.key_times_s),
                                                 np.asarray(plan.beat_times), PerformOptions(streaming=stream),

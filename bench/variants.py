@@ -45,6 +45,18 @@ def seeds(text: str) -> list[int | None]:
     return [None, *chosen]
 
 
+def planned_show(rig, song: Path, seconds: float):
+    """(plan, trajectory cut to `seconds`) of `song` on `rig`, as perform plans them (default style)."""
+    from midi_dancer.planner.music.song import load_song
+    from midi_dancer.planner.style import preset
+    from midi_dancer.robot.show.parts import prepare_part
+    from midi_dancer.robot.show.request import ShowRequest
+
+    part = prepare_part(load_song(str(song)), rig, preset("default"), ShowRequest(sim=True, physics=True),
+                        shared=False)
+    return part.plan, part.trajectory.until(seconds)
+
+
 def calibrated_rig(folder: Path, seed: int | None) -> tuple[Path, dict]:
     """A copy of the default rig after `calibrate --latency` on the variant (as a user calibrates their
     robot), and what the calibration wrote."""

@@ -100,6 +100,7 @@ def lockstep_show(rig: Rig, trajectory: JointTrajectory, key_times_s: np.ndarray
     `variant`) in lock-step; the report and the figures `perform --sim --report` gives (fidelity, bus
     load, beat arrival: robot/perform/analysis.py)."""
     clock = LockstepClock()
+    sim_started_at = clock.now()  # (the simulator's time 0: the port below starts its clock here)
     sim = simulated_bus(rig, physics, variant, recorder=Recorder())
     serial = LockstepSerial(sim, clock, rig.baud)
     port = PortHandler(f"lockstep:{rig.name}")
@@ -111,5 +112,5 @@ def lockstep_show(rig: Rig, trajectory: JointTrajectory, key_times_s: np.ndarray
     finally:
         bus.close()
     figures = analyse_recording(rig, trajectory, np.asarray(beat_times_s), sim.recorder.arrays(), report,
-                                serial._start)
+                                sim_started_at)
     return report, figures

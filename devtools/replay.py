@@ -11,14 +11,19 @@ path (pty, SDK, deadlines) is what `perform --sim` measures.
 from __future__ import annotations
 
 import numpy as np
-from midi_dancer.robot.dynamixel.control_table import TIME_BASED_PROFILE
+from midi_dancer.robot.dynamixel.control_table import (
+    DRIVE_MODE,
+    GOAL_POSITION,
+    PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
+    TIME_BASED_PROFILE,
+    TORQUE_ENABLE,
+)
 from midi_dancer.robot.perform.analysis import beat_arrival, fidelity_deg, wrist_path
 from midi_dancer.robot.perform.profiled import ProfileCommand
 from midi_dancer.robot.rig import Rig
 from midi_dancer.robot.rig.trajectory import JointTrajectory
 from midi_dancer.robot.sim.server import simulated_bus
-
-DRIVE_MODE, PROFILE_ACCELERATION, PROFILE_VELOCITY, TORQUE_ENABLE, GOAL_POSITION = 10, 108, 112, 64, 116
 
 
 def replay_dense(rig: Rig, times_s: np.ndarray, frames: np.ndarray, physics: bool,
@@ -36,16 +41,15 @@ def replay_profiled(rig: Rig, commands: list[ProfileCommand], physics: bool, var
     start ramp ends at the first frame), else at the first command's goal."""
     times = np.array([c.t_s for c in commands])
     goals = np.stack([c.goal_ticks for c in commands])
-    start = goals[0] if start_ticks is None else np.asarray(start_ticks)
     return _replay(rig, times, goals, [(c.accel_ms, c.move_ms) for c in commands], physics, 0, tail_s, variant,
-                   start)
+                   start_ticks)
 
 
 def _replay(rig: Rig, times_s: np.ndarray, goals: np.ndarray, profiles: list, physics: bool, period_ms: int,
             tail_s: float, variant: int | None = None,
             start: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     sim = simulated_bus(rig, physics, variant)
-    start = goals[0] if start is None else start
+    start = goals[0] if start is None else np.asarray(start)
     servos = [sim.bus.servos[j.servo_id] for j in rig.joints]
     for k, servo in enumerate(servos):
         servo.write(DRIVE_MODE, bytes([TIME_BASED_PROFILE]))

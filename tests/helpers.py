@@ -124,11 +124,8 @@ def demo_dance(seconds: float, rig_name: str = "upper-body-8"):
     from midi_dancer.planner.music.demo import demo_midi
     from midi_dancer.robot.rig import load_rig
     from midi_dancer.robot.rig.retarget import retarget
-    from midi_dancer.robot.rig.trajectory import JointTrajectory
 
     rig = load_rig(rig_name)
     plan = plan_song(song_from_midi(demo_midi(), "demo"))
     trajectory, _ = retarget(plan, rig)
-    keep = trajectory.times_s <= seconds
-    cut = JointTrajectory(trajectory.times_s[keep], trajectory.names, trajectory.angles_rad[keep], trajectory.rate_hz)
-    return rig, plan, cut
+    return rig, plan, trajectory.until(seconds)

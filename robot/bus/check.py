@@ -108,13 +108,18 @@ def check_rig(bus: DynamixelBus) -> list[Finding]:
 
 
 def latency_advice(rig) -> str:
-    """What to run so that the rig's commands reach the servos on the beat (a default rig is copied first:
-    calibrate never writes one)."""
+    """What to run so that the rig's commands reach the servos on the beat."""
+    return calibrate_advice(rig) + " so commands reach the servos on the beat"
+
+
+def calibrate_advice(rig) -> str:
+    """The `calibrate --latency` to run for the rig (a default rig is copied first: calibrate never writes
+    one)."""
     from pathlib import Path
 
     from ..rig.rig_file import is_default_rig
 
     if is_default_rig(Path(rig.source)):
         return (f"a default rig: copy it (`cp {rig.source} my-rig.toml`), then run `midi-dancer calibrate "
-                "--latency --rig my-rig.toml` so commands reach the servos on the beat")
-    return f"run `midi-dancer calibrate --latency --rig {rig.source}` so commands reach the servos on the beat"
+                "--latency --rig my-rig.toml`")
+    return f"run `midi-dancer calibrate --latency --rig {rig.source}`"

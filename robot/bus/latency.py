@@ -179,6 +179,12 @@ def rig_latency_ms(results: dict[str, list[float]]) -> float:
     return float(statistics.median(v for values in results.values() for v in values))
 
 
+def tracked_delay_s(latency_ms: float, control_hz: float) -> float:
+    """How long after its write a dense goal is what the servo tracks (s): the latency and dense
+    streaming's one-period profile."""
+    return (latency_ms + 1000.0 / control_hz) / 1000.0
+
+
 def lag_beyond(lag_ms: float, latency_ms: float, control_hz: float) -> float:
     """What a joint trails beyond the rig's latency and dense streaming's one-period profile (which
     `perform` leads by anyway), never below 0 — the joint's `tracking_lag_ms`."""

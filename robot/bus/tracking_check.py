@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from ..rig.feedforward import model_available
 from ..rig.identify import MODEL_EXPLAINS_DEG, fit_load
-from .check import Finding, latency_advice
+from .check import Finding, calibrate_advice
 from .driver import DynamixelBus
-from .latency import TrackingLag, lag_beyond, measure_tracking_lag
+from .latency import TrackingLag, lag_beyond, measure_tracking_lag, tracked_delay_s
 
 LAG_DISAGREES_MS = 15.0  # a joint trailing this much more or less than its tracking_lag_ms
 FRICTION_DISAGREES_DEG = 0.5  # ... or with this much more or less friction than its friction_offset_deg
@@ -38,9 +38,8 @@ def tracking_findings(bus: DynamixelBus) -> list[Finding]:
 
 def _model_finding(bus: DynamixelBus, sweeps: list) -> Finding:
     rig = bus.rig
-    delay_s = (rig.latency_ms + 1000.0 / rig.control_hz) / 1000.0
     try:
-        fit = fit_load(rig, sweeps, delay_s)
+        fit = fit_load(rig, sweeps, tracked_delay_s(rig.latency_ms, rig.control_hz))
     except ValueError as error:
         return Finding("warning", "compensation", f"model: not checked ({error})")
     file_load = f"friction {rig.load.friction:g}, payload_kg {rig.load.payload_kg:g}"
@@ -51,7 +50,7 @@ def _model_finding(bus: DynamixelBus, sweeps: list) -> Finding:
                    f"model: the rig file's load ({file_load}) misses the robot's tracking by "
                    f"{fit.rms_before_deg:.2f}° RMS (more than {MODEL_EXPLAINS_DEG:g}°): the robot moves like "
                    f"friction {fit.friction:g}, payload_kg {fit.payload_kg:g}, so its beats will come late or "
-                   f"early — {_calibrate(rig)}")
+                   f"early — {calibrate_advice(rig)}")
 
 
 def _lag_findings(rig, lags: dict[str, TrackingLag]) -> list[Finding]:
@@ -59,7 +58,7 @@ def _lag_findings(rig, lags: dict[str, TrackingLag]) -> list[Finding]:
         worst = max(lags.values(), key=lambda lag: lag.lag_ms, default=TrackingLag(0.0, 0.0))
         return [Finding("warning", "compensation", f"lag: nothing measured in the rig file, and the joints trail "
                                                    f"their goals by up to {worst.lag_ms:.0f} ms — "
-                                                   f"{_calibrate(rig)}")]
+                                                   f"{calibrate_advice(rig)}")]
     out = []
     for joint in rig.joints:
         lag = lags.get(joint.name)
@@ -74,12 +73,9 @@ def _lag_findings(rig, lags: dict[str, TrackingLag]) -> list[Finding]:
             said.append(f"needs {lag.friction_deg:.2f}° against friction (friction_offset_deg "
                         f"{joint.friction_offset_deg:g})")
         if said:
-            out.append(Finding("warning", subject, "lag: " + "; ".join(said) + f" — {_calibrate(rig)}"))
+            out.append(Finding("warning", subject, "lag: " + "; ".join(said) + f" — {calibrate_advice(rig)}"))
         else:
             out.append(Finding("ok", subject, f"lag: trails by {beyond:.0f} ms beyond the latency, as the rig file "
                                               "says"))
     return out
 
-
-def _calibrate(rig) -> str:
-    return latency_advice(rig).replace(" so commands reach the servos on the beat", "")

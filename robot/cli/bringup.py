@@ -173,6 +173,7 @@ def _calibrate_latency(bus, path) -> None:
         measure_latency,
         measure_tracking_lag,
         rig_latency_ms,
+        tracked_delay_s,
         write_latency,
     )
     from ..rig.feedforward import model_available
@@ -195,7 +196,7 @@ def _calibrate_latency(bus, path) -> None:
     print(format_table(("joint", "trails by (ms)", "tracking_lag_ms (written)", "friction_offset_deg (written)"),
                        [(name, f"{lags[name].lag_ms:.1f}", f"{lag.lag_ms:.1f}", f"{lag.friction_deg:.2f}")
                         for name, lag in beyond.items()]))
-    fit = fit_load(bus.rig, sweeps, (latency + period_ms) / 1000.0) if sweeps else None
+    fit = fit_load(bus.rig, sweeps, tracked_delay_s(latency, bus.rig.control_hz)) if sweeps else None
     if fit is None:
         print("the model's load: not fitted (needs MuJoCo: pip install mujoco); compensation stays as it is")
     else:

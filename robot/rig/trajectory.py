@@ -33,6 +33,11 @@ class JointTrajectory:
     def column(self, name: str) -> np.ndarray:
         return self.angles_rad[:, self.names.index(name)]
 
+    def until(self, seconds: float) -> JointTrajectory:
+        """The samples at times up to `seconds`."""
+        keep = self.times_s <= seconds
+        return JointTrajectory(self.times_s[keep], self.names, self.angles_rad[keep], self.rate_hz)
+
     def to_ticks(self, rig: Rig) -> np.ndarray:
         """Servo ticks (k, J), int; raises if any angle lies outside its joint's calibrated limits."""
         by_name = {j.name: j for j in rig.joints}
