@@ -177,6 +177,8 @@ class PtyServer:
         self.realtime = "none"  # the serving thread's scheduling (robot/realtime.py)
         self._heartbeat: HeartbeatWriter | None = None  # so the port excuses our stalls (on the monotonic clock)
         self._thread = threading.Thread(target=self._run, name="dynamixel-sim", daemon=True)
+        self._closing = threading.Lock()  # who closes the descriptors: stop(), or a serving thread that outlived it
+        self._ended = self._orphaned = False
 
     def start(self) -> PtyServer:
         if self.clock is time.monotonic:
@@ -194,9 +196,15 @@ class PtyServer:
             return None
 
     def _run(self) -> None:
-        with realtime_thread(self.clock is time.monotonic) as realtime:  # the servos' hardware never waits
-            self.realtime = realtime.describe()
-            self._serve()
+        try:
+            with realtime_thread(self.clock is time.monotonic) as realtime:  # the servos' hardware never waits
+                self.realtime = realtime.describe()
+                self._serve()
+        finally:
+            with self._closing:
+                self._ended = True
+                if self._orphaned:  # stop() gave up waiting: the descriptors are closed now, not under us
+                    self._close()
 
     def _serve(self) -> None:
         awake = self.now()  # the last moment the pty was looked at (or the replies were due out)
@@ -243,6 +251,13 @@ class PtyServer:
     def stop(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
+        with self._closing:
+            if not self._ended and self._thread.is_alive():  # still serving (starved, or stuck in a write): it
+                self._orphaned = True  # closes them as it ends — closed under it, their numbers would be reused
+                return                 # by the next pty, and it would answer that pty's packets
+            self._close()
+
+    def _close(self) -> None:
         if self._heartbeat is not None:
             self._heartbeat.close()
         for fd in (self.master, self.slave):
